@@ -1,0 +1,57 @@
+"""``./scanner``: the project's command line; each subcommand lives in its own module.
+
+A subcommand module in this package exposes ``main(argv: list[str] | None) -> int``. Modules are
+imported only when their subcommand runs, so ``./scanner --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# name -> (module under scan_nodes.cli, one-line help)
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "sim": ("sim", "run a scenario of the node graph in simulated time, record it to an MCAP bag, analyse it"),
+    "test": ("test", "run the whole test suite (pytest)"),
+    "solve": ("solve", "solve one time-optimal positioning problem and print the plan"),
+    "bench": ("bench", "benchmarks: 'bench solver' (solve times), 'bench graph' (real-time factors)"),
+    "replay": ("replay", "republish a recorded bag with /clock"),
+    "bag": ("bag", "bag tools: 'bag info BAG' (topics, types, counts, like ros2 bag info)"),
+    "analyze": ("analyze", "tracking and scan metrics and plots from a recorded bag"),
+    "reproduce": ("reproduce", "run the report's experiments and compare claim by claim"),
+}
+
+
+def usage() -> str:
+    width = max(map(len, SUBCOMMANDS))
+    lines = ["usage: ./scanner <subcommand> [options]", "", "subcommands:"]
+    lines += [f"  {name:<{width}}  {text}" for name, (_, text) in SUBCOMMANDS.items()]
+    lines += ["", "'./scanner <subcommand> --help' shows a subcommand's options."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0
+    name, rest = args[0], args[1:]
+    if name not in SUBCOMMANDS:
+        print(f"scanner: unknown subcommand {name!r}; choose one of {', '.join(SUBCOMMANDS)}", file=sys.stderr)
+        return 2
+    try:
+        module = importlib.import_module(f"scan_nodes.cli.{SUBCOMMANDS[name][0]}")
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith("scan_nodes.cli"):
+            print(f"scanner: subcommand {name!r} is not available in this build", file=sys.stderr)
+            return 2
+        raise
+    try:
+        return int(module.main(rest) or 0)
+    except KeyboardInterrupt:
+        print("scanner: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

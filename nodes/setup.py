@@ -1,0 +1,25 @@
+"""ament_python package scan_nodes: the scanner's nodes and their ROS-free core."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "scan_nodes"
+EXECUTABLES = ("demand_generator", "controller", "plant", "scan_geometry", "recorder")
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="scanner maintainers",
+    maintainer_email="scanner@example.com",
+    description="Nodes of the two-mirror lidar scanner simulation and their control core.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [f"{exe} = {PACKAGE}.nodes.{exe}:main" for exe in EXECUTABLES],
+    },
+)
