@@ -1,0 +1,1 @@
+"""Analysis of recorded or simulated runs: tracking and scan metrics, plots, reproduction of the report."""

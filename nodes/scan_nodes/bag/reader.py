@@ -1,0 +1,243 @@
+"""Reading the scanner's bags with rosbags: raw messages for replay, columns for analysis.
+
+Messages are decoded with the type definitions embedded in the bag (no ``.msg`` files
+needed), through rosbags' ``AnyReader``.  :func:`load_bag` gives per-topic columns (see
+:mod:`.columns` for their names and types); :func:`iter_raw` gives the CDR bytes in bag-time
+order for replay.  An independent decoder over mcap-ros2-support is :func:`.load_bag_mcap`.
+
+A bag left incomplete by a killed recorder is refused with a :class:`BagError` unless
+``repair=True`` is passed (then :func:`.repair_bag` is run first).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Nodetype
+from rosbags.rosbag2 import ReaderError
+
+from .columns import Column, ColumnBuilder, FieldSpec, MessageSpecs, STRING_TYPES
+from .errors import BagError
+from .layout import inspect_layout
+
+if TYPE_CHECKING:
+    from rosbags.interfaces import Connection
+    from rosbags.typesys.store import Typestore
+
+
+class RawMessage(NamedTuple):
+    """One recorded message as stored: topic, bag time and CDR bytes."""
+
+    topic: str
+    timestamp_ns: int
+    cdr: bytes
+
+
+@dataclass(frozen=True)
+class BagData:
+    """The decoded contents of a bag.
+
+    Attributes:
+        path: the bag directory.
+        msgtypes: topic -> message type, for every topic of the bag (also the empty ones).
+        topics: topic -> column name -> numpy array (numeric/bool/time) or list
+            (strings, sequences); see :mod:`.columns`.
+    """
+
+    path: Path
+    msgtypes: dict[str, str]
+    topics: dict[str, dict[str, Column]]
+
+    def __getitem__(self, topic: str) -> dict[str, Column]:
+        try:
+            return self.topics[topic]
+        except KeyError:
+            raise BagError(f"topic {topic} is not in bag {self.path}; topics: "
+                           f"{sorted(self.topics)}") from None
+
+    def count(self, topic: str) -> int:
+        """Number of messages of ``topic``."""
+        return len(self[topic]["log_time_ns"])
+
+
+def _field_spec(name: str, desc: Any) -> FieldSpec:
+    nodetype, detail = desc
+    if nodetype == Nodetype.BASE:
+        base, _bound = detail
+        return FieldSpec(name, "string" if base in STRING_TYPES else "base", base)
+    if nodetype == Nodetype.NAME:
+        return FieldSpec(name, "message", detail)
+    if nodetype in (Nodetype.SEQUENCE, Nodetype.ARRAY):
+        (element_type, element_detail), _size = detail
+        element = element_detail[0] if element_type == Nodetype.BASE else element_detail
+        return FieldSpec(name, "sequence", element)
+    raise BagError(f"field {name}: unsupported rosbags node type {nodetype!r}")
+
+
+def specs_from_typestore(typestore: Typestore) -> MessageSpecs:
+    """Field specs of every type a rosbags typestore knows."""
+    return {
+        typename: [_field_spec(name, desc) for name, desc in fields]
+        for typename, (_consts, fields) in typestore.fielddefs.items()
+    }
+
+
+def _check_complete(path: Path | str, repair: bool) -> Path:
+    layout = inspect_layout(path)
+    if layout.needs_repair:
+        if not repair:
+            raise BagError(
+                f"bag {layout.bag_dir} is incomplete ({'; '.join(layout.problems())}), "
+                "probably because the recorder was killed; repair it first "
+                f"(`./scanner bag repair {layout.bag_dir}` or repair_bag())"
+            )
+        from .repair import repair_bag  # repair imports this module
+
+        repair_bag(layout.bag_dir)
+    return layout.bag_dir
+
+
+class BagReader:
+    """Context manager reading one rosbag2 bag through rosbags' ``AnyReader``.
+
+    Args:
+        path: the bag directory (or its ``.mcap`` file).
+        repair: repair an incomplete bag first instead of raising :class:`BagError`.
+    """
+
+    def __init__(self, path: Path | str, *, repair: bool = False) -> None:
+        self.path = Path(path)
+        self._repair = repair
+        self._reader: AnyReader | None = None
+        self._connections: dict[str, Connection] = {}
+
+    def open(self) -> BagReader:
+        bag_dir = _check_complete(self.path, self._repair)
+        self.path = bag_dir
+        try:
+            reader = AnyReader([bag_dir])
+            reader.open()
+        except (AnyReaderError, ReaderError, OSError) as err:
+            raise BagError(f"cannot read bag {bag_dir}: {err}") from err
+        self._reader = reader
+        for connection in reader.connections:
+            if connection.topic in self._connections:
+                raise BagError(f"bag {bag_dir} has topic {connection.topic} more than once")
+            self._connections[connection.topic] = connection
+        return self
+
+    def close(self) -> None:
+        if self._reader is not None:
+            reader, self._reader = self._reader, None
+            reader.close()
+
+    def __enter__(self) -> BagReader:
+        return self.open()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc_val: BaseException | None,
+        exc_tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _require_open(self) -> AnyReader:
+        if self._reader is None:
+            raise BagError(f"bag reader for {self.path} is not open")
+        return self._reader
+
+    @property
+    def msgtypes(self) -> dict[str, str]:
+        """Topic -> message type, in the bag's connection order."""
+        self._require_open()
+        return {topic: c.msgtype for topic, c in self._connections.items()}
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Topic -> number of messages."""
+        self._require_open()
+        return {topic: c.msgcount for topic, c in self._connections.items()}
+
+    @property
+    def typestore(self) -> Typestore:
+        """The typestore built from the bag's embedded definitions."""
+        return self._require_open().typestore
+
+    def _select(self, topics: Iterable[str] | None) -> list[Connection]:
+        self._require_open()
+        if topics is None:
+            return list(self._connections.values())
+        wanted = list(dict.fromkeys(topics))
+        missing = [t for t in wanted if t not in self._connections]
+        if missing:
+            raise BagError(
+                f"topics {missing} are not in bag {self.path}; topics: {sorted(self._connections)}"
+            )
+        return [self._connections[t] for t in wanted]
+
+    def iter_raw(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
+        """Raw messages of ``topics`` (default all) in bag-time order."""
+        reader = self._require_open()
+        connections = self._select(topics)
+        if not connections:
+            return
+        try:
+            for connection, timestamp, data in reader.messages(connections=connections):
+                yield RawMessage(connection.topic, timestamp, bytes(data))
+        except (AnyReaderError, ReaderError) as err:
+            raise BagError(f"cannot read messages of bag {self.path}: {err}") from err
+
+    def iter_messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
+        """Decoded messages ``(topic, timestamp_ns, message)`` in bag-time order."""
+        reader = self._require_open()
+        msgtypes = self.msgtypes
+        for raw in self.iter_raw(topics):
+            try:
+                message = reader.deserialize(raw.cdr, msgtypes[raw.topic])
+            except AnyReaderError as err:
+                raise BagError(
+                    f"cannot decode a {msgtypes[raw.topic]} on {raw.topic} at "
+                    f"{raw.timestamp_ns} ns in bag {self.path}: {err}"
+                ) from err
+            yield raw.topic, raw.timestamp_ns, message
+
+    def load(self, topics: Iterable[str] | None = None) -> BagData:
+        """Decode ``topics`` (default all) into columns."""
+        connections = self._select(topics)
+        specs = specs_from_typestore(self.typestore)
+        builders = {c.topic: ColumnBuilder(c.msgtype, specs) for c in connections}
+        for topic, timestamp, message in self.iter_messages(builders):
+            builders[topic].add(timestamp, message)
+        return BagData(
+            path=self.path,
+            msgtypes={c.topic: c.msgtype for c in connections},
+            topics={topic: builder.finish() for topic, builder in builders.items()},
+        )
+
+
+def load_bag(
+    path: Path | str, topics: Iterable[str] | None = None, *, repair: bool = False
+) -> BagData:
+    """Decode the bag at ``path`` into per-topic columns (rosbags decoder)."""
+    with BagReader(path, repair=repair) as reader:
+        return reader.load(topics)
+
+
+def iter_raw(
+    path: Path | str, topics: Iterable[str] | None = None, *, repair: bool = False
+) -> Iterator[RawMessage]:
+    """Yield the raw messages of ``topics`` (default all) of the bag in bag-time order."""
+    with BagReader(path, repair=repair) as reader:
+        yield from reader.iter_raw(topics)
+
+
+def bag_msgtypes(path: Path | str) -> dict[str, str]:
+    """Topic -> message type of the bag at ``path``."""
+    with BagReader(path) as reader:
+        return reader.msgtypes

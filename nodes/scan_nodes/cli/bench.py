@@ -1,0 +1,29 @@
+"""``./scanner bench <what>``: benchmarks that print figures (never part of the tests).
+
+- ``solver``: time-optimal solve times per design, cold and inside the closed loop;
+- ``graph``: real-time factors of the node graph, the project's engine beside rclpy's stock
+  executor.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+BENCHMARKS = {"solver": "scan_nodes.cli.bench_solver", "graph": "scan_nodes.cli.bench_graph"}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = list(argv or [])
+    if not args or args[0] in ("-h", "--help"):
+        print("usage: ./scanner bench {" + ",".join(BENCHMARKS) + "} [--json] [options]")
+        print(__doc__.split("\n\n", 1)[1])
+        return 0 if args else 2
+    if args[0] not in BENCHMARKS:
+        print(f"scanner bench: unknown benchmark {args[0]!r}; choose one of {', '.join(BENCHMARKS)}", file=sys.stderr)
+        return 2
+    return int(importlib.import_module(BENCHMARKS[args[0]]).main(args[1:]) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

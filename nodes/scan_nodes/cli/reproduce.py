@@ -1,0 +1,42 @@
+"""``./scanner reproduce [--out DIR] [--quick]``: the report's experiments, claim by claim.
+
+Runs the pure core (no ROS) and writes ``DIR/reproduction.md`` (a markdown table),
+``DIR/reproduction.json`` (a list of rows with keys claim, report, project, unit, definition,
+difference, tolerance, within, ...) and the phase-shift scan plots; prints the table.
+``--quick`` shortens the closed-loop runs (minutes -> seconds); its numbers settle less.
+Exit status 0 whether or not every claim holds (the table says which do not).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="scanner reproduce", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="reproduction", metavar="DIR", help="output directory (default ./reproduction)")
+    parser.add_argument("--quick", action="store_true", help="shorter closed-loop runs (for a fast check)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from scan_nodes.analysis.reproduce import format_markdown, rows_json, run_reproduction
+
+    out = Path(args.out)
+    started = time.perf_counter()
+    rows, extras = run_reproduction(quick=args.quick, out_dir=out)
+    text = format_markdown(rows, extras, quick=args.quick)
+    (out / "reproduction.md").write_text(text)
+    (out / "reproduction.json").write_text(json.dumps(rows_json(rows), indent=2) + "\n")
+    print(text)
+    print(f"written {out / 'reproduction.md'} and {out / 'reproduction.json'} in {time.perf_counter() - started:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

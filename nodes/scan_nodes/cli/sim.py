@@ -1,0 +1,107 @@
+"""``./scanner sim``: run a scenario of the node graph in simulated time and record it.
+
+What ``ros2 launch`` plus ``ros2 bag record`` would do on a full ROS 2 install: starts the
+graph (in this process, or with ``--processes`` as separate executables in lockstep), records
+every topic and ``/clock`` to an MCAP bag, prints progress and a summary, then analyses the
+bag and writes its plots next to it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+from scan_nodes.sim.graph import GraphError, parse_override
+from scan_nodes.sim.scenarios import DEFAULT_SCENARIO, SCENARIOS, scenario
+
+
+def default_bag_dir(name: str) -> Path:
+    import os
+
+    root = Path(os.environ.get("SCANNER_ROOT", "."))
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return root / "bags" / f"{name}-{stamp}"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="./scanner sim", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"scenario to run (default {DEFAULT_SCENARIO}; --list lists them)")
+    parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    parser.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default: the scenario's)")
+    parser.add_argument("--bag", metavar="DIR", help="bag directory to create (default bags/<scenario>-<time>)")
+    parser.add_argument("--processes", action="store_true", help="run every node as its own process (installed executables, lockstep)")
+    parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                        help="override a node parameter, e.g. -p large_controller.u0_v=10 (repeatable)")
+    parser.add_argument("--no-analysis", action="store_true", help="skip the analysis and plots at the end")
+    return parser
+
+
+def _progress(sim_s: float, duration_s: float, rtf: float) -> None:
+    print(f"\r  t = {sim_s:7.3f} / {duration_s:g} s simulated, {rtf:5.2f}x real time", end="", file=sys.stderr, flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.list:
+        width = max(map(len, SCENARIOS))
+        for name, sc in SCENARIOS.items():
+            marker = " (default)" if name == DEFAULT_SCENARIO else ""
+            print(f"{name:<{width}}  {sc.spec.duration_s:g} s  {sc.description}{marker}")
+        return 0
+    try:
+        sc = scenario(args.scenario)
+        overrides: dict[str, dict] = defaultdict(dict)
+        for text in args.overrides:
+            node, param, value = parse_override(text)
+            overrides[node][param] = value
+        spec = sc.spec.with_overrides(overrides, args.duration)
+        spec.step_ns()
+    except GraphError as exc:
+        print(f"scanner sim: {exc}", file=sys.stderr)
+        return 2
+    bag = Path(args.bag) if args.bag else default_bag_dir(sc.name)
+    if bag.exists():
+        print(f"scanner sim: --bag {bag} exists already; give a new directory", file=sys.stderr)
+        return 2
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    print(f"scenario {sc.name}: {sc.description}", file=sys.stderr)
+    print(f"  {spec.duration_s:g} s simulated in steps of {spec.step_ns() * 1e-6:g} ms, recording to {bag}", file=sys.stderr)
+    from scan_nodes.nodes.common import ParameterError
+
+    try:
+        if args.processes:
+            from scan_nodes.sim.multiprocess import run_in_processes
+
+            summary = run_in_processes(spec, str(bag), progress=_progress)
+        else:
+            from scan_nodes.sim.inprocess import run_in_process
+
+            summary = run_in_process(spec, str(bag), progress=_progress)
+    except ParameterError as exc:
+        print(f"\nscanner sim: {exc}", file=sys.stderr)
+        return 2
+    print(file=sys.stderr)
+    state = "interrupted" if summary.interrupted else "done"
+    print(f"{state}: {summary.simulated_s:.4f} s simulated in {summary.wall_s:.2f} s wall "
+          f"({summary.real_time_factor:.2f}x real time, {summary.steps} steps)")
+    print(f"bag: {bag}")
+    for topic, count in summary.received.items():
+        print(f"  {topic:<28} {count:>8} messages")
+    if summary.interrupted:
+        return 130
+    if not args.no_analysis:
+        try:
+            from scan_nodes.analysis.report import analyze_bag, format_summary
+        except ImportError:
+            return 0
+        result = analyze_bag(bag, plots_dir=bag / "plots")
+        print(format_summary(result))
+        print(f"plots: {bag / 'plots'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

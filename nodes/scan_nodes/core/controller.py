@@ -1,0 +1,339 @@
+"""Digital time-optimal tracking controller of one mirror (report sections 4.2.3, 5.1.2, 6, 7).
+
+At every control instant ``t_k`` (period ``Ts``) the controller re-solves the time-optimal
+transfer of the frictionless linear model (:mod:`scan_nodes.core.timeoptimal`) to a target made
+of the demand and outputs one voltage for a whole period.  Defaults = the reading of the open
+details that reproduces the report's runs (model-facts, "Closed-loop tracking"):
+
+- ``computation_delay=True``: the voltage computed at ``t_k`` is applied on
+  ``[t_k + Ts, t_k + 2 Ts)``; on ``[t_k, t_k + Ts)`` the plant gets the voltage committed at
+  ``t_{k-1}`` (0 V during the first period: both mirrors start at rest with ``u = 0``).
+  :meth:`TrackingController.step` therefore RETURNS the voltage to apply from ``t_k`` on
+  (``ControlDecision.voltage``) and keeps the new one for the next call (``next_voltage``).
+  ``False``: no delay, the new voltage is applied at once (then ``prediction`` must be off).
+- ``prediction=True``: solve from ``x(t_k + Ts) = Phi x(t_k) + Gamma u_k`` predicted through the
+  frictionless linear model with the voltage ``u_k`` already committed for ``[t_k, t_k + Ts)``;
+  ``False``: solve from the measured ``x(t_k)`` (the plan then starts one period late).
+- ``aim="latest"``: the target angle is the latest demand sample held at ``t_k``; ``"next"``:
+  the caller passes the next demand sample (``next_demand_angle``) and the controller aims at it.
+- ``output_rule="bang"``: ``+/- u0`` with the sign the plan has ``tie_s`` (0.5 us) after its
+  start, held for the whole period even when the plan is shorter (the chattering "sliding
+  mode"): a first interval shorter than ``tie_s`` is a numerical tie and counts as already
+  switched; a plan that is over by then gives the holding voltage (0 V for ``c = 0``).
+  ``"average"``: the plan's mean voltage over the period (holding voltage after its end);
+  ``"rounded"``: the plan with every switching instant rounded to the nearest sample, i.e. the
+  voltage of the first interval that still lasts after rounding.
+- ``target_mode="static"``: ``[phi_d, 0, 0]`` (``[phi_d, 0]`` for order 2) with ``|u| <= u0``,
+  an equilibrium at 0 V for the ``c0`` design; ``"equilibrium"``: the holdable state
+  ``[phi_d, 0, c phi_d/Kt]`` reached with ``|u| <= u0``, which in deviation coordinates
+  ``(x - x_e, u - u_e)`` is the report's shifted, asymmetric bound ``[-u0 - u_e, u0 - u_e]``
+  with ``u_e = c Rm phi_d / Kt``; ``"auto"``: static for ``c0``, equilibrium for ``damped``.
+- the controller's model is the frictionless linear model of ``design`` (order 3 by default);
+  the nominal design has complex eigenvalues and is rejected (the method needs real ones).
+
+Solver failures never raise: the output keeps the previous command (``fallback`` and
+``failed`` set).  The hot path avoids numpy: the prediction is scalar arithmetic and the solver is
+called through its numba fast path.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from .actuator import MIRRORS, ORDERS, check_choice, linear_model
+from .timeoptimal import TimeOptimalSolver
+
+__all__ = [
+    "AIMS",
+    "OUTPUT_RULES",
+    "TARGET_MODES",
+    "CONTROLLER_DESIGNS",
+    "ControllerConfig",
+    "ControlDecision",
+    "TrackingController",
+    "benchmark",
+]
+
+AIMS = ("latest", "next")
+OUTPUT_RULES = ("bang", "average", "rounded")
+TARGET_MODES = ("auto", "static", "equilibrium")
+CONTROLLER_DESIGNS = ("c0", "damped")  # real eigenvalues: the time-optimal method applies
+DEFAULT_TIE_S = 0.5e-6  # model-facts: a first interval shorter than ~0.5 us is a numerical tie
+
+
+def _finite_positive(name: str, value: object, unit: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0 {unit}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Configuration of one mirror's tracking controller (see the module docstring)."""
+
+    mirror: str
+    design: str = "c0"
+    order: int = 3
+    u0_v: float = 20.0
+    control_period_s: float = 1e-3
+    prediction: bool = True
+    aim: str = "latest"
+    output_rule: str = "bang"
+    target_mode: str = "auto"
+    computation_delay: bool = True
+    tie_s: float = DEFAULT_TIE_S
+    warm_start: bool = False
+
+    def __post_init__(self) -> None:
+        check_choice("mirror", self.mirror, MIRRORS)
+        check_choice("design", self.design, CONTROLLER_DESIGNS)
+        check_choice("order", self.order, ORDERS)
+        _finite_positive("u0_v", self.u0_v, "V")
+        _finite_positive("control_period_s", self.control_period_s, "s")
+        check_choice("aim", self.aim, AIMS)
+        check_choice("output_rule", self.output_rule, OUTPUT_RULES)
+        check_choice("target_mode", self.target_mode, TARGET_MODES)
+        for name in ("prediction", "computation_delay", "warm_start"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        if self.prediction and not self.computation_delay:
+            raise ValueError("prediction must be False when computation_delay is False (nothing to predict)")
+        if isinstance(self.tie_s, bool) or not isinstance(self.tie_s, (int, float)) or not (
+            math.isfinite(self.tie_s) and 0.0 <= self.tie_s < self.control_period_s
+        ):
+            raise ValueError(f"tie_s must be a finite number in [0, control_period_s) s, got {self.tie_s!r}")
+
+    @property
+    def resolved_target_mode(self) -> str:
+        """``static`` or ``equilibrium`` (``auto`` resolved by the design)."""
+        if self.target_mode != "auto":
+            return self.target_mode
+        return "equilibrium" if self.design == "damped" else "static"
+
+
+@dataclass(frozen=True, slots=True)
+class ControlDecision:
+    """What one controller step decided (SI units).
+
+    ``voltage`` is the command to apply from this instant for one period; with the computation
+    delay it was computed at the previous step, and ``next_voltage`` is the output of the plan
+    solved now (applied from the next step).  The plan fields (``first_sign`` ...) describe the
+    plan solved now, from ``solved_from`` (the prediction or the measurement) to ``target``.
+    ``u_min``/``u_max`` are the absolute voltage bounds of the plan, ``holding_voltage`` the
+    voltage that holds the target (0 for ``c0``).
+    """
+
+    voltage: float
+    next_voltage: float
+    saturated: bool
+    first_sign: int
+    intervals_s: tuple[float, ...]
+    total_time_s: float
+    solved_from: tuple[float, ...]
+    predicted: bool
+    target: tuple[float, ...]
+    demand_angle: float
+    u_min: float
+    u_max: float
+    holding_voltage: float
+    solve_time_s: float
+    terminal_error: float
+    fallback: bool
+    failed: bool
+
+
+class TrackingController:
+    """Time-optimal tracking controller; call :meth:`step` once per control period."""
+
+    def __init__(self, config: ControllerConfig) -> None:
+        if not isinstance(config, ControllerConfig):
+            raise ValueError(f"config must be a ControllerConfig, got {type(config).__name__}")
+        self.config = config
+        self.model = linear_model(config.mirror, config.design, config.order)
+        p = self.model.params
+        self._n = config.order
+        self._u0 = float(config.u0_v)
+        self._ts = float(config.control_period_s)
+        self._tie = float(config.tie_s)
+        self._equilibrium = config.resolved_target_mode == "equilibrium"
+        # target = [phi_d, 0, k_i phi_d], holding voltage = k_u phi_d (both 0 for c = 0).
+        self._k_current = p.c / p.Kt if self._equilibrium else 0.0
+        self._k_hold = p.c * p.Rm / p.Kt if self._equilibrium else 0.0
+        self._static_hold = 0.0  # a static [phi_d, 0, 0] target is held by 0 V only for c = 0
+        self.solver = TimeOptimalSolver(self.model, -self._u0, self._u0, warm_start=config.warm_start)
+        self._kernel, self._ws = self.solver.fast_path()
+        from . import _timeoptimal_kernel as kernel_layout
+
+        self._out_d = kernel_layout.WS_OUT_D
+        self._out_nint = kernel_layout.WS_OUT_NINT
+        self._out_err = kernel_layout.WS_OUT_ERR
+        phi, gamma = self.model.zoh(self._ts)
+        self._phi = tuple(float(v) for v in phi.ravel())
+        self._gamma = tuple(float(v) for v in gamma)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial condition: 0 V committed, no previous plan."""
+        self._committed = 0.0
+        self._last_sign = 0
+        self._last_output = 0.0
+
+    @property
+    def committed_voltage(self) -> float:
+        """The voltage that the next :meth:`step` will return (applied from the next instant)."""
+        return self._committed
+
+    # ------------------------------------------------------------------ hot path
+    def step(
+        self, measured_state: Sequence[float], demand_angle: float, next_demand_angle: float | None = None
+    ) -> ControlDecision:
+        """One control period: measured ``x(t_k)`` and the held demand (rad) -> decision."""
+        cfg = self.config
+        n = self._n
+        if len(measured_state) != n:
+            raise ValueError(f"measured_state must have {n} entries for an order-{n} controller, got {len(measured_state)}")
+        x0 = float(measured_state[0])
+        x1 = float(measured_state[1])
+        x2 = float(measured_state[2]) if n == 3 else 0.0
+        if cfg.aim == "next":
+            if next_demand_angle is None:
+                raise ValueError("next_demand_angle is required when aim is 'next'")
+            phi_d = float(next_demand_angle)
+        else:
+            phi_d = float(demand_angle)
+        if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2) and math.isfinite(phi_d)):
+            raise ValueError(f"measured_state and the demand must be finite, got {list(measured_state)}, {phi_d}")
+        u_now = self._committed
+        if cfg.prediction:
+            ph, g = self._phi, self._gamma
+            if n == 3:
+                s0 = ph[0] * x0 + ph[1] * x1 + ph[2] * x2 + g[0] * u_now
+                s1 = ph[3] * x0 + ph[4] * x1 + ph[5] * x2 + g[1] * u_now
+                s2 = ph[6] * x0 + ph[7] * x1 + ph[8] * x2 + g[2] * u_now
+            else:
+                s0 = ph[0] * x0 + ph[1] * x1 + g[0] * u_now
+                s1 = ph[2] * x0 + ph[3] * x1 + g[1] * u_now
+                s2 = 0.0
+        else:
+            s0, s1, s2 = x0, x1, x2
+        f2 = self._k_current * phi_d
+        hold = self._k_hold * phi_d if self._equilibrium else self._static_hold
+        t0 = time.perf_counter()
+        sign, _first, total, ok = self._kernel(self._ws, s0, s1, s2, phi_d, 0.0, f2, self._last_sign)
+        solve_time = time.perf_counter() - t0
+        if ok:
+            ws = self._ws
+            nint = int(ws[self._out_nint])
+            intervals = tuple(float(ws[self._out_d + k]) for k in range(nint))
+            error = float(ws[self._out_err])
+            u_new = self._output(int(sign), intervals, hold)
+            failed = False
+            if sign != 0:
+                self._last_sign = int(sign)
+        else:
+            intervals = ()
+            total = math.nan
+            error = math.nan
+            sign = 0
+            u_new = self._last_output  # keep the previous command
+            failed = True
+        self._last_output = u_new
+        if cfg.computation_delay:
+            self._committed = u_new
+            voltage = u_now
+        else:
+            voltage = u_new
+        solved_from = (s0, s1, s2) if n == 3 else (s0, s1)
+        target = (phi_d, 0.0, f2) if n == 3 else (phi_d, 0.0)
+        return ControlDecision(
+            voltage,
+            u_new,
+            abs(voltage) >= self._u0,
+            int(sign),
+            intervals,
+            float(total),
+            solved_from,
+            cfg.prediction,
+            target,
+            phi_d,
+            -self._u0,
+            self._u0,
+            hold,
+            solve_time,
+            error,
+            failed,
+            failed,
+        )
+
+    def _output(self, sign: int, intervals: tuple[float, ...], hold: float) -> float:
+        """The period's voltage from the plan (``sign`` of its first interval) by the output rule."""
+        u0 = self._u0
+        if sign == 0:
+            return hold
+        rule = self.config.output_rule
+        if rule == "bang":
+            # Voltage of the plan tie_s after its start: a shorter first interval is a tie.
+            elapsed = 0.0
+            s = sign
+            for d in intervals:
+                elapsed += d
+                if elapsed > self._tie:
+                    return u0 if s > 0 else -u0
+                s = -s
+            return hold
+        ts = self._ts
+        if rule == "average":
+            acc = 0.0
+            elapsed = 0.0
+            s = sign
+            for d in intervals:
+                take = min(d, ts - elapsed)
+                if take > 0.0:
+                    acc += take * (u0 if s > 0 else -u0)
+                    elapsed += take
+                s = -s
+            acc += (ts - elapsed) * hold
+            return acc / ts
+        # rounded: switching instants to the nearest sample; the first interval still lasting
+        # after rounding is the one active during [0, Ts).
+        end = 0.0
+        s = sign
+        for d in intervals:
+            end += d
+            if round(end / ts) >= 1:
+                return u0 if s > 0 else -u0
+            s = -s
+        return hold
+
+
+def benchmark(n_steps: int = 20_000) -> dict[str, float]:
+    """Micro-benchmark: mean microseconds per :meth:`TrackingController.step` (solver included)."""
+    from .demand import default_demand
+    from .stickslip import StickSlipPlant
+
+    results: dict[str, float] = {}
+    for mirror in ("large", "small"):
+        config = ControllerConfig(mirror, u0_v=20.0, control_period_s=1e-4)
+        ctrl = TrackingController(config)
+        plant = StickSlipPlant(linear_model(mirror, "c0", 3), 0.1, record_events=False)
+        demand = default_demand(mirror)
+        states = []
+        voltages = []
+        for k in range(n_steps):  # record a realistic closed-loop state sequence first
+            states.append(plant.state.tolist())
+            voltage = ctrl.step(states[-1], demand.sample(k // 40)).voltage
+            voltages.append(voltage)
+            plant.step(voltage, 1e-4)
+        ctrl.reset()
+        t0 = time.perf_counter()
+        for k, state in enumerate(states):
+            ctrl.step(state, demand.sample(k // 40))
+        results[f"controller step, {mirror} c0 o3, 0.1 ms sine tracking"] = (time.perf_counter() - t0) / n_steps * 1e6
+    return results
+
+
+if __name__ == "__main__":  # pragma: no cover - manual benchmark
+    for key, value in benchmark().items():
+        print(f"{key:50s} {value:8.2f} us/step")

@@ -1,0 +1,121 @@
+"""Demand angle signals of the two mirror tracking loops (report sections 2, 4.2.3, 5.1.2, 7).
+
+A demand is ``amplitude * w(2 pi f t + phase)`` with ``w`` one of
+
+- ``sine``: ``sin``;  ``cosine``: ``cos``;
+- ``square``: the sign of the sine with its zeros given to the half-wave that starts there,
+  i.e. ``+1`` for ``(arg mod 2 pi) in [0, pi)`` and ``-1`` for ``[pi, 2 pi)``;
+- ``constant``: ``1`` (frequency and phase are ignored) -- the positioning demand.
+
+The amplitude is signed: the report's small-mirror demand is ``-3.57 deg sin(2 pi 20 t)``
+(model-facts, Table 2).  Degrees appear only in the configuration (``amplitude_deg``,
+``phase_shift_deg``); every method returns radians.
+
+The control loop sees the demand through a zero-order hold of period ``sample_period_s``
+(4 ms in the report): ``sampled(t)`` is the value at the latest sample instant
+``k Ts <= t``.  Sample instants are handled by their integer index ``k`` (``sample(k)``), so a
+time that is ``k Ts`` up to float rounding counts as sample ``k`` (see ``sample_index``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["WAVEFORMS", "DemandConfig", "default_demand", "SAMPLE_INSTANT_TOLERANCE"]
+
+WAVEFORMS = ("sine", "cosine", "square", "constant")
+# A time within this fraction of a sample period BELOW a sample instant counts as that instant:
+# t = k*Ts evaluated in floating point can land one ulp short of it.
+SAMPLE_INSTANT_TOLERANCE = 1e-9
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class DemandConfig:
+    """A demand signal and its sampling.  All methods return radians."""
+
+    waveform: str
+    amplitude_deg: float
+    frequency_hz: float = 0.0
+    phase_shift_deg: float = 0.0
+    sample_period_s: float = 0.004
+
+    def __post_init__(self) -> None:
+        if self.waveform not in WAVEFORMS:
+            raise ValueError(f"waveform must be one of {', '.join(WAVEFORMS)}, got {self.waveform!r}")
+        for name in ("amplitude_deg", "frequency_hz", "phase_shift_deg", "sample_period_s"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if abs(self.amplitude_deg) >= 45.0:
+            # Each mirror turns the beam by twice its angle: 45 deg would send it along the plane.
+            raise ValueError(f"amplitude_deg must be in (-45, 45) deg, got {self.amplitude_deg}")
+        if self.waveform == "constant":
+            if self.frequency_hz < 0.0:
+                raise ValueError(f"frequency_hz must be >= 0 Hz, got {self.frequency_hz}")
+        elif not self.frequency_hz > 0.0:
+            raise ValueError(f"frequency_hz must be > 0 Hz for a {self.waveform} demand, got {self.frequency_hz}")
+        if not self.sample_period_s > 0.0:
+            raise ValueError(f"sample_period_s must be > 0 s, got {self.sample_period_s}")
+
+    @property
+    def amplitude_rad(self) -> float:
+        return math.radians(self.amplitude_deg)
+
+    @property
+    def phase_shift_rad(self) -> float:
+        return math.radians(self.phase_shift_deg)
+
+    def angle(self, t: float | np.ndarray) -> float | np.ndarray:
+        """Continuous demand angle (rad) at time ``t`` (s); scalar or numpy array."""
+        amplitude = self.amplitude_rad
+        if self.waveform == "constant":
+            return amplitude * np.ones_like(t, dtype=float) if isinstance(t, np.ndarray) else amplitude
+        arg = TWO_PI * self.frequency_hz * np.asarray(t, dtype=float) + self.phase_shift_rad
+        if self.waveform == "sine":
+            value = np.sin(arg)
+        elif self.waveform == "cosine":
+            value = np.cos(arg)
+        else:
+            value = np.where(np.mod(arg, TWO_PI) < math.pi, 1.0, -1.0)
+        value = amplitude * value
+        return float(value) if np.ndim(value) == 0 else value
+
+    def sample_index(self, t: float) -> int:
+        """Index ``k`` of the latest sample instant ``k Ts <= t`` (``t >= 0``)."""
+        if not t >= 0.0:
+            raise ValueError(f"t must be >= 0 s, got {t}")
+        return int(math.floor(t / self.sample_period_s + SAMPLE_INSTANT_TOLERANCE))
+
+    def sample_time(self, k: int) -> float:
+        """Instant ``k Ts`` (s) of sample ``k``."""
+        return k * self.sample_period_s
+
+    def sample(self, k: int) -> float:
+        """Demand angle (rad) of sample ``k``, i.e. the continuous demand at ``k Ts``."""
+        if k < 0:
+            raise ValueError(f"sample index k must be >= 0, got {k}")
+        return float(self.angle(k * self.sample_period_s))
+
+    def sampled(self, t: float) -> float:
+        """Zero-order-hold demand (rad) at time ``t``: the latest sample at or before ``t``."""
+        return self.sample(self.sample_index(t))
+
+
+def default_demand(mirror: str, **overrides: float | str) -> DemandConfig:
+    """The report's demand for ``mirror`` (Table 1/2), fields overridable by keyword.
+
+    ``large``: ``8.35 deg cos(2 pi 2.5 t)``; ``small``: ``-3.57 deg sin(2 pi 20 t)``; 4 ms hold.
+    """
+    if mirror == "large":
+        base = dict(waveform="cosine", amplitude_deg=8.35, frequency_hz=2.5)
+    elif mirror == "small":
+        base = dict(waveform="sine", amplitude_deg=-3.57, frequency_hz=20.0)
+    else:
+        raise ValueError(f"mirror must be one of large, small, got {mirror!r}")
+    base.update(overrides)
+    return DemandConfig(**base)  # type: ignore[arg-type]

@@ -1,0 +1,76 @@
+"""Beam position in the vertical scan plane (report section 2, function ``ssx5y5f02``, Table 2).
+
+The beam meets the small (fast, vertical) mirror first, travels the distance ``e`` between the
+mirror axes to the large (slow, horizontal) mirror and then goes to the vertical plane at range
+``R`` (measured from the large mirror's axis along the beam at zero angles).  Each mirror turns
+the beam by twice its mechanical angle.  Exact ray tracing gives (model-facts)::
+
+    H = R tan(2 theta_large),      V = (sqrt(R^2 + H^2) + e) tan(2 theta_small).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .demand import default_demand
+
+__all__ = ["scan_point", "ideal_scan_pattern", "DEFAULT_RANGE_M", "DEFAULT_MIRROR_DISTANCE_M"]
+
+DEFAULT_RANGE_M = 200.0  # Table 1
+DEFAULT_MIRROR_DISTANCE_M = 0.30  # e, distance between the mirror axes (model-facts)
+_ANGLE_LIMIT_RAD = math.pi / 4.0  # 2 theta = 90 deg would send the beam parallel to the plane
+
+
+def _check_geometry(range_m: float, mirror_distance_m: float) -> None:
+    if not (math.isfinite(range_m) and range_m > 0.0):
+        raise ValueError(f"range_m must be a finite number > 0 m, got {range_m}")
+    if not (math.isfinite(mirror_distance_m) and mirror_distance_m >= 0.0):
+        raise ValueError(f"mirror_distance_m must be a finite number >= 0 m, got {mirror_distance_m}")
+
+
+def _check_angles(name: str, theta: np.ndarray) -> None:
+    if not np.all(np.isfinite(theta)) or np.any(np.abs(theta) >= _ANGLE_LIMIT_RAD):
+        worst = float(np.max(np.abs(theta))) if np.size(theta) else float("nan")
+        raise ValueError(f"{name} must be finite with |angle| < 45 deg (pi/4 rad), got up to {worst} rad")
+
+
+def scan_point(
+    theta_large: float | np.ndarray,
+    theta_small: float | np.ndarray,
+    range_m: float = DEFAULT_RANGE_M,
+    mirror_distance_m: float = DEFAULT_MIRROR_DISTANCE_M,
+) -> tuple[float, float] | tuple[np.ndarray, np.ndarray]:
+    """Horizontal and vertical beam position ``(x, y)`` (m) for mirror angles in rad.
+
+    Accepts scalars (returns floats) or broadcastable numpy arrays (returns arrays).
+    """
+    _check_geometry(range_m, mirror_distance_m)
+    large = np.asarray(theta_large, dtype=float)
+    small = np.asarray(theta_small, dtype=float)
+    _check_angles("theta_large", large)
+    _check_angles("theta_small", small)
+    horizontal = range_m * np.tan(2.0 * large)
+    vertical = (np.hypot(range_m, horizontal) + mirror_distance_m) * np.tan(2.0 * small)
+    if horizontal.ndim == 0 and vertical.ndim == 0:
+        return float(horizontal), float(vertical)
+    horizontal, vertical = np.broadcast_arrays(horizontal, vertical)
+    return horizontal.copy(), vertical.copy()
+
+
+def ideal_scan_pattern(
+    t: float | np.ndarray,
+    range_m: float = DEFAULT_RANGE_M,
+    mirror_distance_m: float = DEFAULT_MIRROR_DISTANCE_M,
+    large_phase_shift_deg: float = 0.0,
+    small_phase_shift_deg: float = 0.0,
+) -> dict[str, float | np.ndarray]:
+    """Ideal scan (section 2): the exact demand sinusoids of both mirrors and the beam position.
+
+    Returns ``theta_large``, ``theta_small`` (rad), ``x``, ``y`` (m) at times ``t`` (s).
+    """
+    large = default_demand("large", phase_shift_deg=large_phase_shift_deg).angle(t)
+    small = default_demand("small", phase_shift_deg=small_phase_shift_deg).angle(t)
+    x, y = scan_point(large, small, range_m, mirror_distance_m)
+    return {"theta_large": large, "theta_small": small, "x": x, "y": y}

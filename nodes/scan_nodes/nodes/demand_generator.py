@@ -1,0 +1,72 @@
+"""``demand_generator``: samples both mirrors' demands every ``sample_period_s`` (4 ms).
+
+Per mirror (parameters prefixed ``large.`` and ``small.``): ``waveform``, ``amplitude_deg``
+(signed), ``frequency_hz`` and ``phase_shift_deg`` (a phase lead added to the waveform's
+argument). Publishes ``/large/demand`` and ``/small/demand`` with the sample and what the
+generator knows about it, so that a controller can aim at a later sample if configured to.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from rclpy.node import Node
+from scan_msgs.msg import MirrorDemand
+
+from scan_nodes.core.demand import WAVEFORMS, DemandConfig, default_demand
+from scan_nodes.nodes.common import GRAPH_QOS, MIRRORS, ParameterError, Parameters, now_ns, run_node, set_stamp
+
+
+class DemandGeneratorNode(Node):
+    """Publishes each mirror's held demand sample at every sample instant."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("demand_generator", **kwargs)
+        p = Parameters(self)
+        self.sample_period_s = p.number(
+            "sample_period_s", 0.004, "demand sampling period", low=1e-5, high=1.0, unit="s"
+        )
+        self.demands: dict[str, DemandConfig] = {}
+        self._pubs = {}
+        self._msgs = {}
+        for mirror in MIRRORS:
+            d = default_demand(mirror)
+            settings = dict(
+                waveform=p.choice(f"{mirror}.waveform", d.waveform, f"{mirror} mirror demand waveform", choices=WAVEFORMS),
+                amplitude_deg=p.number(f"{mirror}.amplitude_deg", d.amplitude_deg, f"{mirror} mirror signed demand amplitude", low=-30.0, high=30.0, unit="deg"),
+                frequency_hz=p.number(f"{mirror}.frequency_hz", d.frequency_hz, f"{mirror} mirror demand frequency", low=0.0, high=500.0, unit="Hz"),
+                phase_shift_deg=p.number(f"{mirror}.phase_shift_deg", d.phase_shift_deg, f"{mirror} mirror phase lead added to the demand", low=-360.0, high=360.0, unit="deg"),
+                sample_period_s=self.sample_period_s,
+            )
+            try:
+                config = DemandConfig(**settings)
+            except ValueError as exc:
+                raise ParameterError(f"demand_generator: {mirror}.{exc}") from None
+            self.demands[mirror] = config
+            msg = MirrorDemand()
+            msg.header.frame_id = mirror
+            msg.waveform = config.waveform
+            msg.amplitude = math.radians(config.amplitude_deg)
+            msg.frequency = config.frequency_hz
+            msg.phase_shift = math.radians(config.phase_shift_deg)
+            msg.sample_period = self.sample_period_s
+            self._msgs[mirror] = msg
+            self._pubs[mirror] = self.create_publisher(MirrorDemand, f"/{mirror}/demand", GRAPH_QOS)
+        self.create_timer(self.sample_period_s, self.on_sample)
+
+    def on_sample(self) -> None:
+        t_ns = now_ns(self)
+        for mirror in MIRRORS:
+            msg = self._msgs[mirror]
+            set_stamp(msg.header, t_ns)
+            msg.angle = self.demands[mirror].angle(t_ns * 1e-9)
+            self._pubs[mirror].publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(DemandGeneratorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,88 @@
+"""``recorder``: writes every topic of the graph, and ``/clock``, to a rosbag2 bag with MCAP storage.
+
+Subscribes with ``raw=True`` (the CDR bytes are written as received, never deserialised),
+reliable and deep enough that nothing is dropped in lockstep, and stamps each record with the
+simulated time of its reception. On shutdown (SIGINT, SIGTERM, end of the run) the bag is
+closed completely with ``metadata.yaml``; if the process is killed outright, every completed
+chunk is already on disk and ``./scanner bag info`` repairs the rest (:mod:`scan_nodes.bag`).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from scan_nodes.bag.errors import BagError
+from scan_nodes.bag.typesys import SCAN_TOPICS
+from scan_nodes.bag.writer import BagWriter
+from scan_nodes.nodes.common import ParameterError, Parameters, now_ns, run_node
+
+RECORD_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+def message_class(msgtype: str) -> type:
+    """The Python class of ``pkg/msg/Name``."""
+    package, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+class RecorderNode(Node):
+    """Records the graph's topics to ``bag_path``."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("recorder", **kwargs)
+        p = Parameters(self)
+        bag_path = p.text("bag_path", "", "directory of the bag to create (must not exist)")
+        topics = p.strings("topics", list(SCAN_TOPICS), "topics to record (default: every topic of the graph and /clock)")
+        if not bag_path:
+            raise ParameterError("recorder: parameter bag_path must name a directory to create, got ''")
+        unknown = [t for t in topics if t not in SCAN_TOPICS]
+        if unknown:
+            raise ParameterError(f"recorder: parameter topics must be among {', '.join(SCAN_TOPICS)}, got {unknown}")
+        if Path(bag_path).exists():
+            raise ParameterError(f"recorder: parameter bag_path must not exist yet, got {bag_path!r}")
+        self.topics = {t: SCAN_TOPICS[t] for t in topics}
+        try:
+            self.writer = BagWriter(bag_path, self.topics).open()
+        except BagError as exc:
+            raise ParameterError(f"recorder: cannot create the bag at {bag_path!r}: {exc}") from None
+        self.bag_path = bag_path
+        self.counts = dict.fromkeys(self.topics, 0)
+        for topic, msgtype in self.topics.items():
+            self.create_subscription(message_class(msgtype), topic, self._writer_for(topic), RECORD_QOS, raw=True)
+
+    def _writer_for(self, topic: str):
+        write = self.writer.write
+        counts = self.counts
+        node = self
+
+        def on_message(data: bytes) -> None:
+            write(topic, now_ns(node), data)
+            counts[topic] += 1
+
+        return on_message
+
+    def close(self) -> None:
+        """Close the bag (idempotent) and report what was received."""
+        writer, self.writer = getattr(self, "writer", None), None
+        if writer is not None:
+            writer.close()
+            summary = ", ".join(f"{t}: {n}" for t, n in self.counts.items())
+            self.get_logger().info(f"bag {self.bag_path} closed; received {summary}")
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(RecorderNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""Deterministic simulated-time execution of a node graph inside one process.
+
+``LockstepExecutor`` is an rclpy executor that owns simulated time. Each ``step(t_ns)``:
+
+1. sets every node's ROS clock to ``t_ns`` (``set_ros_time_override``, the public API for
+   driving a ``use_sim_time`` clock without ``/clock`` round trips) and publishes ``/clock``;
+2. visits the nodes in the order they were added; for each node it first delivers the messages
+   waiting on its subscriptions (in creation order), then runs its timers that are due.
+
+So a node sees everything published earlier in the same step by nodes added before it, and
+the rest one step later: every link is a fixed, documented delay, independent of DDS arrival
+order and of Python's set ordering (which makes rclpy's stock executors visit nodes in an
+order that changes from run to run).
+
+Delivery is lazy for nodes with timers: their subscriptions are drained only in a step where
+one of their timers is due. Subscription callbacks in this graph only store the latest
+message, so this gives the same values while skipping work; a subscriber that needs only the
+latest value uses a depth-1 queue. Nodes without timers (the recorder) are drained every step.
+
+Timers are rclpy timers on the nodes' ROS clocks; readiness is asked of rcl itself, so a timer
+fires exactly when rclpy would fire it, once per due step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import rclpy
+from rclpy.clock import ClockType
+from rclpy.executors import Executor
+from rclpy.node import Node
+from rclpy.subscription import Subscription
+from rclpy.time import Time
+from rclpy.timer import Timer
+from rosgraph_msgs.msg import Clock
+
+from scan_nodes.nodes.common import GRAPH_QOS
+
+
+class EngineError(RuntimeError):
+    """The simulation engine cannot go on (a callback raised, or the graph is inconsistent)."""
+
+
+@dataclass
+class _NodeEntry:
+    node: Node
+    subscriptions: list[Subscription] = field(default_factory=list)
+    timers: list[Timer] = field(default_factory=list)
+
+
+def _deliver(sub: Subscription) -> int:
+    """Take every waiting message of ``sub`` and run its callback; return how many."""
+    handle = sub.handle
+    taken = 0
+    with handle:
+        while True:
+            item = handle.take_message(sub.msg_type, sub.raw)
+            if item is None:
+                return taken
+            taken += 1
+            if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                sub.callback(item[0])
+            else:
+                sub.callback(*item)
+
+
+class LockstepExecutor(Executor):
+    """Steps a fixed, ordered set of nodes through simulated time, deterministically."""
+
+    def __init__(self, *, context: rclpy.context.Context | None = None, publish_clock: bool = True) -> None:
+        super().__init__(context=context)
+        self._entries: list[_NodeEntry] = []
+        self._clock_node: Node | None = None
+        self._clock_pub = None
+        self._clock_msg = Clock()
+        self._publish_clock = publish_clock
+        self.now_ns: int | None = None
+        self.steps = 0
+
+    # --- Executor interface -------------------------------------------------------------
+    def add_node(self, node: Node) -> bool:
+        """Add ``node``; nodes are visited in the order they were added."""
+        added = super().add_node(node)
+        if added:
+            for entry in self._entries:
+                if entry.node is node:
+                    break
+            else:
+                self._entries.append(_NodeEntry(node))
+            self._refresh(self._entries[-1] if self._entries[-1].node is node else None)
+        return added
+
+    def remove_node(self, node: Node) -> None:
+        super().remove_node(node)
+        self._entries = [e for e in self._entries if e.node is not node]
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        """Not meaningful here: time only moves through :meth:`step`."""
+        raise EngineError("LockstepExecutor advances simulated time only through step(t_ns)")
+
+    # --- stepping -------------------------------------------------------------------------
+    def _refresh(self, entry: _NodeEntry | None = None) -> None:
+        """Re-read subscriptions and timers (nodes may create them after being added)."""
+        for e in [entry] if entry is not None else self._entries:
+            # The engine sets every clock itself, so the TimeSource's own /clock subscription
+            # would only repeat that (at a cost per node and step): it is left undrained.
+            time_source = getattr(e.node, "_time_source", None)
+            clock_sub = getattr(time_source, "_clock_sub", None)
+            e.subscriptions = [s for s in e.node.subscriptions if s is not clock_sub]
+            e.timers = [t for t in e.node.timers if t.clock.clock_type == ClockType.ROS_TIME]
+
+    def refresh(self) -> None:
+        """Call after nodes created or destroyed subscriptions or timers."""
+        self._refresh()
+
+    def enable_clock(self, node: Node) -> None:
+        """Publish ``/clock`` from ``node`` at every step (for bags and external tools)."""
+        self._clock_node = node
+        self._clock_pub = node.create_publisher(Clock, "/clock", GRAPH_QOS)
+
+    def step(self, t_ns: int) -> None:
+        """Advance simulated time to ``t_ns`` and run everything due at that instant."""
+        if self.now_ns is not None and t_ns <= self.now_ns:
+            raise EngineError(f"simulated time must increase: step to {t_ns} ns after {self.now_ns} ns")
+        self.now_ns = t_ns
+        now = Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
+        for entry in self._entries:
+            entry.node.get_clock().set_ros_time_override(now)
+        if self._publish_clock and self._clock_pub is not None:
+            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+            self._clock_pub.publish(self._clock_msg)
+        first = self.steps == 0
+        for entry in self._entries:
+            # By convention a timer also fires at the instant the run starts (its creation
+            # instant on the simulated clock), so that t = 0 is a control instant like any other.
+            due = entry.timers if first else [t for t in entry.timers if t.handle.is_timer_ready()]
+            if due or not entry.timers:
+                for sub in entry.subscriptions:
+                    _deliver(sub)
+            for timer in due:
+                if not first:
+                    with timer.handle:
+                        timer.handle.call_timer()
+                timer.callback()
+        self.steps += 1
+
+    def drain(self) -> None:
+        """Deliver every waiting message without running timers (at the end of a run)."""
+        for entry in self._entries:
+            for sub in entry.subscriptions:
+                _deliver(sub)
+
+    def run(
+        self,
+        step_ns: int,
+        n_steps: int,
+        *,
+        start_ns: int = 0,
+        on_step: Callable[[int, int], None] | None = None,
+        every: int = 1000,
+    ) -> None:
+        """Run ``n_steps`` steps of ``step_ns`` from ``start_ns`` (the first step is at ``start_ns``)."""
+        for k in range(n_steps):
+            self.step(start_ns + k * step_ns)
+            if on_step is not None and (k % every == 0 or k == n_steps - 1):
+                on_step(k, n_steps)
+
+    @property
+    def nodes_in_order(self) -> Iterable[Node]:
+        return [e.node for e in self._entries]

@@ -1,0 +1,96 @@
+"""Replaying a recorded bag: its messages republished as they were, with ``/clock``.
+
+:class:`BagPlayer` is a node that publishes the bag's raw CDR messages (never deserialised)
+on their topics. In the lockstep engine it takes the place of the nodes that produced them: at
+each step it publishes the messages recorded at that instant, so nodes after it see them in
+the same step, as in the original run. :func:`replay_realtime` paces the same publishing by
+the wall clock for outside tools (``./scanner replay``), publishing ``/clock`` too.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from scan_nodes.bag.reader import BagReader, RawMessage
+from scan_nodes.nodes.common import GRAPH_QOS, now_ns
+from scan_nodes.nodes.recorder import message_class
+
+
+class BagPlayer(Node):
+    """Publishes a bag's recorded messages at their recorded times."""
+
+    def __init__(self, bag_path: str, topics: Iterable[str] | None = None, *, name: str = "bag_player", **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self._reader = BagReader(bag_path, repair=True).open()
+        msgtypes = self._reader.msgtypes
+        wanted = [t for t in (topics if topics is not None else msgtypes) if t != "/clock"]
+        unknown = [t for t in wanted if t not in msgtypes]
+        if unknown:
+            self._reader.close()
+            raise ValueError(f"topics {unknown} are not in bag {bag_path}; it has {', '.join(msgtypes)}")
+        self.topics = wanted
+        self._pubs = {t: self.create_publisher(message_class(msgtypes[t]), t, GRAPH_QOS) for t in wanted}
+        self._messages: Iterator[RawMessage] = self._reader.iter_raw(wanted)
+        self._next: RawMessage | None = next(self._messages, None)
+        self.published = dict.fromkeys(wanted, 0)
+        # In the lockstep engine a timer at the graph's step drives publish_due().
+        self._timer = None
+
+    @property
+    def next_time_ns(self) -> int | None:
+        return None if self._next is None else self._next.timestamp_ns
+
+    def drive_with_timer(self, period_s: float) -> None:
+        """Publish what is due at every tick of a timer on the node's (simulated) clock."""
+        self._timer = self.create_timer(period_s, lambda: self.publish_due(now_ns(self)))
+
+    def publish_due(self, t_ns: int) -> int:
+        """Publish every message recorded at or before ``t_ns`` not yet published."""
+        n = 0
+        while self._next is not None and self._next.timestamp_ns <= t_ns:
+            msg = self._next
+            self._pubs[msg.topic].publish(msg.cdr)
+            self.published[msg.topic] += 1
+            n += 1
+            self._next = next(self._messages, None)
+        return n
+
+    def close(self) -> None:
+        reader, self._reader = getattr(self, "_reader", None), None
+        if reader is not None:
+            reader.close()
+
+
+def replay_realtime(
+    player: BagPlayer,
+    *,
+    rate: float = 1.0,
+    clock_period_s: float = 1e-3,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> float:
+    """Publish the bag paced at ``rate`` x real time, with ``/clock``; return the simulated span (s).
+
+    ``rate <= 0`` publishes as fast as possible.
+    """
+    clock_pub = player.create_publisher(Clock, "/clock", GRAPH_QOS)
+    clock = Clock()
+    first = player.next_time_ns
+    if first is None:
+        return 0.0
+    start_wall = time.perf_counter()
+    t_ns = first
+    step = max(int(clock_period_s * 1e9), 1)
+    while player.next_time_ns is not None and not should_stop():
+        if rate > 0:
+            delay = start_wall + (t_ns - first) * 1e-9 / rate - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+        clock.clock.sec, clock.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        clock_pub.publish(clock)
+        player.publish_due(t_ns)
+        t_ns += step
+    return (t_ns - first) * 1e-9

@@ -1,0 +1,134 @@
+"""Every executable of scan_nodes starts the way ``ros2 run`` starts it and stops cleanly.
+
+``ros2 run scan_nodes <exe>`` looks the executable up at
+``<get_package_prefix('scan_nodes')>/lib/scan_nodes/<exe>``; we resolve it the same way, start
+it with ``--ros-args -r __node:=<name> -p ...``, send SIGINT once it is up, and require a clean
+exit within 5 s with no Fast DDS shared-memory files left behind.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import requires_ros
+
+pytestmark = requires_ros
+
+EXECUTABLES = {
+    "demand_generator": ["-p", "large.amplitude_deg:=5.0"],
+    "controller": ["-p", "mirror:=small", "-p", "u0_v:=10"],
+    "plant": ["-p", "mirror:=large", "-p", "friction_tc_nm:=0.1"],
+    "scan_geometry": ["-p", "range_m:=150.0"],
+    "recorder": [],  # bag_path added per test
+}
+
+
+def executable_path(exe: str) -> Path:
+    from ament_index_python.packages import get_package_prefix
+
+    return Path(get_package_prefix("scan_nodes")) / "lib" / "scan_nodes" / exe
+
+
+def shm_entries() -> set[str]:
+    try:
+        return {p.name for p in Path("/dev/shm").iterdir() if p.name.startswith(("fastrtps", "fast_datasharing", "sem.fastrtps"))}
+    except FileNotFoundError:
+        return set()
+
+
+def held_by_a_live_process(name: str) -> bool:
+    """Fast DDS holds an flock on a segment's ``_el`` file for as long as its owner lives."""
+    try:
+        fd = os.open(f"/dev/shm/{name}", os.O_RDWR)
+    except OSError:
+        return True  # gone or not ours to open: not a leak of this test
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    else:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
+
+
+def leaked_segments(before: set[str]) -> list[str]:
+    """Segments created since ``before`` whose owner is dead (others' live ones are ignored:
+    tests and sessions may run Fast DDS participants side by side)."""
+    return sorted(n for n in shm_entries() - before if n.endswith("_el") and not held_by_a_live_process(n))
+
+
+def isolated_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return env
+
+
+def start(exe: str, args: list[str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        [str(executable_path(exe)), "--ros-args", "-r", f"__node:=test_{exe}", "-p", "use_sim_time:=true", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=isolated_env(),
+    )
+
+
+@pytest.mark.parametrize("exe", sorted(EXECUTABLES))
+def test_executable_resolves_like_ros2_run(exe: str) -> None:
+    path = executable_path(exe)
+    assert path.is_file() and os.access(path, os.X_OK), path
+
+
+@pytest.mark.parametrize("exe", sorted(EXECUTABLES))
+def test_executable_starts_spins_and_stops_on_sigint(exe: str, tmp_path: Path) -> None:
+    args = list(EXECUTABLES[exe])
+    if exe == "recorder":
+        args += ["-p", f"bag_path:={tmp_path / 'bag'}"]
+    before = shm_entries()
+    proc = start(exe, args)
+    time.sleep(2.0)  # up and spinning (its graph is empty: it waits for /clock)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, err = proc.communicate(timeout=5.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail(f"{exe} did not exit within 5 s of SIGINT")
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    leftover = leaked_segments(before)
+    assert not leftover, f"{exe} left Fast DDS files in /dev/shm: {sorted(leftover)}"
+    if exe == "recorder":
+        assert (tmp_path / "bag" / "metadata.yaml").is_file()
+
+
+@pytest.mark.parametrize(
+    "exe, args, expected",
+    [
+        ("controller", ["-p", "u0_v:=-3"], "u0_v"),
+        ("controller", ["-p", "mirror:=medium"], "mirror"),
+        ("plant", ["-p", "friction_tc_nm:=abc"], "friction_tc_nm"),
+        ("plant", ["-p", "order:=4"], "order"),
+        ("demand_generator", ["-p", "small.waveform:=triangle"], "small.waveform"),
+        ("scan_geometry", ["-p", "range_m:=0.0"], "range_m"),
+        ("recorder", [], "bag_path"),
+    ],
+)
+def test_bad_parameter_is_refused_at_start_with_its_name(exe: str, args: list[str], expected: str) -> None:
+    proc = start(exe, args)
+    try:
+        out, err = proc.communicate(timeout=10.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail(f"{exe} did not refuse {args}")
+    assert proc.returncode == 2, (out, err)
+    assert expected in err and "Traceback" not in err, err
