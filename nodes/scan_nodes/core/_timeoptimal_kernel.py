@@ -60,7 +60,7 @@ WS_OUT_T = 35  # total time
 WS_OUT_ERR = 36  # max |x(T) - target| by the modal formula
 WS_OUT_NINT = 37  # number of intervals
 WS_OUT_STATUS = 38  # STATUS_* code
-WS_OUT_ITER = 39  # Newton iterations used
+WS_OUT_ITER = 39  # Newton iterations used by the last solve (all attempts)
 WS_CORR = 40  # 2 x 3: warm correction (solution - cold guess) in s, for sign + (40..42) and - (43..45)
 WS_CORR_OK = 46  # 2: 1.0 when the correction for sign + (46) / - (47) is valid
 WS_WARM = 48  # 1.0: use the warm correction in the next solve
@@ -333,15 +333,6 @@ def _terminal_error(ws):  # type: ignore[no-untyped-def]
             v += ws[WS_WINV + 3 * i + j] * ws[WS_SCR + j]
         err = max(err, abs(v))
     return err
-
-
-@_jit
-def _scaled_norm(ws, scale):  # type: ignore[no-untyped-def]
-    n = int(ws[WS_N])
-    m = 0.0
-    for j in range(n):
-        m = max(m, abs(ws[WS_SCR + j]))
-    return m / scale
 
 
 @_jit

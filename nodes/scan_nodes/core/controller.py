@@ -84,7 +84,7 @@ class ControllerConfig:
     target_mode: str = "auto"
     computation_delay: bool = True
     tie_s: float = DEFAULT_TIE_S
-    warm_start: bool = False
+    warm_start: bool = True  # "corrected" warm start: same plans as cold, faster (bench solver)
 
     def __post_init__(self) -> None:
         check_choice("mirror", self.mirror, MIRRORS)

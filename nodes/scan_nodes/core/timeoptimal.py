@@ -226,6 +226,7 @@ class TimeOptimalSolver:
 
     @property
     def last_newton_iterations(self) -> int:
+        """Newton iterations the last solve used, over all its attempts (0: the guess was exact)."""
         return int(self._ws[_k.WS_OUT_ITER])
 
     # ---- checked path ------------------------------------------------------------------------

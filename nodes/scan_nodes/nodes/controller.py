@@ -23,6 +23,7 @@ from scan_nodes.core.controller import (
     TrackingController,
 )
 from scan_nodes.core.demand import DemandConfig
+from scan_nodes.core.timeoptimal import warm_up
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
     MAX_ANGLE_RAD,
@@ -72,6 +73,8 @@ class ControllerNode(Node):
         )
         self.config = config
         self._aim_next = config.aim == "next"
+        # Load (or compile) the solver's kernels now: the first control instant must not pay it.
+        warm_up()
         self.controller = TrackingController(config)
         self.guard = InputGuard(self)
         self._state: tuple[float, ...] | None = None

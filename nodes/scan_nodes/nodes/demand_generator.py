@@ -15,7 +15,7 @@ from rclpy.node import Node
 from scan_msgs.msg import MirrorDemand
 
 from scan_nodes.core.demand import WAVEFORMS, DemandConfig, default_demand
-from scan_nodes.nodes.common import GRAPH_QOS, MIRRORS, ParameterError, Parameters, now_ns, run_node, set_stamp
+from scan_nodes.nodes.common import GRAPH_QOS, MIRRORS, ParameterError, Parameters, now_ns, period_ns, run_node, set_stamp
 
 
 class DemandGeneratorNode(Node):
@@ -27,6 +27,7 @@ class DemandGeneratorNode(Node):
         self.sample_period_s = p.number(
             "sample_period_s", 0.004, "demand sampling period", low=1e-5, high=1.0, unit="s"
         )
+        self._period_ns = period_ns(self.sample_period_s)
         self.demands: dict[str, DemandConfig] = {}
         self._pubs = {}
         self._msgs = {}
@@ -57,10 +58,13 @@ class DemandGeneratorNode(Node):
 
     def on_sample(self) -> None:
         t_ns = now_ns(self)
+        # The sample's index on the integer-ns grid, and its value as the core defines it
+        # (angle at k * Ts), so that every run computes bit-identical demands.
+        k = (t_ns + self._period_ns // 2) // self._period_ns
         for mirror in MIRRORS:
             msg = self._msgs[mirror]
             set_stamp(msg.header, t_ns)
-            msg.angle = self.demands[mirror].angle(t_ns * 1e-9)
+            msg.angle = self.demands[mirror].sample(k)
             self._pubs[mirror].publish(msg)
 
 
