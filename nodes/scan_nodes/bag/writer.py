@@ -41,6 +41,7 @@ two recordings of the same run may differ; the recorded messages and their order
 from __future__ import annotations
 
 import os
+import struct
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -64,6 +65,7 @@ MIN_CHUNK_SIZE = 1024
 DEFAULT_CHUNK_SIZE = 256 * 1024
 DEFAULT_FLUSH_INTERVAL_S = 1.0
 ROSBAG2_VERSION = 9
+_MESSAGE_HEADER = struct.Struct("<BQHIQQ")
 
 
 class _FlushingMcapWriter(McapWriter):
@@ -82,18 +84,30 @@ class _FlushingMcapWriter(McapWriter):
         self._chunk_opened_at = time.monotonic()
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        # Same records and statistics as rosbags' McapWriter.write, packed with one struct
+        # instead of a BytesIO and five int.to_bytes per message (about 4x faster; the
+        # recorder pays this for every message of the graph).
+        chunk = self.chunk
         if not self.pending_messages:
             self._chunk_opened_at = time.monotonic()
-        # Counted before super().write, which closes the chunk itself above 1 MiB (through
-        # our close_chunk), so that the message is counted in the chunk it went into.
         self.pending_messages += 1
-        super().write(connection, timestamp, data)
-        if self.pending_messages and (
-            self.chunk.bio.tell() >= self.chunk_size
-            or (
-                self.flush_interval_s is not None
-                and time.monotonic() - self._chunk_opened_at >= self.flush_interval_s
-            )
+        if timestamp < self.message_start_time:
+            self.message_start_time = timestamp
+        if timestamp > self.message_end_time:
+            self.message_end_time = timestamp
+        self.channel_stats[connection.id] += 1
+        if timestamp < chunk.message_start_time:
+            chunk.message_start_time = timestamp
+        if timestamp > chunk.message_end_time:
+            chunk.message_end_time = timestamp
+        bio = chunk.bio
+        chunk.msgs[connection.id].append((timestamp, bio.tell()))
+        # Message record: opcode 0x05, length, channel id, sequence 0, log and publish time.
+        bio.write(_MESSAGE_HEADER.pack(0x05, 22 + len(data), connection.id, 0, timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() >= self.chunk_size or (
+            self.flush_interval_s is not None
+            and time.monotonic() - self._chunk_opened_at >= self.flush_interval_s
         ):
             self.close_chunk()
 
@@ -321,7 +335,14 @@ class BagWriter:
             ) from None
         if timestamp_ns < 0:
             raise BagError(f"timestamp_ns must be >= 0 ns, got {timestamp_ns} on {topic}")
-        writer.write(connection, timestamp_ns, cdr)  # type: ignore[union-attr]
+        # rosbags' Writer.write only checks the connection (ours are registered) and counts;
+        # going to the storage directly skips its per-message list scan.
+        self._storage.write(connection, timestamp_ns, cdr)  # type: ignore[union-attr]
+        writer.counts[connection.id] += 1  # type: ignore[union-attr]
+        if timestamp_ns < writer.min_timestamp:  # type: ignore[union-attr]
+            writer.min_timestamp = timestamp_ns  # type: ignore[union-attr]
+        if timestamp_ns > writer.max_timestamp:  # type: ignore[union-attr]
+            writer.max_timestamp = timestamp_ns  # type: ignore[union-attr]
         self._counts[topic] += 1
 
     def write_message(self, topic: str, timestamp_ns: int, message: object) -> None:

@@ -83,6 +83,10 @@ def main(argv: list[str] | None = None) -> int:
     except ParameterError as exc:
         print(f"\nscanner sim: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # NodeFailure, EngineError: the run could not go on
+        print(f"\nscanner sim: {exc}", file=sys.stderr)
+        print(f"bag so far: {bag} ('./scanner bag info {bag}' reads it)", file=sys.stderr)
+        return 1
     print(file=sys.stderr)
     state = "interrupted" if summary.interrupted else "done"
     print(f"{state}: {summary.simulated_s:.4f} s simulated in {summary.wall_s:.2f} s wall "

@@ -24,6 +24,7 @@ from scan_nodes.core.controller import (
 )
 from scan_nodes.core.demand import DemandConfig
 from scan_nodes.core.timeoptimal import warm_up
+from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
     MAX_ANGLE_RAD,
@@ -32,10 +33,19 @@ from scan_nodes.nodes.common import (
     Parameters,
     now_ns,
     run_node,
-    set_stamp,
     stamp_ns,
 )
 
+STATE = codec(MirrorState)
+COMMAND = codec(MirrorCommand)
+STATUS = codec(ControllerStatus)
+assert STATE.names[3:6] == ("angle", "velocity", "current")
+assert COMMAND.names == ("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated")
+assert STATUS.names == (
+    "header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "first_sign", "intervals", "total_time",
+    "solved_from", "predicted", "target", "demand_angle", "u_min", "u_max", "solve_time", "terminal_error",
+    "fallback", "failed", "rejected_inputs",
+)
 MAX_VELOCITY_RAD_S = math.radians(50_000.0)
 MAX_CURRENT_A = 100.0
 
@@ -82,25 +92,23 @@ class ControllerNode(Node):
         self._order = config.order
         self._state_topic = f"/{self.mirror}/state"
         self._demand_topic = f"/{self.mirror}/demand"
-        self._command = MirrorCommand()
-        self._command.header.frame_id = self.mirror
-        self._status = ControllerStatus()
-        self._status.header.frame_id = self.mirror
         self._waiting_said = False
-        self.create_subscription(MirrorState, self._state_topic, self.on_state, GRAPH_QOS)
+        self.create_subscription(MirrorState, self._state_topic, self.on_state, GRAPH_QOS, raw=True)
         self.create_subscription(MirrorDemand, self._demand_topic, self.on_demand, GRAPH_QOS)
         self.command_pub = self.create_publisher(MirrorCommand, f"/{self.mirror}/command", GRAPH_QOS)
         self.status_pub = self.create_publisher(ControllerStatus, f"/{self.mirror}/controller_status", GRAPH_QOS)
         self.create_timer(config.control_period_s, self.on_control_tick)
 
-    def on_state(self, msg: MirrorState) -> None:
+    def on_state(self, data: bytes) -> None:
+        values = STATE.decode(data)
+        angle, velocity, current = values[3], values[4], values[5]
         limits = {
-            "angle [rad]": (msg.angle, MAX_ANGLE_RAD),
-            "velocity [rad/s]": (msg.velocity, MAX_VELOCITY_RAD_S),
-            "current [A]": (msg.current, MAX_CURRENT_A),
+            "angle [rad]": (angle, MAX_ANGLE_RAD),
+            "velocity [rad/s]": (velocity, MAX_VELOCITY_RAD_S),
+            "current [A]": (current, MAX_CURRENT_A),
         }
         if self.guard.check(self._state_topic, limits):
-            self._state = (msg.angle, msg.velocity, msg.current) if self._order == 3 else (msg.angle, msg.velocity)
+            self._state = (angle, velocity, current) if self._order == 3 else (angle, velocity)
 
     def on_demand(self, msg: MirrorDemand) -> None:
         if self.guard.check(self._demand_topic, {"angle [rad]": (msg.angle, MAX_ANGLE_RAD)}):
@@ -116,27 +124,14 @@ class ControllerNode(Node):
         demand = self._demand
         next_angle = next_demand_sample(demand) if self._aim_next else None
         decision = self.controller.step(self._state, demand.angle, next_angle)
-        command, status = self._command, self._status
-        set_stamp(command.header, t_ns)
-        command.voltage = decision.voltage
-        command.saturated = decision.saturated
-        self.command_pub.publish(command)
-        set_stamp(status.header, t_ns)
-        status.first_sign = decision.first_sign
-        status.intervals = decision.intervals_s
-        status.total_time = decision.total_time_s
-        status.solved_from = decision.solved_from
-        status.predicted = decision.predicted
-        status.target = decision.target
-        status.demand_angle = decision.demand_angle
-        status.u_min = decision.u_min
-        status.u_max = decision.u_max
-        status.solve_time = decision.solve_time_s
-        status.terminal_error = decision.terminal_error
-        status.fallback = decision.fallback
-        status.failed = decision.failed
-        status.rejected_inputs = self.guard.rejected
-        self.status_pub.publish(status)
+        sec, nanosec = divmod(t_ns, 1_000_000_000)
+        d = decision
+        self.command_pub.publish(COMMAND.encode((sec, nanosec, self.mirror, d.voltage, d.saturated)))
+        self.status_pub.publish(STATUS.encode((
+            sec, nanosec, self.mirror, d.first_sign, d.intervals_s, d.total_time_s, d.solved_from,
+            d.predicted, d.target, d.demand_angle, d.u_min, d.u_max, d.solve_time_s, d.terminal_error,
+            d.fallback, d.failed, self.guard.rejected,
+        )))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -15,6 +15,7 @@ from scan_msgs.msg import MirrorCommand, MirrorState
 
 from scan_nodes.core.actuator import DESIGNS, linear_model
 from scan_nodes.core.stickslip import StickSlipPlant
+from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
     MIRRORS,
@@ -23,11 +24,14 @@ from scan_nodes.nodes.common import (
     now_ns,
     period_ns,
     run_node,
-    set_stamp,
-    stamp_ns,
 )
 
 MAX_VOLTAGE_V = 200.0  # a command beyond this is a fault upstream, not a drive
+COMMAND = codec(MirrorCommand)
+STATE = codec(MirrorState)
+assert COMMAND.names == ("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated")
+assert STATE.names == ("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "angle", "velocity",
+                       "current", "voltage", "friction_torque", "stuck")
 
 
 class PlantNode(Node):
@@ -50,16 +54,16 @@ class PlantNode(Node):
         self._held_v = 0.0  # at rest with u = 0 until the first command takes effect
         self._pending: list[tuple[int, float]] = []  # (stamp ns, voltage) not yet in effect
         self._last_ns: int | None = None
-        self._msg = MirrorState()
-        self._msg.header.frame_id = self.mirror
         self._command_topic = f"/{self.mirror}/command"
-        self.create_subscription(MirrorCommand, self._command_topic, self.on_command, GRAPH_QOS)
+        # Raw bytes in and out through the fast codec (see fastcdr): same wire format.
+        self.create_subscription(MirrorCommand, self._command_topic, self.on_command, GRAPH_QOS, raw=True)
         self.state_pub = self.create_publisher(MirrorState, f"/{self.mirror}/state", GRAPH_QOS)
         self.create_timer(self.period_s, self.on_tick)
 
-    def on_command(self, msg: MirrorCommand) -> None:
-        if self.guard.check(self._command_topic, {"voltage [V]": (msg.voltage, MAX_VOLTAGE_V)}):
-            self._pending.append((stamp_ns(msg.header.stamp), msg.voltage))
+    def on_command(self, data: bytes) -> None:
+        sec, nanosec, _frame, voltage, _saturated = COMMAND.decode(data)
+        if self.guard.check(self._command_topic, {"voltage [V]": (voltage, MAX_VOLTAGE_V)}):
+            self._pending.append((sec * 1_000_000_000 + nanosec, voltage))
 
     def _integrate_to(self, t_ns: int) -> None:
         """Integrate from the last instant to ``t_ns``, switching voltage at command stamps."""
@@ -81,15 +85,12 @@ class PlantNode(Node):
         if self._last_ns is not None:
             self._integrate_to(t_ns)
         self._last_ns = t_ns
-        plant, msg = self.plant, self._msg
-        set_stamp(msg.header, t_ns)
-        msg.angle = plant.angle
-        msg.velocity = plant.velocity
-        msg.current = plant.current
-        msg.voltage = self._held_v
-        msg.friction_torque = plant.friction_torque
-        msg.stuck = plant.stuck
-        self.state_pub.publish(msg)
+        plant = self.plant
+        sec, nanosec = divmod(t_ns, 1_000_000_000)
+        self.state_pub.publish(STATE.encode((
+            sec, nanosec, self.mirror, plant.angle, plant.velocity, plant.current,
+            self._held_v, plant.friction_torque, plant.stuck,
+        )))
 
 
 def main(args: list[str] | None = None) -> int:

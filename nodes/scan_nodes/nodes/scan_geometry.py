@@ -14,6 +14,7 @@ from rclpy.node import Node
 from scan_msgs.msg import MirrorState, ScanPoint
 
 from scan_nodes.core.geometry import scan_point
+from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
     LATEST_ONLY_QOS,
@@ -22,9 +23,13 @@ from scan_nodes.nodes.common import (
     Parameters,
     now_ns,
     run_node,
-    set_stamp,
-    stamp_ns,
 )
+
+
+STATE = codec(MirrorState)
+POINT = codec(ScanPoint)
+assert STATE.names[3] == "angle"
+assert POINT.names == ("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "x", "y", "range", "large_angle", "small_angle")
 
 
 class ScanGeometryNode(Node):
@@ -42,32 +47,31 @@ class ScanGeometryNode(Node):
         self._small: list[tuple[int, float]] = []
         qos = GRAPH_QOS if self.every_state else LATEST_ONLY_QOS
         self._large_history: list[tuple[int, float]] = []
-        self.create_subscription(MirrorState, "/large/state", self.on_large, qos)
-        self.create_subscription(MirrorState, "/small/state", self.on_small, qos)
+        self.create_subscription(MirrorState, "/large/state", self.on_large, qos, raw=True)
+        self.create_subscription(MirrorState, "/small/state", self.on_small, qos, raw=True)
         self.point_pub = self.create_publisher(ScanPoint, "/scan/point", GRAPH_QOS)
-        self._msg = ScanPoint()
-        self._msg.header.frame_id = "scan_plane"
-        self._msg.range = self.range_m
         self.create_timer(self.period_s, self.on_tick)
 
-    def _valid(self, topic: str, msg: MirrorState) -> bool:
-        return self.guard.check(topic, {"angle [rad]": (msg.angle, MAX_ANGLE_RAD)})
+    def _stamped_angle(self, topic: str, data: bytes) -> tuple[int, float] | None:
+        sec, nanosec, _frame, angle = STATE.decode(data)[:4]
+        if self.guard.check(topic, {"angle [rad]": (angle, MAX_ANGLE_RAD)}):
+            return sec * 1_000_000_000 + nanosec, angle
+        return None
 
-    def on_large(self, msg: MirrorState) -> None:
-        if self._valid("/large/state", msg):
-            self._large_history.append((stamp_ns(msg.header.stamp), msg.angle))
+    def on_large(self, data: bytes) -> None:
+        item = self._stamped_angle("/large/state", data)
+        if item is not None:
+            self._large_history.append(item)
 
-    def on_small(self, msg: MirrorState) -> None:
-        if self._valid("/small/state", msg):
-            self._small.append((stamp_ns(msg.header.stamp), msg.angle))
+    def on_small(self, data: bytes) -> None:
+        item = self._stamped_angle("/small/state", data)
+        if item is not None:
+            self._small.append(item)
 
     def _publish(self, t_ns: int, large: float, small: float) -> None:
-        msg = self._msg
-        set_stamp(msg.header, t_ns)
-        msg.x, msg.y = scan_point(large, small, self.range_m, self.mirror_distance_m)
-        msg.large_angle = large
-        msg.small_angle = small
-        self.point_pub.publish(msg)
+        x, y = scan_point(large, small, self.range_m, self.mirror_distance_m)
+        sec, nanosec = divmod(t_ns, 1_000_000_000)
+        self.point_pub.publish(POINT.encode((sec, nanosec, "scan_plane", x, y, self.range_m, large, small)))
 
     def on_tick(self) -> None:
         history, smalls = self._large_history, self._small

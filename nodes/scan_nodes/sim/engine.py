@@ -36,6 +36,9 @@ from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 
 from scan_nodes.nodes.common import GRAPH_QOS
+from scan_nodes.nodes.fastcdr import codec
+
+CLOCK = codec(Clock)
 
 
 class EngineError(RuntimeError):
@@ -73,7 +76,6 @@ class LockstepExecutor(Executor):
         self._entries: list[_NodeEntry] = []
         self._clock_node: Node | None = None
         self._clock_pub = None
-        self._clock_msg = Clock()
         self._publish_clock = publish_clock
         self.now_ns: int | None = None
         self.steps = 0
@@ -128,8 +130,7 @@ class LockstepExecutor(Executor):
         for entry in self._entries:
             entry.node.get_clock().set_ros_time_override(now)
         if self._publish_clock and self._clock_pub is not None:
-            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
-            self._clock_pub.publish(self._clock_msg)
+            self._clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
         first = self.steps == 0
         for entry in self._entries:
             # By convention a timer also fires at the instant the run starts (its creation

@@ -14,7 +14,8 @@ The protocol is one text line per message:
   subscribed topic has delivered ``count`` messages in total (the coordinator sums what the
   publishers reported), run the timers due at ``t_ns`` (all of them at the first step), then
   answer ``D <topic>=<published count>,...``;
-- ``Q``: close the node (the recorder closes its bag) and answer ``B <topic>=<received>,...``.
+- ``Q <t_ns>``: take what is still waiting at the time of the last step begun, close the node
+  (the recorder closes its bag) and answer ``B <topic>=<received>,...``.
 
 Any failure is answered with ``E <reason>`` so the coordinator can name the node and stop.
 """
@@ -187,6 +188,12 @@ class LockstepWorker:
                     self._wait_matched(parse_counts(rest))
                     ch.send("OK")
                 elif kind == "Q":
+                    # Messages still waiting were published in the last step the coordinator
+                    # began (a run can end inside a step when a node fails): log them at it.
+                    if rest:
+                        self.node.get_clock().set_ros_time_override(
+                            Time(nanoseconds=int(rest), clock_type=ClockType.ROS_TIME)
+                        )
                     for sub in self.subscriptions:
                         self._take_all(sub)
                     close = getattr(self.node, "close", None)

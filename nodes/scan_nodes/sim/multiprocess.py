@@ -53,7 +53,10 @@ class _Worker:
         self.publishes: list[str] = []
 
     def describe_exit(self) -> str:
-        code = self.proc.poll()
+        try:  # a process that just died may not be reaped yet
+            code = self.proc.wait(timeout=0.5)
+        except subprocess.TimeoutExpired:
+            code = None
         if code is None:
             return "is running"
         err = ""
@@ -106,6 +109,7 @@ def run_in_processes(
     clock_msg = Clock()
     summary = RunSummary(steps=0, simulated_s=0.0, wall_s=0.0, bag_path=bag_path)
     totals: dict[str, int] = {"/clock": 0}
+    current_ns = 0
 
     def fail(worker: _Worker, what: str) -> NodeFailure:
         return NodeFailure(f"node {worker.name} {what} ({worker.describe_exit()})")
@@ -116,14 +120,26 @@ def run_in_processes(
         except OSError:
             raise fail(worker, "is gone") from None
 
+    def check_alive() -> None:
+        for w in workers.values():
+            if w.proc.poll() is not None:
+                raise fail(w, "died")
+
     def answer(worker: _Worker, timeout: float) -> str:
-        worker.channel.sock.settimeout(timeout)
-        try:
-            reply = worker.channel.recv()
-        except socket.timeout:
-            raise fail(worker, f"did not answer within {timeout:g} s") from None
-        except (LockstepError, OSError):
-            raise fail(worker, "died") from None
+        # Wait in short slices, checking that every node still lives: a node that dies while
+        # another one waits for its messages is named at once, not after the other's timeout.
+        deadline = time.monotonic() + timeout
+        worker.channel.sock.settimeout(0.25)
+        while True:
+            try:
+                reply = worker.channel.recv()
+                break
+            except socket.timeout:
+                check_alive()
+                if time.monotonic() > deadline:
+                    raise fail(worker, f"did not answer within {timeout:g} s") from None
+            except (LockstepError, OSError):
+                raise fail(worker, "died") from None
         if reply.startswith("E "):
             raise fail(worker, f"failed: {reply[2:]}")
         return reply
@@ -188,7 +204,7 @@ def run_in_processes(
                 if stop.signal is not None:
                     summary.interrupted = True
                     break
-                t_ns = k * step_ns
+                t_ns = current_ns = k * step_ns
                 clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
                 clock_pub.publish(clock_msg)
                 totals["/clock"] += 1
@@ -215,7 +231,7 @@ def run_in_processes(
             if w.channel is None or w.proc.poll() is not None:
                 continue
             try:
-                ask(w, "Q")
+                ask(w, f"Q {current_ns}")
                 reply = answer(w, answer_timeout_s)
                 if w is recorder:
                     summary.received = parse_counts(reply[2:])

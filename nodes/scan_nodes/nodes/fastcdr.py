@@ -1,0 +1,201 @@
+"""CDR encoding and decoding of the graph's hot messages without rclpy's message objects.
+
+At 0.1 ms control every mirror state, command and controller status is published 10,000 times
+per simulated second. rclpy converts each message object to C and back (about 13 us for a
+typed take, 9 us for a typed publish, most of it building ``Header`` and ``Time`` objects);
+the same bytes can be written and read with one precompiled ``struct`` per run of fixed-size
+fields (about 1-2 us). Nodes publish the bytes through their ordinary typed publishers
+(``publish(bytes)``) and subscribe with ``raw=True``, so on the wire and in the bags nothing
+changes: any ROS 2 tool, or rclpy itself, reads these messages as usual.
+
+A :class:`CdrCodec` is compiled from a message class's field types (as rosidl reports them),
+so it follows the ``.msg`` files; the tests hold it to rclpy's own serialisation for every
+message type, in both directions. Layout rules (XCDR1, little endian, as Fast DDS writes):
+a 4-byte encapsulation header ``00 01 00 00``; then each primitive aligned to its size
+relative to the payload start; a string as ``uint32`` length (with the NUL) and its bytes; a
+sequence as ``uint32`` count followed by its elements, the first aligned to the element size.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from typing import Any
+
+ENCAPSULATION_LE = b"\x00\x01\x00\x00"
+
+# rosidl type name -> (struct code, size)
+PRIMITIVES: dict[str, tuple[str, int]] = {
+    "boolean": ("?", 1),
+    "octet": ("B", 1),
+    "uint8": ("B", 1),
+    "int8": ("b", 1),
+    "char": ("b", 1),
+    "uint16": ("H", 2),
+    "int16": ("h", 2),
+    "uint32": ("I", 4),
+    "int32": ("i", 4),
+    "uint64": ("Q", 8),
+    "int64": ("q", 8),
+    "float": ("f", 4),
+    "double": ("d", 8),
+}
+# Nested types of the graph's messages, flattened into their fields.
+NESTED: dict[str, list[tuple[str, str]]] = {
+    "builtin_interfaces/Time": [("sec", "int32"), ("nanosec", "uint32")],
+    "std_msgs/Header": [("stamp.sec", "int32"), ("stamp.nanosec", "uint32"), ("frame_id", "string")],
+}
+
+
+class CdrError(ValueError):
+    """Bytes that are not a CDR message of the codec's type, or values that do not fit it."""
+
+
+def _flatten(fields: dict[str, str], prefix: str = "") -> list[tuple[str, str]]:
+    out: list[tuple[str, str]] = []
+    for name, kind in fields.items():
+        if kind in NESTED:
+            out += [(f"{prefix}{name}.{sub}", subkind) for sub, subkind in NESTED[kind]]
+        else:
+            out.append((f"{prefix}{name}", kind))
+    return out
+
+
+class _FixedRun:
+    """Consecutive fixed-size primitives: one struct per possible start offset mod 8."""
+
+    def __init__(self, kinds: list[str]) -> None:
+        self.count = len(kinds)
+        self.structs: list[struct.Struct] = []
+        for start in range(8):
+            fmt, offset = "<", start
+            for kind in kinds:
+                code, size = PRIMITIVES[kind]
+                pad = -offset % size
+                fmt += "x" * pad + code
+                offset += pad + size
+            self.structs.append(struct.Struct(fmt))
+
+
+class CdrCodec:
+    """Encoder and decoder of one message type, values as a flat tuple in field order.
+
+    The flat order is the message's fields in declaration order, nested ``Header``/``Time``
+    expanded (``header.stamp.sec, header.stamp.nanosec, header.frame_id, ...``); strings are
+    ``str`` and ``sequence<double>`` fields tuples of floats.
+    """
+
+    def __init__(self, msg_class: type) -> None:
+        self.msg_class = msg_class
+        self.fields = _flatten(msg_class.get_fields_and_field_types())
+        self.names = tuple(name for name, _ in self.fields)
+        self._ops: list[tuple[str, Any]] = []
+        self._strings: dict[str, bytes] = {}
+        run: list[str] = []
+        for name, kind in self.fields:
+            if kind in PRIMITIVES:
+                run.append(kind)
+                continue
+            if run:
+                self._ops.append(("fixed", _FixedRun(run)))
+                run = []
+            if kind == "string":
+                self._ops.append(("string", None))
+            elif kind.startswith("sequence<") and kind[9:-1] in PRIMITIVES:
+                # cache of structs per (offset mod 8, length), and the element's code and size
+                self._ops.append(("sequence", {"element": PRIMITIVES[kind[9:-1]]}))
+            else:
+                raise CdrError(f"{msg_class.__name__}.{name}: field type {kind!r} is not supported by the fast codec")
+        if run:
+            self._ops.append(("fixed", _FixedRun(run)))
+
+    def encode(self, values: Sequence[Any]) -> bytes:
+        """The CDR bytes (with encapsulation header) of the flat ``values``."""
+        if len(values) != len(self.names):
+            raise CdrError(f"{self.msg_class.__name__} takes {len(self.names)} values ({', '.join(self.names)}), got {len(values)}")
+        parts = [ENCAPSULATION_LE]
+        offset = 0
+        i = 0
+        strings = self._strings
+        for op, arg in self._ops:
+            if op == "fixed":
+                st = arg.structs[offset & 7]
+                parts.append(st.pack(*values[i : i + arg.count]))
+                offset += st.size
+                i += arg.count
+            elif op == "string":
+                text = values[i]
+                data = strings.get(text)
+                if data is None:
+                    raw = text.encode() + b"\x00"
+                    data = struct.pack("<I", len(raw)) + raw
+                    if len(strings) < 64:  # frame ids and waveform names: a handful of values
+                        strings[text] = data
+                pad = -offset % 4
+                if pad:
+                    parts.append(b"\x00" * pad)
+                parts.append(data)
+                offset += pad + len(data)
+                i += 1
+            else:
+                items = values[i]
+                n = len(items)
+                pad = -offset % 4
+                if n:
+                    key = (offset & 7, n)
+                    st = arg.get(key)
+                    if st is None:
+                        code, size = arg["element"]
+                        start = offset + pad + 4
+                        st = arg[key] = struct.Struct(f"<{pad}xI{-start % size}x{n}{code}")
+                    parts.append(st.pack(n, *items))
+                    offset += st.size
+                else:
+                    parts.append(b"\x00" * pad + b"\x00\x00\x00\x00")
+                    offset += pad + 4
+                i += 1
+        return b"".join(parts)
+
+    def decode(self, data: bytes) -> tuple:
+        """The flat values of a CDR message (with encapsulation header)."""
+        if data[:2] != ENCAPSULATION_LE[:2]:
+            raise CdrError(f"{self.msg_class.__name__}: not little-endian CDR (header {bytes(data[:4]).hex()})")
+        out: list[Any] = []
+        offset = 0
+        try:
+            for op, arg in self._ops:
+                if op == "fixed":
+                    st = arg.structs[offset & 7]
+                    out.extend(st.unpack_from(data, 4 + offset))
+                    offset += st.size
+                elif op == "string":
+                    offset += -offset % 4
+                    (n,) = struct.unpack_from("<I", data, 4 + offset)
+                    start = 4 + offset + 4
+                    out.append(bytes(data[start : start + n - 1]).decode())
+                    offset += 4 + n
+                else:
+                    code, size = arg["element"]
+                    offset += -offset % 4
+                    (n,) = struct.unpack_from("<I", data, 4 + offset)
+                    offset += 4
+                    if n:
+                        offset += -offset % size
+                        out.append(struct.unpack_from(f"<{n}{code}", data, 4 + offset))
+                        offset += n * size
+                    else:
+                        out.append(())
+        except struct.error as exc:
+            raise CdrError(f"{self.msg_class.__name__}: truncated or malformed CDR ({exc})") from None
+        return tuple(out)
+
+
+_CODECS: dict[type, CdrCodec] = {}
+
+
+def codec(msg_class: type) -> CdrCodec:
+    """The (cached) codec of ``msg_class``."""
+    found = _CODECS.get(msg_class)
+    if found is None:
+        found = _CODECS[msg_class] = CdrCodec(msg_class)
+    return found
