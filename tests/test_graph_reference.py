@@ -20,7 +20,8 @@ pytestmark = requires_ros
 
 @pytest.mark.parametrize(
     "name, duration_s",
-    [("section6", 0.2), ("section7.2", 0.02), ("positioning-u10", 0.05), ("damped-positioning-u20", 0.05), ("square-u20", 0.05)],
+    [("section6", 0.2), ("section7.2", 0.02), ("positioning-u10", 0.05), ("damped-positioning-u20", 0.05),
+     ("square-u20", 0.05), ("section7.2-auto", 0.02)],
 )
 def test_recorded_values_equal_the_core_closed_loop(name: str, duration_s: float, tmp_path: Path) -> None:
     from scan_nodes.bag.reader import load_bag
@@ -49,3 +50,20 @@ def test_recorded_values_equal_the_core_closed_loop(name: str, duration_s: float
     point = bag["/scan/point"]
     for field in ("x", "y", "large_angle", "small_angle"):
         np.testing.assert_array_equal(point[field], getattr(ref.scan, field), err_msg=field)
+
+
+def test_automatic_phase_lead_is_the_core_one_and_near_the_reports(tmp_path: Path) -> None:
+    # The demand generator's 'auto' lead for section 7.2's loop, against the report's printed
+    # 9.58 / 49.11 deg: within 1.5 deg (model-facts: the linear re-computation gives 8.7 / 46.9 deg;
+    # the report's systems differ in details it does not print, so the lead is not expected to
+    # match to its rounding).
+    from scan_nodes.bag.reader import load_bag
+    from scan_nodes.sim.inprocess import run_in_process
+    from scan_nodes.sim.scenarios import scenario
+
+    spec = scenario("section7.2-auto").spec.with_overrides({}, 0.004)
+    run_in_process(spec, str(tmp_path / "bag"))
+    bag = load_bag(tmp_path / "bag")
+    for mirror, report in (("large", 9.58), ("small", 49.11)):
+        lead = float(np.degrees(bag[f"/{mirror}/demand"]["phase_shift"][0]))
+        assert abs(lead - report) < 1.5, (mirror, lead)

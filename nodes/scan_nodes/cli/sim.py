@@ -87,7 +87,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nscanner sim: {exc}", file=sys.stderr)
         print(f"bag so far: {bag} ('./scanner bag info {bag}' reads it)", file=sys.stderr)
         return 1
-    print(file=sys.stderr)
     state = "interrupted" if summary.interrupted else "done"
     print(f"{state}: {summary.simulated_s:.4f} s simulated in {summary.wall_s:.2f} s wall "
           f"({summary.real_time_factor:.2f}x real time, {summary.steps} steps)")
@@ -103,7 +102,6 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         result = analyze_bag(bag, plots_dir=bag / "plots")
         print(format_summary(result))
-        print(f"plots: {bag / 'plots'}")
     return 0
 
 

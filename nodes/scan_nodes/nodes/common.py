@@ -90,6 +90,27 @@ class Parameters:
             raise ParameterError(f"{self._node.get_name()}: parameter {name} must be {allowed}, got {value!r}")
         return value
 
+    def number_or(
+        self,
+        name: str,
+        default: float,
+        description: str,
+        *,
+        low: float,
+        high: float,
+        unit: str = "",
+        words: Sequence[str],
+    ) -> float | str:
+        """A float parameter in ``[low, high]``, or one of the keywords ``words``."""
+        value = self._declare(name, float(default), description, dynamic_typing=True)
+        if isinstance(value, str) and value in words:
+            return value
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and low <= value <= high
+        if not ok:
+            allowed = _describe_range(low, high, False, False, unit) + " or " + " or ".join(repr(w) for w in words)
+            raise ParameterError(f"{self._node.get_name()}: parameter {name} must be {allowed}, got {value!r}")
+        return float(value)
+
     def integer(self, name: str, default: int, description: str, *, choices: Sequence[int]) -> int:
         """An integer parameter from ``choices``."""
         rng = IntegerRange(from_value=min(choices), to_value=max(choices), step=1)

@@ -102,12 +102,15 @@ class ControllerNode(Node):
     def on_state(self, data: bytes) -> None:
         values = STATE.decode(data)
         angle, velocity, current = values[3], values[4], values[5]
-        limits = {
+        # Chained comparisons are False for NaN and out-of-range values alike: only then is the
+        # guard asked to say which value is wrong.
+        ok = (-MAX_ANGLE_RAD <= angle <= MAX_ANGLE_RAD and -MAX_VELOCITY_RAD_S <= velocity <= MAX_VELOCITY_RAD_S
+              and -MAX_CURRENT_A <= current <= MAX_CURRENT_A)
+        if ok or self.guard.check(self._state_topic, {
             "angle [rad]": (angle, MAX_ANGLE_RAD),
             "velocity [rad/s]": (velocity, MAX_VELOCITY_RAD_S),
             "current [A]": (current, MAX_CURRENT_A),
-        }
-        if self.guard.check(self._state_topic, limits):
+        }):
             self._state = (angle, velocity, current) if self._order == 3 else (angle, velocity)
 
     def on_demand(self, msg: MirrorDemand) -> None:

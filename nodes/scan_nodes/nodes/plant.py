@@ -62,7 +62,9 @@ class PlantNode(Node):
 
     def on_command(self, data: bytes) -> None:
         sec, nanosec, _frame, voltage, _saturated = COMMAND.decode(data)
-        if self.guard.check(self._command_topic, {"voltage [V]": (voltage, MAX_VOLTAGE_V)}):
+        if -MAX_VOLTAGE_V <= voltage <= MAX_VOLTAGE_V or self.guard.check(
+            self._command_topic, {"voltage [V]": (voltage, MAX_VOLTAGE_V)}
+        ):
             self._pending.append((sec * 1_000_000_000 + nanosec, voltage))
 
     def _integrate_to(self, t_ns: int) -> None:

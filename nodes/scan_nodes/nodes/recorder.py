@@ -19,7 +19,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from scan_nodes.bag.errors import BagError
 from scan_nodes.bag.typesys import SCAN_TOPICS
 from scan_nodes.bag.writer import BagWriter
-from scan_nodes.nodes.common import ParameterError, Parameters, now_ns, run_node
+from scan_nodes.nodes.common import ParameterError, Parameters, run_node
 
 RECORD_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -63,10 +63,12 @@ class RecorderNode(Node):
     def _writer_for(self, topic: str):
         write = self.writer.write
         counts = self.counts
-        node = self
+        clock = self.get_clock().handle  # read directly: this runs for every message of the graph
 
         def on_message(data: bytes) -> None:
-            write(topic, now_ns(node), data)
+            with clock:
+                t_ns = clock.get_now().nanoseconds
+            write(topic, t_ns, data)
             counts[topic] += 1
 
         return on_message

@@ -19,6 +19,12 @@ latest value uses a depth-1 queue. Nodes without timers (the recorder) are drain
 
 Timers are rclpy timers on the nodes' ROS clocks; readiness is asked of rcl itself, so a timer
 fires exactly when rclpy would fire it, once per due step.
+
+Work skipped, because it would not change anything (the simulation runs 10,000 steps per
+simulated second at 0.1 ms): the engine counts what the nodes it steps publish, per topic, and
+drains a subscription only when its topic got a message since (a subscription that may also
+hear publishers outside the engine is drained at every visit); it remembers each timer's next
+call time and sets a node's clock only in steps where the node has something to do.
 """
 
 from __future__ import annotations
@@ -46,18 +52,32 @@ class EngineError(RuntimeError):
 
 
 @dataclass
+class _SubEntry:
+    sub: Subscription
+    topic: str
+    seen: int = -1  # publications on the topic when last drained (-1: never)
+    tracked: bool = False  # every publisher of the topic is counted by the engine
+
+
+@dataclass
+class _TimerEntry:
+    timer: Timer
+    next_ns: int = 0  # next call time on the simulated clock
+
+
+@dataclass
 class _NodeEntry:
     node: Node
-    subscriptions: list[Subscription] = field(default_factory=list)
-    timers: list[Timer] = field(default_factory=list)
+    subscriptions: list[_SubEntry] = field(default_factory=list)
+    timers: list[_TimerEntry] = field(default_factory=list)
 
 
-def _deliver(sub: Subscription) -> int:
-    """Take every waiting message of ``sub`` and run its callback; return how many."""
+def _deliver(sub: Subscription, limit: int = -1) -> int:
+    """Take the waiting messages of ``sub`` (at most ``limit`` if >= 0), run its callback on each."""
     handle = sub.handle
     taken = 0
     with handle:
-        while True:
+        while taken != limit:
             item = handle.take_message(sub.msg_type, sub.raw)
             if item is None:
                 return taken
@@ -66,6 +86,7 @@ def _deliver(sub: Subscription) -> int:
                 sub.callback(item[0])
             else:
                 sub.callback(*item)
+    return taken
 
 
 class LockstepExecutor(Executor):
@@ -77,6 +98,8 @@ class LockstepExecutor(Executor):
         self._clock_node: Node | None = None
         self._clock_pub = None
         self._publish_clock = publish_clock
+        self._published: dict[str, int] = {}
+        self._tracked_publishers: dict[str, set[int]] = {}
         self.now_ns: int | None = None
         self.steps = 0
 
@@ -105,12 +128,48 @@ class LockstepExecutor(Executor):
     def _refresh(self, entry: _NodeEntry | None = None) -> None:
         """Re-read subscriptions and timers (nodes may create them after being added)."""
         for e in [entry] if entry is not None else self._entries:
+            for pub in e.node.publishers:
+                self._track(pub)
             # The engine sets every clock itself, so the TimeSource's own /clock subscription
             # would only repeat that (at a cost per node and step): it is left undrained.
             time_source = getattr(e.node, "_time_source", None)
             clock_sub = getattr(time_source, "_clock_sub", None)
-            e.subscriptions = [s for s in e.node.subscriptions if s is not clock_sub]
-            e.timers = [t for t in e.node.timers if t.clock.clock_type == ClockType.ROS_TIME]
+            old = {id(se.sub): se for se in e.subscriptions}
+            e.subscriptions = [
+                old.get(id(s)) or _SubEntry(s, s.topic_name) for s in e.node.subscriptions if s is not clock_sub
+            ]
+            old_timers = {id(te.timer): te for te in e.timers}
+            e.timers = [
+                old_timers.get(id(t)) or _TimerEntry(t, self._next_call_ns(t))
+                for t in e.node.timers
+                if t.clock.clock_type == ClockType.ROS_TIME
+            ]
+        for e in self._entries:
+            for se in e.subscriptions:
+                tracked = len(self._tracked_publishers.get(se.topic, ()))
+                se.tracked = tracked > 0 and se.sub.get_publisher_count() == tracked
+
+    def _next_call_ns(self, timer: Timer) -> int:
+        if self.now_ns is None:
+            return 0  # created before the run: fires at the first step (see step())
+        return self.now_ns + max(int(timer.time_until_next_call() or 0), 0)
+
+    def _track(self, pub) -> None:
+        """Count the publications of ``pub`` (wrapping its ``publish``), once."""
+        topic = pub.topic_name
+        tracked = self._tracked_publishers.setdefault(topic, set())
+        if id(pub) in tracked:
+            return
+        tracked.add(id(pub))
+        self._published.setdefault(topic, 0)
+        publish = pub.publish
+        published = self._published
+
+        def counted(msg) -> None:
+            publish(msg)
+            published[topic] += 1
+
+        pub.publish = counted
 
     def refresh(self) -> None:
         """Call after nodes created or destroyed subscriptions or timers."""
@@ -120,37 +179,57 @@ class LockstepExecutor(Executor):
         """Publish ``/clock`` from ``node`` at every step (for bags and external tools)."""
         self._clock_node = node
         self._clock_pub = node.create_publisher(Clock, "/clock", GRAPH_QOS)
+        self._track(self._clock_pub)
+        self._refresh()
 
     def step(self, t_ns: int) -> None:
         """Advance simulated time to ``t_ns`` and run everything due at that instant."""
         if self.now_ns is not None and t_ns <= self.now_ns:
             raise EngineError(f"simulated time must increase: step to {t_ns} ns after {self.now_ns} ns")
+        first = self.now_ns is None
         self.now_ns = t_ns
         now = Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
-        for entry in self._entries:
-            entry.node.get_clock().set_ros_time_override(now)
         if self._publish_clock and self._clock_pub is not None:
             self._clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
-        first = self.steps == 0
+        published = self._published
         for entry in self._entries:
-            # By convention a timer also fires at the instant the run starts (its creation
-            # instant on the simulated clock), so that t = 0 is a control instant like any other.
-            due = entry.timers if first else [t for t in entry.timers if t.handle.is_timer_ready()]
-            if due or not entry.timers:
-                for sub in entry.subscriptions:
-                    _deliver(sub)
-            for timer in due:
+            due = [te for te in entry.timers if te.next_ns <= t_ns]
+            if entry.timers and not due:
+                continue  # lazy delivery: nothing of this node runs in this step
+            pending = [
+                se for se in entry.subscriptions if not se.tracked or published.get(se.topic, 0) != se.seen
+            ]
+            if not due and not pending:
+                continue
+            entry.node.get_clock().set_ros_time_override(now)
+            for se in pending:
+                count = published.get(se.topic, 0)
+                # A tracked topic got exactly count - seen messages: take no more than that
+                # (saves the empty take that would end the loop).
+                _deliver(se.sub, count - se.seen if se.tracked and se.seen >= 0 else -1)
+                se.seen = count
+            for te in due:
+                timer = te.timer
+                # By convention a timer also fires at the instant the run starts (its creation
+                # instant on the simulated clock), so that t = 0 is a control instant like any other.
                 if not first:
-                    with timer.handle:
-                        timer.handle.call_timer()
+                    handle = timer.handle
+                    with handle:
+                        if not handle.is_timer_ready():
+                            raise EngineError(
+                                f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
+                            )
+                        handle.call_timer()
                 timer.callback()
+                te.next_ns = t_ns + max(int(timer.time_until_next_call()), 1)
         self.steps += 1
 
     def drain(self) -> None:
         """Deliver every waiting message without running timers (at the end of a run)."""
         for entry in self._entries:
-            for sub in entry.subscriptions:
-                _deliver(sub)
+            for se in entry.subscriptions:
+                se.seen = self._published.get(se.topic, 0)
+                _deliver(se.sub)
 
     def run(
         self,

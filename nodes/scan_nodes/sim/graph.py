@@ -86,6 +86,20 @@ class GraphSpec:
         params = dict(self.parameters.get(name, {}))
         if name.startswith(("large_", "small_")):
             params.setdefault("mirror", name.split("_", 1)[0])
+        if name == "demand_generator":
+            # An automatic phase lead is computed for the loop this graph actually runs.
+            for mirror in ("large", "small"):
+                if params.get(f"{mirror}.phase_shift_deg") == "auto":
+                    controller = self.parameters.get(f"{mirror}_controller", {})
+                    plant = self.parameters.get(f"{mirror}_plant", {})
+                    for key, value in (
+                        ("auto_control_period_s", controller.get("control_period_s", PERIOD_PARAMETERS[f"{mirror}_controller"][1])),
+                        ("auto_u0_v", controller.get("u0_v")),
+                        ("auto_design", controller.get("design")),
+                        ("auto_friction_tc_nm", plant.get("friction_tc_nm")),
+                    ):
+                        if value is not None:
+                            params.setdefault(f"{mirror}.{key}", value)
         return params
 
     def ros_args(self, name: str, *, extra: Mapping[str, Any] | None = None) -> list[str]:

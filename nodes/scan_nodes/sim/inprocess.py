@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -175,6 +176,10 @@ def run_in_process(
                     progress(sim_s, spec.duration_s, sim_s / (now - start))
         else:
             k = n_steps
+        if progress is not None:
+            sim_s = max(k - 1, 0) * step_ns * 1e-9
+            progress(sim_s, spec.duration_s, sim_s / max(time.perf_counter() - start, 1e-9))
+            print(file=sys.stderr)
         executor.drain()
         wall = time.perf_counter() - start
         recorder = nodes.get("recorder")

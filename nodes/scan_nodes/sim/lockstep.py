@@ -10,29 +10,50 @@ The protocol is one text line per message:
 - worker -> coordinator on connect: ``H <node> <subscribed topics> <published topics>``;
 - ``R <topic>=<n>,...`` (coordinator): wait until each subscription sees that many publishers
   and each publisher that many subscribers; answer ``OK``;
-- ``S <k> <t_ns> <topic>=<count>,...``: set the clock to ``t_ns``, take messages until each
-  subscribed topic has delivered ``count`` messages in total (the coordinator sums what the
-  publishers reported), run the timers due at ``t_ns`` (all of them at the first step), then
-  answer ``D <topic>=<published count>,...``;
+- ``S <k> <t_ns> <topic>=<count>,...``: set the clock to ``t_ns``, deliver each subscribed
+  topic's messages up to its ``count``-th publication (the coordinator knows what the
+  publishers published, or predicts it), run the timers due at ``t_ns`` (all of them at the
+  first step), then answer ``D <topic>=<published count>,... <next due ns>`` (``-`` when the
+  node has no timer), so that the coordinator steps the node again only when it has work;
 - ``Q <t_ns>``: take what is still waiting at the time of the last step begun, close the node
   (the recorder closes its bag) and answer ``B <topic>=<received>,...``.
+
+A topic's publications are counted by the DDS publication sequence number of each message
+(one publisher per topic, which the coordinator checks), not by the messages taken: a
+depth-1 subscription of a node that is not stepped for a while drops all but the latest
+message, as in the in-process engine, and must still know when that latest one is in.
+Delivery stops at the expected publication, so that a node that is a few steps behind (the
+recorder) never takes a later step's message early. Waiting for DDS blocks in an rcl wait
+set (a spinning worker would take the CPU from the node it waits for: two cores).
 
 Any failure is answered with ``E <reason>`` so the coordinator can name the node and stop.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import socket
 import time
 
 from rclpy.clock import ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.time import Time
 
 LOCKSTEP_ENV = "SCANNER_LOCKSTEP"
 DELIVERY_TIMEOUT_S = 5.0
+_WAIT_SLICE_NS = 100_000_000  # a wait for DDS is woken by the data; the slice only bounds it
+_PR_SET_TIMERSLACK = 29
+
+
+def reduce_timer_slack() -> None:
+    """Wake from short timed waits on time (Linux's default 50 us slack inflates each one)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: nothing to tune
+        pass
 
 
 class LockstepError(RuntimeError):
@@ -68,12 +89,20 @@ class LineChannel:
     def send(self, line: str) -> None:
         self.sock.sendall(line.encode() + b"\n")
 
+    def has_line(self) -> bool:
+        """A complete line has been read and waits in the buffer."""
+        return b"\n" in self._buffer
+
+    def fill(self) -> None:
+        """Read what the socket has (one ``recv``; blocks only if it has nothing)."""
+        chunk = self.sock.recv(65536)
+        if not chunk:
+            raise LockstepError("connection closed")
+        self._buffer += chunk
+
     def recv(self) -> str:
         while b"\n" not in self._buffer:
-            chunk = self.sock.recv(65536)
-            if not chunk:
-                raise LockstepError("connection closed")
-            self._buffer += chunk
+            self.fill()
         line, _, self._buffer = self._buffer.partition(b"\n")
         return line.decode()
 
@@ -82,21 +111,30 @@ class LockstepWorker:
     """Runs one node under the coordinator's steps."""
 
     def __init__(self, node: Node, channel: str) -> None:
+        reduce_timer_slack()
         self.node = node
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         sock.connect(channel)
         self.channel = LineChannel(sock)
         time_source = getattr(node, "_time_source", None)
         clock_sub = getattr(time_source, "_clock_sub", None)
+        if clock_sub is not None:
+            # The coordinator sets this node's clock itself: /clock delivered to the time
+            # source would only wake this process once more per step, for nothing.
+            node.destroy_subscription(clock_sub)
+            time_source._clock_sub = None
         self.subscriptions = [s for s in node.subscriptions if s is not clock_sub]
         self.timers = [t for t in node.timers if t.clock.clock_type == ClockType.ROS_TIME]
-        self.received = {s.topic_name: 0 for s in self.subscriptions}
+        self.received = {s.topic_name: 0 for s in self.subscriptions}  # messages taken
+        self.seen = {s.topic_name: 0 for s in self.subscriptions}  # last publication delivered
         self.published: dict[str, int] = {}
         for pub in node.publishers:
             if pub.topic_name == "/parameter_events" or pub.topic_name.startswith("/rosout"):
                 continue
             self._count_publications(pub)
         self.steps = 0
+        self._wait_set = _rclpy.WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, node.context.handle)
+        self._clock = node.get_clock()
 
     def _count_publications(self, pub) -> None:
         topic = pub.topic_name
@@ -110,32 +148,48 @@ class LockstepWorker:
 
         pub.publish = counted
 
-    def _take_all(self, sub: Subscription) -> None:
+    def _take(self, sub: Subscription, upto: int | None) -> bool:
+        """Deliver ``sub``'s waiting messages up to publication ``upto`` (all when None);
+        True when that publication has been delivered."""
         handle = sub.handle
+        topic = sub.topic_name
+        seen = self.seen
+        received = self.received
+        message_only = sub._callback_type is Subscription.CallbackType.MessageOnly
         with handle:
-            while True:
+            while upto is None or seen[topic] < upto:
                 item = handle.take_message(sub.msg_type, sub.raw)
                 if item is None:
-                    return
-                self.received[sub.topic_name] += 1
-                if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                    return upto is None
+                received[topic] += 1
+                sequence = item[1].get("publication_sequence_number")
+                # Without sequence numbers (another rmw) count takes; fine for deep queues.
+                seen[topic] = sequence if sequence else seen[topic] + 1
+                if message_only:
                     sub.callback(item[0])
                 else:
                     sub.callback(*item)
+        return True
 
     def _deliver_until(self, expected: dict[str, int]) -> None:
-        deadline = None
-        while True:
-            for sub in self.subscriptions:
-                self._take_all(sub)
-            missing = {t: n for t, n in expected.items() if self.received.get(t, 0) < n}
-            if not missing:
-                return
-            now = time.monotonic()
-            if deadline is None:
-                deadline = now + DELIVERY_TIMEOUT_S
-            elif now > deadline:
-                detail = ", ".join(f"{t}: {self.received.get(t, 0)} of {n}" for t, n in missing.items())
+        waiting = []
+        for sub in self.subscriptions:
+            if not self._take(sub, expected.get(sub.topic_name)):
+                waiting.append(sub)
+        if not waiting:
+            return
+        deadline = time.monotonic() + DELIVERY_TIMEOUT_S
+        wait_set = self._wait_set
+        while waiting:
+            wait_set.clear_entities()
+            for sub in waiting:
+                wait_set.add_subscription(sub.handle)
+            wait_set.wait(_WAIT_SLICE_NS)
+            waiting = [sub for sub in waiting if not self._take(sub, expected[sub.topic_name])]
+            if waiting and time.monotonic() > deadline:
+                detail = ", ".join(
+                    f"{s.topic_name}: {self.seen[s.topic_name]} of {expected[s.topic_name]}" for s in waiting
+                )
                 raise LockstepError(f"messages did not arrive within {DELIVERY_TIMEOUT_S:g} s ({detail})")
 
     def _wait_matched(self, expected: dict[str, int]) -> None:
@@ -156,8 +210,9 @@ class LockstepWorker:
                 raise LockstepError("discovery incomplete after 30 s: " + "; ".join(missing))
             time.sleep(0.005)
 
-    def _step(self, t_ns: int, expected: dict[str, int]) -> None:
-        self.node.get_clock().set_ros_time_override(Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))
+    def _step(self, t_ns: int, expected: dict[str, int]) -> str:
+        """Run the step at ``t_ns``; return when this node is next due ("-": no timer)."""
+        self._clock.set_ros_time_override(Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))
         self._deliver_until(expected)
         first = self.steps == 0
         due = self.timers if first else [t for t in self.timers if t.handle.is_timer_ready()]
@@ -167,6 +222,16 @@ class LockstepWorker:
                     timer.handle.call_timer()
             timer.callback()
         self.steps += 1
+        next_due = None
+        for timer in self.timers:
+            with timer.handle:
+                if timer.handle.is_timer_canceled():
+                    continue
+                wait_ns = timer.handle.time_until_next_call()
+            if wait_ns is not None:
+                due_ns = t_ns + wait_ns
+                next_due = due_ns if next_due is None else min(next_due, due_ns)
+        return "-" if next_due is None else str(next_due)
 
     def run(self) -> None:
         ch = self.channel
@@ -182,8 +247,8 @@ class LockstepWorker:
             try:
                 if kind == "S":
                     _k, t_text, counts = rest.split(" ")
-                    self._step(int(t_text), parse_counts(counts))
-                    ch.send(f"D {format_counts(self.published)}")
+                    next_due = self._step(int(t_text), parse_counts(counts))
+                    ch.send(f"D {format_counts(self.published)} {next_due}")
                 elif kind == "R":
                     self._wait_matched(parse_counts(rest))
                     ch.send("OK")
@@ -191,11 +256,9 @@ class LockstepWorker:
                     # Messages still waiting were published in the last step the coordinator
                     # began (a run can end inside a step when a node fails): log them at it.
                     if rest:
-                        self.node.get_clock().set_ros_time_override(
-                            Time(nanoseconds=int(rest), clock_type=ClockType.ROS_TIME)
-                        )
+                        self._clock.set_ros_time_override(Time(nanoseconds=int(rest), clock_type=ClockType.ROS_TIME))
                     for sub in self.subscriptions:
-                        self._take_all(sub)
+                        self._take(sub, None)
                     close = getattr(self.node, "close", None)
                     if close is not None:
                         close()

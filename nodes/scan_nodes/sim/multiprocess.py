@@ -3,35 +3,60 @@
 Each node is started as ``ros2 run scan_nodes <exe> --ros-args ...`` would start it (the
 executable found through ``ament_index_python``), on a private ROS domain limited to this
 host. The coordinator (this process) publishes ``/clock`` and steps the nodes through the
-protocol of :mod:`scan_nodes.sim.lockstep`, phase by phase in the graph's order, so that the
-recorded values equal the in-process run's. A node that dies, or does not answer within
-``answer_timeout_s``, ends the run with an error naming it; the recorder is then asked to
-close its bag (or interrupted), so what was recorded stays readable.
+protocol of :mod:`scan_nodes.sim.lockstep` so that the recorded values equal the in-process
+run's (:mod:`scan_nodes.sim.engine`): in a step, a node sees what the nodes before it in
+:data:`~scan_nodes.sim.graph.NODE_ORDER` published in that step, and the rest one step later.
+
+What makes it fast, each without changing what a node sees:
+
+- A node with timers is stepped only when one of them is due (it reports when, in its
+  answer). The in-process engine delivers such a node's messages only then, too; a node not
+  stepped simply gets a later clock jump (rcl timers drop missed periods, never fire twice).
+- Every node due in a step is sent its step at once, not phase by phase. A node's wait for a
+  topic whose publisher comes before it and also runs in this step counts on the publisher's
+  output of this step: a node that publishes to a later node of the same step must publish
+  exactly one message per topic when its timer fires (plants and demand do). The prediction
+  is checked against the publisher's answer, and a mismatch ends the run naming the node.
+- A sink (a node without timers whose output nobody subscribes to: the recorder) is sent its
+  step once every other node has answered it, with exact counts, and its answer is collected
+  later (at most ``SINK_LAG_STEPS`` steps behind): it records on the other core while the
+  next step runs. It takes each topic only up to that step's count, so its log times still
+  equal the stamps, and it has been sent every step completed before it is asked to close.
+
+A node that dies, or does not answer within ``answer_timeout_s``, ends the run with an error
+naming it; the recorder is then asked to close its bag (or interrupted), so what was recorded
+stays readable.
 """
 
 from __future__ import annotations
 
 import os
+import select
 import signal
 import socket
 import subprocess
+import sys
 import tempfile
 import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
 
-from scan_nodes.sim.graph import NODE_ORDER, GraphSpec
+from scan_nodes.sim.graph import NODE_NAMES, NODE_ORDER, GraphSpec
 from scan_nodes.sim.inprocess import RunSummary, _stop_on_signals
-from scan_nodes.sim.lockstep import LOCKSTEP_ENV, LineChannel, LockstepError, format_counts, parse_counts
-
-# Nodes of one phase depend only on earlier phases (or on earlier steps), so they run together.
-PHASES: tuple[tuple[str, ...], ...] = (
-    ("demand_generator", "large_plant", "small_plant"),
-    ("large_controller", "small_controller"),
-    ("scan_geometry",),
-    ("recorder",),
+from scan_nodes.sim.lockstep import (
+    LOCKSTEP_ENV,
+    LineChannel,
+    LockstepError,
+    format_counts,
+    parse_counts,
+    reduce_timer_slack,
 )
+
+# How many steps a sink (the recorder) may still be working on while the graph goes on: enough
+# to ride out a slow write, small enough that an interruption loses little.
+SINK_LAG_STEPS = 4
+_SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
 
 
 class NodeFailure(RuntimeError):
@@ -51,6 +76,12 @@ class _Worker:
         self.channel: LineChannel | None = None
         self.subscribes: list[str] = []
         self.publishes: list[str] = []
+        self.index = 0  # position in NODE_ORDER
+        self.sink = False
+        self.next_due_ns: int | None = 0  # every node runs at the first step; None: every step
+        self.outstanding = 0  # steps sent and not yet answered
+        self.reply: str | None = None
+        self.last_heard = 0.0  # time.monotonic() of the last answer (or of the first pending step)
 
     def describe_exit(self) -> str:
         try:  # a process that just died may not be reaped yet
@@ -88,6 +119,7 @@ def run_in_processes(
     from scan_nodes.nodes.common import GRAPH_QOS
 
     step_ns, n_steps = spec.step_ns(), spec.n_steps()
+    reduce_timer_slack()
     env = dict(os.environ)
     env.setdefault("ROS_DOMAIN_ID", str(1 + uuid.uuid4().int % 200))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -108,6 +140,7 @@ def run_in_processes(
     clock_pub = clock_node.create_publisher(Clock, "/clock", GRAPH_QOS)
     clock_msg = Clock()
     summary = RunSummary(steps=0, simulated_s=0.0, wall_s=0.0, bag_path=bag_path)
+    sinks: list[_Worker] = []
     totals: dict[str, int] = {"/clock": 0}
     current_ns = 0
 
@@ -125,24 +158,53 @@ def run_in_processes(
             if w.proc.poll() is not None:
                 raise fail(w, "died")
 
-    def answer(worker: _Worker, timeout: float) -> str:
-        # Wait in short slices, checking that every node still lives: a node that dies while
-        # another one waits for its messages is named at once, not after the other's timeout.
-        deadline = time.monotonic() + timeout
-        worker.channel.sock.settimeout(0.25)
-        while True:
-            try:
-                reply = worker.channel.recv()
-                break
-            except socket.timeout:
-                check_alive()
-                if time.monotonic() > deadline:
-                    raise fail(worker, f"did not answer within {timeout:g} s") from None
-            except (LockstepError, OSError):
-                raise fail(worker, "died") from None
+    def handle(worker: _Worker, reply: str) -> None:
         if reply.startswith("E "):
             raise fail(worker, f"failed: {reply[2:]}")
-        return reply
+        worker.outstanding -= 1
+        worker.last_heard = time.monotonic()
+        worker.reply = reply
+
+    def pump(waiting: list[_Worker], timeout: float, *, sink_lag: int | None = None) -> None:
+        """Read answers until every worker of ``waiting`` has answered (and, with ``sink_lag``,
+        until no sink is more than that many steps behind); answers of sinks are taken as
+        they come. Waits in short slices, checking that every node still lives: a node that
+        dies while another one waits for its messages is named at once, not after a timeout."""
+        started = time.monotonic()
+        while True:
+            for w in waiting:  # complete lines already read
+                while w.outstanding > 0 and w.channel.has_line():
+                    handle(w, w.channel.recv())
+            for w in sinks:
+                while w.outstanding > 0 and w.channel.has_line():
+                    handle(w, w.channel.recv())
+            waiting = [w for w in waiting if w.outstanding > 0]
+            lagging = [w for w in sinks if sink_lag is not None and w.outstanding > sink_lag]
+            if not waiting and not lagging:
+                return
+            listen = {w.channel.sock: w for w in (*waiting, *sinks) if w.outstanding > 0}
+            try:
+                ready, _, _ = select.select(list(listen), [], [], _SLICE_S)
+            except (OSError, ValueError):
+                ready = []
+                check_alive()
+            for sock in ready:
+                w = listen[sock]
+                try:
+                    w.channel.fill()
+                except (LockstepError, OSError):
+                    raise fail(w, "died") from None
+            if not ready:
+                check_alive()
+                now = time.monotonic()
+                for w in (*waiting, *lagging):
+                    if now - max(started, w.last_heard) > timeout:
+                        raise fail(w, f"did not answer within {timeout:g} s") from None
+
+    def answer(worker: _Worker, timeout: float) -> str:
+        worker.outstanding += 1
+        pump([worker], timeout)
+        return worker.reply
 
     try:
         with _stop_on_signals() as stop:
@@ -196,7 +258,18 @@ def run_in_processes(
             for w in workers.values():
                 for t in w.publishes:
                     totals.setdefault(t, 0)
-            phases = [[workers[n] for n in phase if n in workers] for phase in PHASES]
+            order = [workers[n] for n in NODE_NAMES if n in workers]
+            for i, w in enumerate(order):
+                w.index = i
+                # A sink has no timers (it is drained every step, like in the engine) and
+                # nobody waits for its output, so nothing waits for it.
+                w.sink = not any(t in subscribers for t in w.publishes)
+            crowded = sorted(t for t, n in publishers.items() if n > 1)
+            if crowded:
+                raise NodeFailure(f"lockstep counts one publisher per topic; {', '.join(crowded)} have more")
+            sinks[:] = [w for w in order if w.sink]
+            graph = [w for w in order if not w.sink]
+            predicted: dict[str, int] = {}
             start = time.perf_counter()
             next_report = start + progress_every_s
             k = 0
@@ -208,13 +281,46 @@ def run_in_processes(
                 clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
                 clock_pub.publish(clock_msg)
                 totals["/clock"] += 1
-                for phase in phases:
-                    for w in phase:
-                        expected = {t: totals[t] for t in w.subscribes if t in totals}
-                        ask(w, f"S {k} {t_ns} {format_counts(expected)}")
-                    for w in phase:
-                        reply = answer(w, answer_timeout_s)
-                        totals.update(parse_counts(reply[2:]))
+                stepped = [w for w in graph if w.next_due_ns is None or w.next_due_ns <= t_ns]
+                # Counts a node waits for: earlier nodes of this step publish one message per
+                # topic when due; later ones are seen at the next step (see the docstring).
+                predicted.clear()
+                relied: set[str] = set()
+                now = time.monotonic()
+                for w in stepped:
+                    expected = {}
+                    for t in w.subscribes:
+                        if t in predicted:
+                            expected[t] = predicted[t]
+                            relied.add(t)
+                        elif t in totals:
+                            expected[t] = totals[t]
+                    ask(w, f"S {k} {t_ns} {format_counts(expected)}")
+                    w.outstanding += 1
+                    w.last_heard = now
+                    for t in w.publishes:
+                        predicted[t] = totals[t] + 1
+                pump(stepped, answer_timeout_s)
+                for w in stepped:
+                    _, counts, due = w.reply.split(" ")
+                    published = parse_counts(counts)
+                    for t in w.publishes:
+                        if t in relied and published.get(t) != predicted[t]:
+                            raise NodeFailure(
+                                f"node {w.name} published {published.get(t, 0) - totals[t]} message(s) on {t} "
+                                f"at step {k} (t = {t_ns * 1e-9:.9g} s); the lockstep counts on one per topic "
+                                "from a node whose output a later node uses in the same step"
+                            )
+                    totals.update(published)
+                    w.next_due_ns = None if due == "-" else int(due)
+                for w in sinks:
+                    expected = {t: totals[t] for t in w.subscribes if t in totals}
+                    ask(w, f"S {k} {t_ns} {format_counts(expected)}")
+                    if w.outstanding == 0:
+                        w.last_heard = time.monotonic()
+                    w.outstanding += 1
+                if sinks:
+                    pump([], answer_timeout_s, sink_lag=SINK_LAG_STEPS)
                 if progress is not None and (k & 63) == 0:
                     now = time.perf_counter()
                     if now >= next_report:
@@ -225,17 +331,39 @@ def run_in_processes(
             summary.steps = k
             summary.simulated_s = max(k - 1, 0) * step_ns * 1e-9
             summary.wall_s = time.perf_counter() - start
+            if progress is not None:
+                progress(summary.simulated_s, spec.duration_s, summary.real_time_factor)
+                print(file=sys.stderr)
     finally:
         recorder = workers.get("recorder")
+        # Every node is asked to close at once (the sinks have been sent every completed
+        # step); answers to steps still open come first and are skipped.
+        closing = []
         for w in workers.values():
             if w.channel is None or w.proc.poll() is not None:
                 continue
             try:
                 ask(w, f"Q {current_ns}")
-                reply = answer(w, answer_timeout_s)
-                if w is recorder:
-                    summary.received = parse_counts(reply[2:])
+                closing.append(w)
             except NodeFailure:
+                pass
+        for w in closing:
+            try:
+                deadline = time.monotonic() + answer_timeout_s
+                w.channel.sock.settimeout(_SLICE_S)
+                while True:
+                    try:
+                        reply = w.channel.recv()
+                    except socket.timeout:
+                        if time.monotonic() > deadline or w.proc.poll() is not None:
+                            break
+                        continue
+                    if reply.startswith("D "):
+                        continue
+                    if reply.startswith("B ") and w is recorder:
+                        summary.received = parse_counts(reply[2:])
+                    break
+            except (LockstepError, OSError):
                 pass
         for w in workers.values():
             try:

@@ -30,6 +30,9 @@ def closedloop_config(spec: GraphSpec) -> ScenarioConfig:
     mirrors = {}
     for mirror in ("large", "small"):
         overrides = {f: demand_params[f"{mirror}.{f}"] for f in DEMAND_FIELDS if f"{mirror}.{f}" in demand_params}
+        auto = overrides.get("phase_shift_deg") == "auto"
+        if auto:
+            overrides["phase_shift_deg"] = 0.0
         demand = default_demand(mirror, sample_period_s=sample_period, **overrides)
         ctl = {k: v for k, v in spec.node_parameters(f"{mirror}_controller").items() if k in CONTROLLER_FIELDS}
         plant = {**PLANT_DEFAULTS, **spec.node_parameters(f"{mirror}_plant")}
@@ -40,6 +43,7 @@ def closedloop_config(spec: GraphSpec) -> ScenarioConfig:
             plant_order=int(plant["order"]),
             friction_tc_nm=float(plant["friction_tc_nm"]),
             plant_period_s=float(plant["period_s"]),
+            auto_phase_shift=auto,
         )
     geometry = {**GEOMETRY_DEFAULTS, **spec.node_parameters("scan_geometry")}
     return ScenarioConfig(

@@ -32,7 +32,7 @@ def _graph(
     u0_v: float = 20.0,
     friction_tc_nm: float = 0.1,
     demand_s: float = 0.004,
-    phase_deg: dict[str, float] | None = None,
+    phase_deg: dict[str, float | str] | None = None,
     waveform: dict[str, tuple[str, float]] | None = None,
     design: str = "c0",
 ) -> GraphSpec:
@@ -65,6 +65,10 @@ def _build() -> dict[str, Scenario]:
         _graph(duration_s=2.0, control_s={"large": 0.004, "small": 0.001}, phase_deg=PHASE_SHIFT_7_1_DEG))
     add("section7.2", "section 7.2: control at 0.1 ms, demand every 4 ms, phase leads 9.58 / 49.11 deg, friction, 2 s",
         _graph(duration_s=2.0, control_s={"large": 1e-4, "small": 1e-4}, phase_deg=PHASE_SHIFT_7_2_DEG))
+    add("section7.2-auto", "section 7.2 with the phase leads computed automatically for this loop (phase_shift_deg: auto)",
+        _graph(duration_s=2.0, control_s={"large": 1e-4, "small": 1e-4}, phase_deg={"large": "auto", "small": "auto"}))
+    add("section7.1-auto", "section 6's loops with automatic phase leads (section 7.1's idea, computed rather than printed)",
+        _graph(duration_s=2.0, control_s={"large": 0.004, "small": 0.001}, phase_deg={"large": "auto", "small": "auto"}))
     for u0 in (10, 20):
         constant = {"large": ("constant", 8.35), "small": ("constant", 3.57)}
         add(f"positioning-u{u0}", f"sections 4.2.3.1/5.1.2.1: positioning from rest to 8.35 / 3.57 deg, 1 ms control, u0 = {u0} V, friction",
