@@ -17,11 +17,12 @@ What makes it fast, each without changing what a node sees:
   output of this step: a node that publishes to a later node of the same step must publish
   exactly one message per topic when its timer fires (plants and demand do). The prediction
   is checked against the publisher's answer, and a mismatch ends the run naming the node.
-- A sink (a node without timers whose output nobody subscribes to: the recorder) is sent its
-  step once every other node has answered it, with exact counts, and its answer is collected
-  later (at most ``SINK_LAG_STEPS`` steps behind): it records on the other core while the
-  next step runs. It takes each topic only up to that step's count, so its log times still
-  equal the stamps, and it has been sent every step completed before it is asked to close.
+- A sink (a node whose output nobody subscribes to: the recorder) is given every
+  step once every other node has answered it, with exact counts. Its steps are sent in
+  batches of ``SINK_BATCH_STEPS`` (one wake-up each) and it may still be working on one batch
+  while the graph runs the next: it records on the other core. It takes each topic only up
+  to its step's count, so its log times still equal the stamps, and it is sent every step
+  completed before it is asked to close.
 
 A node that dies, or does not answer within ``answer_timeout_s``, ends the run with an error
 naming it; the recorder is then asked to close its bag (or interrupted), so what was recorded
@@ -53,9 +54,9 @@ from scan_nodes.sim.lockstep import (
     reduce_timer_slack,
 )
 
-# How many steps a sink (the recorder) may still be working on while the graph goes on: enough
-# to ride out a slow write, small enough that an interruption loses little.
-SINK_LAG_STEPS = 4
+# A sink (the recorder) is sent its steps in batches, one wake-up each, and may still be working
+# on one batch while the graph runs the next: the messages wait in its DDS queue (1000 deep).
+SINK_BATCH_STEPS = 8
 _SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
 
 
@@ -76,11 +77,11 @@ class _Worker:
         self.channel: LineChannel | None = None
         self.subscribes: list[str] = []
         self.publishes: list[str] = []
-        self.index = 0  # position in NODE_ORDER
         self.sink = False
         self.next_due_ns: int | None = 0  # every node runs at the first step; None: every step
         self.outstanding = 0  # steps sent and not yet answered
         self.reply: str | None = None
+        self.batch: list[str] = []  # a sink's steps not sent yet
         self.last_heard = 0.0  # time.monotonic() of the last answer (or of the first pending step)
 
     def describe_exit(self) -> str:
@@ -117,6 +118,9 @@ def run_in_processes(
     from rosgraph_msgs.msg import Clock
 
     from scan_nodes.nodes.common import GRAPH_QOS
+    from scan_nodes.nodes.fastcdr import codec
+
+    CLOCK = codec(Clock)
 
     step_ns, n_steps = spec.step_ns(), spec.n_steps()
     reduce_timer_slack()
@@ -138,7 +142,6 @@ def run_in_processes(
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     clock_node = Node("sim_clock", context=context)
     clock_pub = clock_node.create_publisher(Clock, "/clock", GRAPH_QOS)
-    clock_msg = Clock()
     summary = RunSummary(steps=0, simulated_s=0.0, wall_s=0.0, bag_path=bag_path)
     sinks: list[_Worker] = []
     totals: dict[str, int] = {"/clock": 0}
@@ -150,6 +153,18 @@ def run_in_processes(
     def ask(worker: _Worker, line: str) -> None:
         try:
             worker.channel.send(line)
+        except OSError:
+            raise fail(worker, "is gone") from None
+
+    def send_batch(worker: _Worker) -> None:
+        if not worker.batch:
+            return
+        if worker.outstanding == 0:
+            worker.last_heard = time.monotonic()
+        worker.outstanding += len(worker.batch)
+        lines, worker.batch = "".join(worker.batch), []
+        try:
+            worker.channel.send_raw(lines.encode())
         except OSError:
             raise fail(worker, "is gone") from None
 
@@ -165,41 +180,62 @@ def run_in_processes(
         worker.last_heard = time.monotonic()
         worker.reply = reply
 
+    def fill(worker: _Worker) -> None:
+        try:
+            worker.channel.fill()
+        except (LockstepError, OSError):
+            raise fail(worker, "died") from None
+
     def pump(waiting: list[_Worker], timeout: float, *, sink_lag: int | None = None) -> None:
         """Read answers until every worker of ``waiting`` has answered (and, with ``sink_lag``,
         until no sink is more than that many steps behind); answers of sinks are taken as
-        they come. Waits in short slices, checking that every node still lives: a node that
-        dies while another one waits for its messages is named at once, not after a timeout."""
+        they come.
+
+        It sleeps on the socket of the node expected to answer last (the last in graph order:
+        the earlier ones have answered by then), so that a step costs this process one
+        wake-up, not one per node. Every slice it also hears the others (a node that failed
+        says so) and checks that every node still lives: a node that dies while another one
+        waits for its messages is named at once, not after a timeout."""
         started = time.monotonic()
         while True:
-            for w in waiting:  # complete lines already read
-                while w.outstanding > 0 and w.channel.has_line():
-                    handle(w, w.channel.recv())
-            for w in sinks:
+            for w in (*waiting, *sinks):  # complete lines already read
                 while w.outstanding > 0 and w.channel.has_line():
                     handle(w, w.channel.recv())
             waiting = [w for w in waiting if w.outstanding > 0]
             lagging = [w for w in sinks if sink_lag is not None and w.outstanding > sink_lag]
             if not waiting and not lagging:
                 return
-            listen = {w.channel.sock: w for w in (*waiting, *sinks) if w.outstanding > 0}
-            try:
-                ready, _, _ = select.select(list(listen), [], [], _SLICE_S)
-            except (OSError, ValueError):
-                ready = []
-                check_alive()
-            for sock in ready:
-                w = listen[sock]
-                try:
-                    w.channel.fill()
-                except (LockstepError, OSError):
-                    raise fail(w, "died") from None
-            if not ready:
-                check_alive()
-                now = time.monotonic()
-                for w in (*waiting, *lagging):
-                    if now - max(started, w.last_heard) > timeout:
-                        raise fail(w, f"did not answer within {timeout:g} s") from None
+            target = (waiting or lagging)[-1]
+            ready, _, _ = select.select([target.channel.sock], [], [], _SLICE_S)
+            if ready:
+                fill(target)
+                continue
+            others = {w.channel.sock: w for w in (*waiting, *sinks) if w.outstanding > 0 and w is not target}
+            if others:
+                ready, _, _ = select.select(list(others), [], [], 0)
+                for sock in ready:
+                    fill(others[sock])
+            check_alive()
+            now = time.monotonic()
+            for w in (*waiting, *lagging):
+                if w.outstanding > 0 and now - max(started, w.last_heard) > timeout:
+                    raise fail(w, f"did not answer within {timeout:g} s") from None
+
+    def settle(sent: list[_Worker], k: int, t_ns: int, predicted: dict[str, int], relied: set[str]) -> None:
+        """Wait for the answers of the nodes ``sent`` their step; check what they published."""
+        pump(sent, answer_timeout_s)
+        for w in sent:
+            _, counts, due = w.reply.split(" ")
+            published = parse_counts(counts)
+            for t in w.publishes:
+                if t in relied and published.get(t) != predicted[t]:
+                    raise NodeFailure(
+                        f"node {w.name} published {published.get(t, 0) - totals[t]} message(s) on {t} "
+                        f"at step {k} (t = {t_ns * 1e-9:.9g} s); the lockstep counts on one per topic "
+                        "from a node whose output a later node uses in the same step"
+                    )
+            totals.update(published)
+            w.next_due_ns = None if due == "-" else int(due)
 
     def answer(worker: _Worker, timeout: float) -> str:
         worker.outstanding += 1
@@ -259,10 +295,8 @@ def run_in_processes(
                 for t in w.publishes:
                     totals.setdefault(t, 0)
             order = [workers[n] for n in NODE_NAMES if n in workers]
-            for i, w in enumerate(order):
-                w.index = i
-                # A sink has no timers (it is drained every step, like in the engine) and
-                # nobody waits for its output, so nothing waits for it.
+            for w in order:
+                # Nobody waits for a sink's output, so nothing need wait for it.
                 w.sink = not any(t in subscribers for t in w.publishes)
             crowded = sorted(t for t, n in publishers.items() if n > 1)
             if crowded:
@@ -278,8 +312,7 @@ def run_in_processes(
                     summary.interrupted = True
                     break
                 t_ns = current_ns = k * step_ns
-                clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
-                clock_pub.publish(clock_msg)
+                clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
                 totals["/clock"] += 1
                 stepped = [w for w in graph if w.next_due_ns is None or w.next_due_ns <= t_ns]
                 # Counts a node waits for: earlier nodes of this step publish one message per
@@ -287,6 +320,7 @@ def run_in_processes(
                 predicted.clear()
                 relied: set[str] = set()
                 now = time.monotonic()
+                sent: list[_Worker] = []
                 for w in stepped:
                     expected = {}
                     for t in w.subscribes:
@@ -298,29 +332,16 @@ def run_in_processes(
                     ask(w, f"S {k} {t_ns} {format_counts(expected)}")
                     w.outstanding += 1
                     w.last_heard = now
+                    sent.append(w)
                     for t in w.publishes:
                         predicted[t] = totals[t] + 1
-                pump(stepped, answer_timeout_s)
-                for w in stepped:
-                    _, counts, due = w.reply.split(" ")
-                    published = parse_counts(counts)
-                    for t in w.publishes:
-                        if t in relied and published.get(t) != predicted[t]:
-                            raise NodeFailure(
-                                f"node {w.name} published {published.get(t, 0) - totals[t]} message(s) on {t} "
-                                f"at step {k} (t = {t_ns * 1e-9:.9g} s); the lockstep counts on one per topic "
-                                "from a node whose output a later node uses in the same step"
-                            )
-                    totals.update(published)
-                    w.next_due_ns = None if due == "-" else int(due)
+                settle(sent, k, t_ns, predicted, relied)
                 for w in sinks:
                     expected = {t: totals[t] for t in w.subscribes if t in totals}
-                    ask(w, f"S {k} {t_ns} {format_counts(expected)}")
-                    if w.outstanding == 0:
-                        w.last_heard = time.monotonic()
-                    w.outstanding += 1
-                if sinks:
-                    pump([], answer_timeout_s, sink_lag=SINK_LAG_STEPS)
+                    w.batch.append(f"S {k} {t_ns} {format_counts(expected)}\n")
+                    if len(w.batch) >= SINK_BATCH_STEPS:
+                        send_batch(w)
+                        pump([], answer_timeout_s, sink_lag=SINK_BATCH_STEPS)
                 if progress is not None and (k & 63) == 0:
                     now = time.perf_counter()
                     if now >= next_report:
@@ -328,6 +349,10 @@ def run_in_processes(
                         progress(t_ns * 1e-9, spec.duration_s, t_ns * 1e-9 / (now - start))
             else:
                 k = n_steps
+            # The sinks finish every step before they are asked to close (a failure is named).
+            for w in sinks:
+                send_batch(w)
+            pump([], answer_timeout_s, sink_lag=0)
             summary.steps = k
             summary.simulated_s = max(k - 1, 0) * step_ns * 1e-9
             summary.wall_s = time.perf_counter() - start
@@ -339,32 +364,36 @@ def run_in_processes(
         # Every node is asked to close at once (the sinks have been sent every completed
         # step); answers to steps still open come first and are skipped.
         closing = []
+        unclosed = None
         for w in workers.values():
             if w.channel is None or w.proc.poll() is not None:
                 continue
             try:
+                send_batch(w)
                 ask(w, f"Q {current_ns}")
                 closing.append(w)
             except NodeFailure:
                 pass
         for w in closing:
+            reply = None
             try:
                 deadline = time.monotonic() + answer_timeout_s
                 w.channel.sock.settimeout(_SLICE_S)
-                while True:
+                while reply is None or reply.startswith("D "):  # answers to open steps first
                     try:
                         reply = w.channel.recv()
                     except socket.timeout:
                         if time.monotonic() > deadline or w.proc.poll() is not None:
+                            reply = None
                             break
-                        continue
-                    if reply.startswith("D "):
-                        continue
-                    if reply.startswith("B ") and w is recorder:
-                        summary.received = parse_counts(reply[2:])
-                    break
             except (LockstepError, OSError):
-                pass
+                reply = None
+            if w is recorder:
+                if reply is not None and reply.startswith("B "):
+                    summary.received = parse_counts(reply[2:])
+                else:
+                    got = f"it answered {reply!r}" if reply else w.describe_exit()
+                    unclosed = f"node recorder did not confirm closing its bag ({got})"
         for w in workers.values():
             try:
                 w.proc.wait(timeout=5.0)
@@ -387,4 +416,6 @@ def run_in_processes(
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = old
+        if unclosed is not None and sys.exc_info()[0] is None:  # else the failure in flight says more
+            raise NodeFailure(unclosed)
     return summary
