@@ -70,6 +70,7 @@ class _NodeEntry:
     node: Node
     subscriptions: list[_SubEntry] = field(default_factory=list)
     timers: list[_TimerEntry] = field(default_factory=list)
+    next_ns: int = 0  # earliest next call of its timers
 
 
 def _deliver(sub: Subscription, limit: int = -1) -> int:
@@ -144,6 +145,7 @@ class LockstepExecutor(Executor):
                 for t in e.node.timers
                 if t.clock.clock_type == ClockType.ROS_TIME
             ]
+            e.next_ns = min((te.next_ns for te in e.timers), default=0)
         for e in self._entries:
             for se in e.subscriptions:
                 tracked = len(self._tracked_publishers.get(se.topic, ()))
@@ -193,35 +195,43 @@ class LockstepExecutor(Executor):
             self._clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
         published = self._published
         for entry in self._entries:
-            due = [te for te in entry.timers if te.next_ns <= t_ns]
-            if entry.timers and not due:
+            timers = entry.timers
+            if timers and entry.next_ns > t_ns:
                 continue  # lazy delivery: nothing of this node runs in this step
             pending = [
-                se for se in entry.subscriptions if not se.tracked or published.get(se.topic, 0) != se.seen
+                se for se in entry.subscriptions if not se.tracked or published[se.topic] != se.seen
             ]
-            if not due and not pending:
+            if not timers and not pending:
                 continue
-            entry.node.get_clock().set_ros_time_override(now)
+            clock = entry.node.get_clock().handle
+            with clock:
+                clock.set_ros_time_override(now._time_handle)
             for se in pending:
                 count = published.get(se.topic, 0)
                 # A tracked topic got exactly count - seen messages: take no more than that
                 # (saves the empty take that would end the loop).
                 _deliver(se.sub, count - se.seen if se.tracked and se.seen >= 0 else -1)
                 se.seen = count
-            for te in due:
-                timer = te.timer
-                # By convention a timer also fires at the instant the run starts (its creation
-                # instant on the simulated clock), so that t = 0 is a control instant like any other.
-                if not first:
+            next_ns = None
+            for te in timers:
+                if te.next_ns <= t_ns:
+                    timer = te.timer
                     handle = timer.handle
+                    # By convention a timer also fires at the instant the run starts (its creation
+                    # instant on the simulated clock), so that t = 0 is a control instant like any other.
+                    if not first:
+                        with handle:
+                            if not handle.is_timer_ready():
+                                raise EngineError(
+                                    f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
+                                )
+                            handle.call_timer()
+                    timer.callback()
                     with handle:
-                        if not handle.is_timer_ready():
-                            raise EngineError(
-                                f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
-                            )
-                        handle.call_timer()
-                timer.callback()
-                te.next_ns = t_ns + max(int(timer.time_until_next_call()), 1)
+                        te.next_ns = t_ns + max(int(handle.time_until_next_call()), 1)
+                if next_ns is None or te.next_ns < next_ns:
+                    next_ns = te.next_ns
+            entry.next_ns = 0 if next_ns is None else next_ns
         self.steps += 1
 
     def drain(self) -> None:
