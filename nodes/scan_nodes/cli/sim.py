@@ -83,8 +83,13 @@ def main(argv: list[str] | None = None) -> int:
     except ParameterError as exc:
         print(f"\nscanner sim: {exc}", file=sys.stderr)
         return 2
-    except RuntimeError as exc:  # NodeFailure, EngineError: the run could not go on
-        print(f"\nscanner sim: {exc}", file=sys.stderr)
+    except Exception as exc:  # NodeFailure, EngineError, or a node's callback raised
+        import os
+
+        if os.environ.get("SCANNER_DEBUG"):
+            raise
+        kind = "" if isinstance(exc, RuntimeError) else f"{type(exc).__name__} in a node (SCANNER_DEBUG=1 shows where): "
+        print(f"\nscanner sim: {kind}{exc}", file=sys.stderr)
         print(f"bag so far: {bag} ('./scanner bag info {bag}' reads it)", file=sys.stderr)
         return 1
     state = "interrupted" if summary.interrupted else "done"

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -152,10 +152,6 @@ class Parameters:
         return list(value)
 
 
-def floats_range(low: float, high: float) -> FloatingPointRange:
-    return FloatingPointRange(from_value=low, to_value=high, step=0.0)
-
-
 def stamp_ns(stamp: Any) -> int:
     """A ``builtin_interfaces/Time`` as integer nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
@@ -207,11 +203,6 @@ class InputGuard:
                 self.reject(topic, f"|{name}| = {abs(value):g} exceeds the allowed {limit:g}")
                 return False
         return True
-
-
-def default_node_options() -> dict[str, Any]:
-    """Keyword arguments every scanner node is created with."""
-    return {"automatically_declare_parameters_from_overrides": False}
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:

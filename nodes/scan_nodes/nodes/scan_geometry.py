@@ -43,10 +43,9 @@ class ScanGeometryNode(Node):
         self.period_s = p.number("period_s", 0.004, "publishing period", low=1e-5, high=1.0, unit="s")
         self.every_state = p.flag("every_state", False, "publish a point for every small-mirror state instead of every period")
         self.guard = InputGuard(self)
-        self._large: tuple[int, float] | None = None  # (stamp ns, angle rad)
-        self._small: list[tuple[int, float]] = []
+        self._small: list[tuple[int, float]] = []  # (stamp ns, angle rad) since the last tick
         qos = GRAPH_QOS if self.every_state else LATEST_ONLY_QOS
-        self._large_history: list[tuple[int, float]] = []
+        self._large_history: list[tuple[int, float]] = []  # the latest first, newer ones after it
         self.create_subscription(MirrorState, "/large/state", self.on_large, qos, raw=True)
         self.create_subscription(MirrorState, "/small/state", self.on_small, qos, raw=True)
         self.point_pub = self.create_publisher(ScanPoint, "/scan/point", GRAPH_QOS)

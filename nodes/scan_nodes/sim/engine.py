@@ -29,7 +29,6 @@ call time and sets a node's clock only in steps where the node has something to 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import rclpy
@@ -241,21 +240,3 @@ class LockstepExecutor(Executor):
                 se.seen = self._published.get(se.topic, 0)
                 _deliver(se.sub)
 
-    def run(
-        self,
-        step_ns: int,
-        n_steps: int,
-        *,
-        start_ns: int = 0,
-        on_step: Callable[[int, int], None] | None = None,
-        every: int = 1000,
-    ) -> None:
-        """Run ``n_steps`` steps of ``step_ns`` from ``start_ns`` (the first step is at ``start_ns``)."""
-        for k in range(n_steps):
-            self.step(start_ns + k * step_ns)
-            if on_step is not None and (k % every == 0 or k == n_steps - 1):
-                on_step(k, n_steps)
-
-    @property
-    def nodes_in_order(self) -> Iterable[Node]:
-        return [e.node for e in self._entries]
