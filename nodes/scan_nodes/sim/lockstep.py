@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import select
 import socket
 import time
 
@@ -96,9 +97,13 @@ def parse_counts(text: str) -> dict[str, int]:
 class LineChannel:
     """Line-oriented messages over a connected stream socket."""
 
-    def __init__(self, sock: socket.socket) -> None:
+    def __init__(self, sock: socket.socket, *, wait_for_input: bool = False) -> None:
         self.sock = sock
         self._buffer = b""
+        self._poll = None
+        if wait_for_input:
+            self._poll = select.poll()
+            self._poll.register(sock, select.POLLIN)
 
     def send(self, line: str) -> None:
         self.sock.sendall(line.encode() + b"\n")
@@ -112,7 +117,14 @@ class LineChannel:
         return b"\n" in self._buffer
 
     def fill(self) -> None:
-        """Read what the socket has (one ``recv``; blocks only if it has nothing)."""
+        """Read what the socket has (one ``recv``; blocks only if it has nothing).
+
+        A blocking ``recv`` on a Unix stream socket is also woken, for nothing, each time the
+        peer reads what this side sent (the socket becomes writable and both wait on one
+        queue): a worker would be switched in and out once more per step. A wait in ``poll``
+        for input only is woken by input only."""
+        if self._poll is not None:
+            self._poll.poll()
         chunk = self.sock.recv(65536)
         if not chunk:
             raise LockstepError("connection closed")
@@ -150,7 +162,7 @@ class LockstepWorker:
         self.node = node
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         sock.connect(channel)
-        self.channel = LineChannel(sock)
+        self.channel = LineChannel(sock, wait_for_input=True)
         time_source = getattr(node, "_time_source", None)
         clock_sub = getattr(time_source, "_clock_sub", None)
         if clock_sub is not None:

@@ -23,6 +23,12 @@ What makes it fast, each without changing what a node sees:
   while the graph runs the next: it records on the other core. It takes each topic only up
   to its step's count, so its log times still equal the stamps, and it is sent every step
   completed before it is asked to close.
+- ``/clock`` is data only for the nodes that subscribe to it (the workers' clocks are set by
+  their steps): when only sinks do, a batch's ``/clock`` messages are published together
+  just before the batch is sent, off the critical path.
+- The stepped nodes are pinned to the CPUs in turn (:func:`spread_over_cpus`); workers wait
+  for the coordinator in ``poll`` (see :meth:`LineChannel.fill`), and the coordinator reads
+  every answer that is in once it wakes.
 
 A node that dies, or does not answer within ``answer_timeout_s``, ends the run with an error
 naming it; the recorder is then asked to close its bag (or interrupted), so what was recorded
@@ -62,6 +68,34 @@ _SLICE_S = 0.25  # waits are cut into slices to check that every node is still a
 
 class NodeFailure(RuntimeError):
     """A node process died, failed, or stopped answering."""
+
+
+def spread_over_cpus(workers: list[_Worker]) -> None:
+    """Pin the stepped nodes, every thread of each, to the CPUs in turn, in graph order.
+
+    Left to the scheduler, the nodes of a step and their DDS threads wander between the
+    CPUs and wake each other wherever they last ran; pinned in turn, the nodes that work at
+    once in a step (the two plants, then the two controllers) run side by side, each
+    controller where its plant's state arrives (on two cores, 0.1 ms steps: about a third
+    faster).
+    The coordinator and the sinks are left free to fill the gaps."""
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux: nothing to pin
+        return
+    if len(cpus) < 2:
+        return
+    for i, w in enumerate(workers):
+        cpu = {cpus[i % len(cpus)]}
+        try:
+            threads = os.listdir(f"/proc/{w.proc.pid}/task")
+        except OSError:
+            continue
+        for tid in threads:
+            try:
+                os.sched_setaffinity(int(tid), cpu)
+            except OSError:  # a thread that just ended
+                pass
 
 
 def executable_path(exe: str) -> Path:
@@ -156,7 +190,21 @@ def run_in_processes(
         except OSError:
             raise fail(worker, "is gone") from None
 
+    clock_pending: list[int] = []  # /clock stamps counted in ``totals`` but not yet published
+
+    def publish_clock(t_ns: int, *, now: bool) -> None:
+        totals["/clock"] += 1
+        clock_pending.append(t_ns)
+        if now:
+            flush_clock()
+
+    def flush_clock() -> None:
+        for t_ns in clock_pending:
+            clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
+        clock_pending.clear()
+
     def send_batch(worker: _Worker) -> None:
+        flush_clock()  # a sink's steps count on the /clock messages of those steps
         if not worker.batch:
             return
         if worker.outstanding == 0:
@@ -207,14 +255,13 @@ def run_in_processes(
                 return
             target = (waiting or lagging)[-1]
             ready, _, _ = select.select([target.channel.sock], [], [], _SLICE_S)
+            others = {w.channel.sock: w for w in (*waiting, *sinks) if w.outstanding > 0 and w is not target}
+            if others:  # the earlier nodes have mostly answered by now: read them all at once
+                for sock in select.select(list(others), [], [], 0)[0]:
+                    fill(others[sock])
             if ready:
                 fill(target)
                 continue
-            others = {w.channel.sock: w for w in (*waiting, *sinks) if w.outstanding > 0 and w is not target}
-            if others:
-                ready, _, _ = select.select(list(others), [], [], 0)
-                for sock in ready:
-                    fill(others[sock])
             check_alive()
             now = time.monotonic()
             for w in (*waiting, *lagging):
@@ -289,6 +336,9 @@ def run_in_processes(
                 ask(w, f"R {format_counts(need)}")
             for w in workers.values():
                 answer(w, start_timeout_s)
+                # From here every wait is a select (sliced); a socket timeout would only add
+                # a poll to every send and receive.
+                w.channel.sock.settimeout(None)
             while clock_pub.get_subscription_count() < subscribers.get("/clock", 0):
                 time.sleep(0.005)
             for w in workers.values():
@@ -303,7 +353,12 @@ def run_in_processes(
                 raise NodeFailure(f"lockstep counts one publisher per topic; {', '.join(crowded)} have more")
             sinks[:] = [w for w in order if w.sink]
             graph = [w for w in order if not w.sink]
+            spread_over_cpus(graph)
             predicted: dict[str, int] = {}
+            # Workers' clocks are set by their steps; /clock is data only for the nodes that
+            # subscribe to it. When only sinks do, it is published with their batch of steps,
+            # in one burst: off the critical path, and one wake-up of the readers per batch.
+            clock_first = any("/clock" in w.subscribes for w in graph)
             start = time.perf_counter()
             next_report = start + progress_every_s
             k = 0
@@ -312,8 +367,7 @@ def run_in_processes(
                     summary.interrupted = True
                     break
                 t_ns = current_ns = k * step_ns
-                clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
-                totals["/clock"] += 1
+                publish_clock(t_ns, now=clock_first)
                 stepped = [w for w in graph if w.next_due_ns is None or w.next_due_ns <= t_ns]
                 # Counts a node waits for: earlier nodes of this step publish one message per
                 # topic when due; later ones are seen at the next step (see the docstring).
