@@ -13,18 +13,26 @@ from test_graph_determinism import differences
 pytestmark = requires_ros
 
 
-def test_multi_process_run_equals_the_in_process_run(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "name, duration_s, steps",
+    [
+        ("section6", 0.015, 16),  # two control rates (4 and 1 ms): 16 steps of 1 ms
+        # 0.1 ms steps: many pipelined windows, nodes stepped every step (plants, controllers)
+        # and every 40th (demand, geometry), the recorder batches behind
+        ("section7.2", 0.0123, 124),
+    ],
+)
+def test_multi_process_run_equals_the_in_process_run(name: str, duration_s: float, steps: int, tmp_path: Path) -> None:
     from scan_nodes.bag import load_bag
     from scan_nodes.sim.inprocess import run_in_process
     from scan_nodes.sim.multiprocess import run_in_processes
     from scan_nodes.sim.scenarios import scenario
 
-    # Two control rates (4 and 1 ms) in one short run: 16 steps of 1 ms.
-    spec = scenario("section6").spec.with_overrides({}, 0.015)
+    spec = scenario(name).spec.with_overrides({}, duration_s)
     in_process = run_in_process(spec, str(tmp_path / "inprocess"))
     processes = run_in_processes(spec, str(tmp_path / "processes"))
     assert not processes.interrupted
-    assert processes.steps == in_process.steps == 16
+    assert processes.steps == in_process.steps == steps
     assert processes.received == in_process.received
     a, b = load_bag(tmp_path / "inprocess"), load_bag(tmp_path / "processes")
     assert {t: a.count(t) for t in a.topics} == {t: b.count(t) for t in b.topics}

@@ -22,17 +22,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 MIRRORS = ("large", "small")
 MAX_ANGLE_RAD = math.radians(45.0)  # beyond the mechanical range of either mirror
 
-# Reliable and deep enough that a lockstep step never overflows a queue; subscribers that only
-# need the latest value use LATEST_ONLY.
+# Reliable and deep enough that a lockstep step (or a window of steps over processes) never
+# overflows a queue.
 GRAPH_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-LATEST_ONLY_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )

@@ -17,7 +17,6 @@ from scan_nodes.core.geometry import scan_point
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
-    LATEST_ONLY_QOS,
     MAX_ANGLE_RAD,
     InputGuard,
     Parameters,
@@ -44,10 +43,11 @@ class ScanGeometryNode(Node):
         self.every_state = p.flag("every_state", False, "publish a point for every small-mirror state instead of every period")
         self.guard = InputGuard(self)
         self._small: list[tuple[int, float]] = []  # (stamp ns, angle rad) since the last tick
-        qos = GRAPH_QOS if self.every_state else LATEST_ONLY_QOS
         self._large_history: list[tuple[int, float]] = []  # the latest first, newer ones after it
-        self.create_subscription(MirrorState, "/large/state", self.on_large, qos, raw=True)
-        self.create_subscription(MirrorState, "/small/state", self.on_small, qos, raw=True)
+        # Every state is queued (not only the latest): in a lockstep run over processes the
+        # plants may already have published a later step's state when this node runs.
+        self.create_subscription(MirrorState, "/large/state", self.on_large, GRAPH_QOS, raw=True)
+        self.create_subscription(MirrorState, "/small/state", self.on_small, GRAPH_QOS, raw=True)
         self.point_pub = self.create_publisher(ScanPoint, "/scan/point", GRAPH_QOS)
         self.create_timer(self.period_s, self.on_tick)
 

@@ -15,13 +15,15 @@ The protocol is one text line per message:
   publishers published, or predicts it), run the timers due at ``t_ns`` (all of them at the
   first step), then answer ``D <topic>=<published count>,... <next due ns>`` (``-`` when the
   node has no timer), so that the coordinator steps the node again only when it has work;
-- ``Q <t_ns>``: take what is still waiting at the time of the last step begun, close the node
-  (the recorder closes its bag) and answer ``B <topic>=<received>,...``.
+- ``Q <t_ns>``: close the node (the recorder closes its bag; messages of steps the run did not
+  complete are left untaken) and answer ``B <topic>=<received>,...``.
+
+Several ``S`` lines may come at once (a window of steps): each is handled in turn, as soon as
+its messages are in.
 
 A topic's publications are counted by the DDS publication sequence number of each message
-(one publisher per topic, which the coordinator checks), not by the messages taken: a
-depth-1 subscription of a node that is not stepped for a while drops all but the latest
-message, as in the in-process engine, and must still know when that latest one is in.
+(one publisher per topic, which the coordinator checks), not by the messages taken, so
+that a subscription whose queue dropped old messages still knows when the expected one is in.
 Delivery stops at the expected publication, so that a node that is a few steps behind (the
 recorder) never takes a later step's message early. Waiting for DDS blocks in an rcl wait
 set (a spinning worker would take the CPU from the node it waits for: two cores).
@@ -294,12 +296,9 @@ class LockstepWorker:
                     self._wait_matched(parse_counts(rest))
                     ch.send("OK")
                 elif kind == "Q":
-                    # Messages still waiting were published in the last step the coordinator
-                    # began (a run can end inside a step when a node fails): log them at it.
-                    if rest:
-                        self._clock.set_ros_time_override(Time(nanoseconds=int(rest), clock_type=ClockType.ROS_TIME))
-                    for box in self.inboxes:
-                        self._take(box, None)
+                    # Every step the run completed has been sent (and handled) before this; what
+                    # still waits was published in steps the run did not complete (a node
+                    # failed): it is not part of the run, and is left untaken.
                     close = getattr(self.node, "close", None)
                     if close is not None:
                         close()

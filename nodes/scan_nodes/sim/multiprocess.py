@@ -12,17 +12,19 @@ What makes it fast, each without changing what a node sees:
 - A node with timers is stepped only when one of them is due (it reports when, in its
   answer). The in-process engine delivers such a node's messages only then, too; a node not
   stepped simply gets a later clock jump (rcl timers drop missed periods, never fire twice).
-- Every node due in a step is sent its step at once, not phase by phase. A node's wait for a
-  topic whose publisher comes before it and also runs in this step counts on the publisher's
-  output of this step: a node that publishes to a later node of the same step must publish
-  exactly one message per topic when its timer fires (plants and demand do). The prediction
-  is checked against the publisher's answer, and a mismatch ends the run naming the node.
-- A sink (a node whose output nobody subscribes to: the recorder) is given every
-  step once every other node has answered it, with exact counts. Its steps are sent in
-  batches of ``SINK_BATCH_STEPS`` (one wake-up each) and it may still be working on one batch
-  while the graph runs the next: it records on the other core. It takes each topic only up
-  to its step's count, so its log times still equal the stamps, and it is sent every step
-  completed before it is asked to close.
+- Steps are sent in windows of ``PIPELINE_STEPS``, every due node getting all its steps of
+  the window at once, each with the message counts it must wait for predicted from the
+  schedule: every node publishes exactly one message per topic when its timer fires (a
+  controller once it has a state and a demand, which it has from t = 0). A node starts a
+  step as soon as its inputs are in, so plants and controllers pipeline through the window
+  without a round trip to this process per step. The answers are checked against the
+  prediction step by step (:func:`commit`), and a mismatch ends the run naming the node.
+- A sink (a node whose output nobody subscribes to: the recorder) is given the steps of a
+  window once every other node has answered them, with exact counts, and may still be
+  working on them while the graph runs the next window: it records on the other core. It
+  takes each topic only up to its step's count, so its log times equal the stamps; after a
+  failure it is given every step all nodes completed, and what was published in steps the
+  run did not complete is left out of the bag.
 - ``/clock`` is data only for the nodes that subscribe to it (the workers' clocks are set by
   their steps): when only sinks do, a batch's ``/clock`` messages are published together
   just before the batch is sent, off the critical path.
@@ -62,7 +64,7 @@ from scan_nodes.sim.lockstep import (
 
 # A sink (the recorder) is sent its steps in batches, one wake-up each, and may still be working
 # on one batch while the graph runs the next: the messages wait in its DDS queue (1000 deep).
-SINK_BATCH_STEPS = 8
+PIPELINE_STEPS = 8  # steps sent to the graph's nodes at once (well inside the queues' depth of 100)
 _SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
 
 
@@ -115,7 +117,8 @@ class _Worker:
         self.next_due_ns: int | None = 0  # every node runs at the first step; None: every step
         self.outstanding = 0  # steps sent and not yet answered
         self.reply: str | None = None
-        self.batch: list[str] = []  # a sink's steps not sent yet
+        self.replies: list[str] = []  # answers to steps not yet committed (graph nodes)
+        self.batch: list[str] = []  # steps not sent yet
         self.last_heard = 0.0  # time.monotonic() of the last answer (or of the first pending step)
 
     def describe_exit(self) -> str:
@@ -180,6 +183,7 @@ def run_in_processes(
     sinks: list[_Worker] = []
     totals: dict[str, int] = {"/clock": 0}
     current_ns = 0
+    commit: Callable[[], None] | None = None  # counts the answered steps (set once stepping starts)
 
     def fail(worker: _Worker, what: str) -> NodeFailure:
         return NodeFailure(f"node {worker.name} {what} ({worker.describe_exit()})")
@@ -227,6 +231,8 @@ def run_in_processes(
         worker.outstanding -= 1
         worker.last_heard = time.monotonic()
         worker.reply = reply
+        if not worker.sink:
+            worker.replies.append(reply)
 
     def fill(worker: _Worker) -> None:
         try:
@@ -352,57 +358,88 @@ def run_in_processes(
             if crowded:
                 raise NodeFailure(f"lockstep counts one publisher per topic; {', '.join(crowded)} have more")
             sinks[:] = [w for w in order if w.sink]
+            for w in order:
+                w.replies.clear()  # the discovery answers
             graph = [w for w in order if not w.sink]
             spread_over_cpus(graph)
-            predicted: dict[str, int] = {}
+            # Schedule: a node with timers runs at the multiples of its period (timers are
+            # created before t = 0; the engine fires them at t = 0 too), checked against the
+            # next call each node reports from rcl.
+            periods = spec.periods_ns()
+            node_period = {w.name: periods.get(w.name) for w in graph}
+            relied = {t for w in graph for t in w.subscribes}  # topics a graph node waits for
+            predicted = dict(totals)
+            scheduled: list[tuple[int, int, list[_Worker]]] = []  # (k, t_ns, nodes due) not committed
             # Workers' clocks are set by their steps; /clock is data only for the nodes that
             # subscribe to it. When only sinks do, it is published with their batch of steps,
             # in one burst: off the critical path, and one wake-up of the readers per batch.
             clock_first = any("/clock" in w.subscribes for w in graph)
+
+            def commit() -> None:
+                """Check and count the answers of every step all of whose nodes answered, in
+                order; give the sinks those steps with their exact counts."""
+                nonlocal current_ns
+                while scheduled:
+                    k_done, t_done, due_nodes = scheduled[0]
+                    if any(not w.replies for w in due_nodes):
+                        return
+                    for w in due_nodes:
+                        _, counts, due = w.replies.pop(0).split(" ")
+                        published = parse_counts(counts)
+                        for t in w.publishes:
+                            if t in relied and published.get(t) != totals[t] + 1:
+                                raise NodeFailure(
+                                    f"node {w.name} published {published.get(t, 0) - totals[t]} message(s) on {t} "
+                                    f"at step {k_done} (t = {t_done * 1e-9:.9g} s); the lockstep counts on one "
+                                    "per topic and tick from a node whose output another node waits for"
+                                )
+                        totals.update(published)
+                        period = node_period[w.name]
+                        if period is not None and due != "-" and int(due) != t_done + period:
+                            raise NodeFailure(f"node {w.name} reports its next call at {due} ns, not at {t_done + period} ns")
+                    totals["/clock"] = k_done + 1
+                    for w in sinks:
+                        expected = {t: totals[t] for t in w.subscribes if t in totals}
+                        w.batch.append(f"S {k_done} {t_done} {format_counts(expected)}\n")
+                    current_ns = t_done
+                    scheduled.pop(0)
+
             start = time.perf_counter()
             next_report = start + progress_every_s
             k = 0
-            for k in range(n_steps):
+            while k < n_steps:
                 if stop.signal is not None:
                     summary.interrupted = True
                     break
-                t_ns = current_ns = k * step_ns
-                publish_clock(t_ns, now=clock_first)
-                stepped = [w for w in graph if w.next_due_ns is None or w.next_due_ns <= t_ns]
-                # Counts a node waits for: earlier nodes of this step publish one message per
-                # topic when due; later ones are seen at the next step (see the docstring).
-                predicted.clear()
-                relied: set[str] = set()
-                now = time.monotonic()
-                sent: list[_Worker] = []
-                for w in stepped:
-                    expected = {}
-                    for t in w.subscribes:
-                        if t in predicted:
-                            expected[t] = predicted[t]
-                            relied.add(t)
-                        elif t in totals:
-                            expected[t] = totals[t]
-                    ask(w, f"S {k} {t_ns} {format_counts(expected)}")
-                    w.outstanding += 1
-                    w.last_heard = now
-                    sent.append(w)
-                    for t in w.publishes:
-                        predicted[t] = totals[t] + 1
-                settle(sent, k, t_ns, predicted, relied)
+                # A window of steps is sent at once, each node's wait counts predicted (one
+                # message per topic and tick): a node starts a step as soon as its inputs are
+                # in, so the steps of a window pipeline without this process in the loop.
+                window_end = min(k + PIPELINE_STEPS, n_steps)
+                for kk in range(k, window_end):
+                    t_ns = kk * step_ns
+                    publish_clock(t_ns, now=clock_first)
+                    due_nodes = [w for w in graph if node_period[w.name] is None or t_ns % node_period[w.name] == 0]
+                    for w in due_nodes:
+                        expected = {t: predicted[t] for t in w.subscribes if t in predicted}
+                        w.batch.append(f"S {kk} {t_ns} {format_counts(expected)}\n")
+                        for t in w.publishes:
+                            predicted[t] += 1
+                    scheduled.append((kk, t_ns, due_nodes))
+                predicted["/clock"] = window_end
+                for w in graph:
+                    send_batch(w)
+                pump(graph, answer_timeout_s)
+                commit()
                 for w in sinks:
-                    expected = {t: totals[t] for t in w.subscribes if t in totals}
-                    w.batch.append(f"S {k} {t_ns} {format_counts(expected)}\n")
-                    if len(w.batch) >= SINK_BATCH_STEPS:
-                        send_batch(w)
-                        pump([], answer_timeout_s, sink_lag=SINK_BATCH_STEPS)
-                if progress is not None and (k & 63) == 0:
+                    send_batch(w)
+                pump([], answer_timeout_s, sink_lag=2 * PIPELINE_STEPS)
+                k = window_end
+                if progress is not None:
                     now = time.perf_counter()
                     if now >= next_report:
                         next_report = now + progress_every_s
-                        progress(t_ns * 1e-9, spec.duration_s, t_ns * 1e-9 / (now - start))
-            else:
-                k = n_steps
+                        t_s = (k - 1) * step_ns * 1e-9
+                        progress(t_s, spec.duration_s, t_s / (now - start))
             # The sinks finish every step before they are asked to close (a failure is named).
             for w in sinks:
                 send_batch(w)
@@ -414,6 +451,11 @@ def run_in_processes(
                 progress(summary.simulated_s, spec.duration_s, summary.real_time_factor)
                 print(file=sys.stderr)
     finally:
+        if commit is not None:
+            try:  # the steps every node answered before a failure still go to the sinks
+                commit()
+            except NodeFailure:
+                pass
         recorder = workers.get("recorder")
         # Every node is asked to close at once (the sinks have been sent every completed
         # step); answers to steps still open come first and are skipped.
