@@ -31,6 +31,13 @@ GRAPH_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+LATEST_ONLY_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 
 class ParameterError(ValueError):
     """A node parameter outside what the node allows."""

@@ -17,6 +17,7 @@ from scan_nodes.core.geometry import scan_point
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
+    LATEST_ONLY_QOS,
     MAX_ANGLE_RAD,
     InputGuard,
     Parameters,
@@ -41,13 +42,18 @@ class ScanGeometryNode(Node):
         self.mirror_distance_m = p.number("mirror_distance_m", 0.30, "distance between the mirror axes", low=0.0, high=10.0, unit="m")
         self.period_s = p.number("period_s", 0.004, "publishing period", low=1e-5, high=1.0, unit="s")
         self.every_state = p.flag("every_state", False, "publish a point for every small-mirror state instead of every period")
+        latest_only = p.flag(
+            "latest_only", False,
+            "queue only the latest state of each mirror (enough when no plant can run ahead of this node, as in one lockstep process)",
+        )
         self.guard = InputGuard(self)
         self._small: list[tuple[int, float]] = []  # (stamp ns, angle rad) since the last tick
         self._large_history: list[tuple[int, float]] = []  # the latest first, newer ones after it
-        # Every state is queued (not only the latest): in a lockstep run over processes the
-        # plants may already have published a later step's state when this node runs.
-        self.create_subscription(MirrorState, "/large/state", self.on_large, GRAPH_QOS, raw=True)
-        self.create_subscription(MirrorState, "/small/state", self.on_small, GRAPH_QOS, raw=True)
+        # Every state is queued by default: in a lockstep run over processes the plants may
+        # already have published a later step's state when this node runs.
+        qos = LATEST_ONLY_QOS if latest_only and not self.every_state else GRAPH_QOS
+        self.create_subscription(MirrorState, "/large/state", self.on_large, qos, raw=True)
+        self.create_subscription(MirrorState, "/small/state", self.on_small, qos, raw=True)
         self.point_pub = self.create_publisher(ScanPoint, "/scan/point", GRAPH_QOS)
         self.create_timer(self.period_s, self.on_tick)
 

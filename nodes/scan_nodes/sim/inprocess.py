@@ -97,6 +97,10 @@ def build_nodes(
             if nodes is not None and name not in nodes:
                 continue
             extra = {}
+            if executable == "scan_geometry":
+                # In one lockstep process no plant runs ahead of geometry: the latest state is all
+                # it needs (the values are the same; the older states are not even taken).
+                extra["latest_only"] = True
             if executable == "recorder":
                 if bag_path is None:
                     continue

@@ -64,7 +64,8 @@ from scan_nodes.sim.lockstep import (
 
 # A sink (the recorder) is sent its steps in batches, one wake-up each, and may still be working
 # on one batch while the graph runs the next: the messages wait in its DDS queue (1000 deep).
-PIPELINE_STEPS = 8  # steps sent to the graph's nodes at once (well inside the queues' depth of 100)
+PIPELINE_STEPS = 32  # steps sent to the graph's nodes at once; with the recorder up to two windows
+# behind, a topic has at most 3 x 32 messages unacknowledged, well inside the history of 1000
 _SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
 
 
