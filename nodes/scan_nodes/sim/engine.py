@@ -89,6 +89,19 @@ def _deliver(sub: Subscription, limit: int = -1) -> int:
     return taken
 
 
+def count_publications(pub, counts: dict[str, int]) -> None:
+    """Make ``pub.publish`` count every message it publishes in ``counts[topic]``."""
+    topic = pub.topic_name
+    counts.setdefault(topic, 0)
+    publish = pub.publish
+
+    def counted(msg) -> None:
+        publish(msg)
+        counts[topic] += 1
+
+    pub.publish = counted
+
+
 class LockstepExecutor(Executor):
     """Steps a fixed, ordered set of nodes through simulated time, deterministically."""
 
@@ -162,15 +175,7 @@ class LockstepExecutor(Executor):
         if id(pub) in tracked:
             return
         tracked.add(id(pub))
-        self._published.setdefault(topic, 0)
-        publish = pub.publish
-        published = self._published
-
-        def counted(msg) -> None:
-            publish(msg)
-            published[topic] += 1
-
-        pub.publish = counted
+        count_publications(pub, self._published)
 
     def refresh(self) -> None:
         """Call after nodes created or destroyed subscriptions or timers."""

@@ -45,6 +45,8 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.time import Time
 
+from scan_nodes.sim.engine import count_publications
+
 LOCKSTEP_ENV = "SCANNER_LOCKSTEP"
 DELIVERY_TIMEOUT_S = 5.0
 _WAIT_SLICE_NS = 100_000_000  # a wait for DDS is woken by the data; the slice only bounds it
@@ -181,22 +183,10 @@ class LockstepWorker:
         for pub in node.publishers:
             if pub.topic_name == "/parameter_events" or pub.topic_name.startswith("/rosout"):
                 continue
-            self._count_publications(pub)
+            count_publications(pub, self.published)
         self.steps = 0
         self._wait_set = _rclpy.WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, node.context.handle)
         self._clock = node.get_clock()
-
-    def _count_publications(self, pub) -> None:
-        topic = pub.topic_name
-        self.published[topic] = 0
-        publish = pub.publish
-        published = self.published
-
-        def counted(msg) -> None:
-            publish(msg)
-            published[topic] += 1
-
-        pub.publish = counted
 
     def _take(self, box: _Inbox, upto: int | None) -> bool:
         """Deliver ``box``'s waiting messages up to publication ``upto`` (all when None);
