@@ -22,7 +22,6 @@ from scan_nodes.nodes.common import (
     InputGuard,
     Parameters,
     now_ns,
-    period_ns,
     run_node,
 )
 
@@ -50,7 +49,6 @@ class PlantNode(Node):
         x0 = [math.radians(angle0)] + [0.0] * (order - 1)
         self.plant = StickSlipPlant(model, friction_tc_nm=friction, x0=x0, record_events=False)
         self.guard = InputGuard(self)
-        self._period_ns = period_ns(self.period_s)
         self._held_v = 0.0  # at rest with u = 0 until the first command takes effect
         self._pending: list[tuple[int, float]] = []  # (stamp ns, voltage) not yet in effect
         self._last_ns: int | None = None
