@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from scan_nodes.analysis.metrics import Sinusoid, reference_sinusoid
+# Recorded scan points (m, rad): the same series the core closed loop produces.
+from scan_nodes.core.closedloop import ScanTrace as ScanRun
 
 MIRROR_NAMES = ("large", "small")
 
@@ -68,18 +70,6 @@ class MirrorRun:
     failed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     first_sign: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     total_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-
-@dataclass
-class ScanRun:
-    """Recorded scan points (m, rad)."""
-
-    t: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    range_m: np.ndarray
-    large_angle: np.ndarray
-    small_angle: np.ndarray
 
 
 @dataclass
@@ -213,8 +203,4 @@ def run_from_closedloop(result: Any, source: str = "closedloop") -> Run:
             first_sign=tr.first_sign,
             total_time=tr.total_time,
         )
-    scan = None
-    if result.scan is not None:
-        s = result.scan
-        scan = ScanRun(t=s.t, x=s.x, y=s.y, range_m=s.range_m, large_angle=s.large_angle, small_angle=s.small_angle)
-    return Run(mirrors=mirrors, scan=scan, source=source, duration_s=float(result.duration_s))
+    return Run(mirrors=mirrors, scan=result.scan, source=source, duration_s=float(result.duration_s))
