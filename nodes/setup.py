@@ -1,5 +1,7 @@
 """ament_python package scan_nodes: the scanner's nodes and their ROS-free core."""
 
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "scan_nodes"
@@ -12,6 +14,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/scenarios", sorted(glob("scenarios/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -20,6 +23,7 @@ setup(
     description="Nodes of the two-mirror lidar scanner simulation and their control core.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [f"{exe} = {PACKAGE}.nodes.{exe}:main" for exe in EXECUTABLES],
+        # Through sim.executables: started by './scanner sim --processes' a node runs in lockstep.
+        "console_scripts": [f"{exe} = {PACKAGE}.sim.executables:{exe}" for exe in EXECUTABLES],
     },
 )

@@ -317,4 +317,4 @@ def test_deterministic_and_reset():
     assert ctrl.committed_voltage == 20.0
     ctrl.reset()
     assert ctrl.committed_voltage == 0.0
-    assert controller_module.DEFAULT_TIE_S == 0.5e-6
+    assert controller_module.BANG_TIE_S == 0.5e-6

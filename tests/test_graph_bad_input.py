@@ -25,7 +25,7 @@ BAD_PARAMETERS = [
     ("controller", "mirror", "medium", "one of large, small"),
     ("controller", "mirror", "3", "one of large, small"),
     ("controller", "design", "nominal", "one of c0, damped"),
-    ("controller", "order", "4", "Min: 2, Max: 3"),  # rclpy's integer_range check words it
+    ("controller", "order", "4", "one of 2, 3"),
     ("controller", "order", "'3'", "one of 2, 3"),
     ("controller", "u0_v", "0.0", "(0, 100] V"),
     ("controller", "u0_v", "100.5", "(0, 100] V"),
@@ -40,7 +40,7 @@ BAD_PARAMETERS = [
     ("controller", "target_mode", "moving", "one of"),
     ("plant", "mirror", "medium", "one of large, small"),
     ("plant", "design", "stiff", "one of nominal, c0, damped"),
-    ("plant", "order", "1", "Min: 2, Max: 3"),
+    ("plant", "order", "1", "one of 2, 3"),
     ("plant", "order", "2.5", "one of 2, 3"),
     ("plant", "friction_tc_nm", "-0.1", "[0, 10] N m"),
     ("plant", "friction_tc_nm", "11.0", "[0, 10] N m"),

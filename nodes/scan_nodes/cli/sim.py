@@ -11,11 +11,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections import defaultdict
 from pathlib import Path
 
-from scan_nodes.sim.graph import GraphError, parse_override
-from scan_nodes.sim.scenarios import DEFAULT_SCENARIO, SCENARIOS, scenario
+from scan_nodes.sim.graph import GraphError
+from scan_nodes.sim.run import DEFAULT_SCENARIO, resolve_run, scenario_names
 
 
 def default_bag_dir(name: str) -> Path:
@@ -28,15 +27,32 @@ def default_bag_dir(name: str) -> Path:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="./scanner sim", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"scenario to run (default {DEFAULT_SCENARIO}; --list lists them)")
-    parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
-    parser.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default: the scenario's)")
-    parser.add_argument("--bag", metavar="DIR", help="bag directory to create (default bags/<scenario>-<time>)")
-    parser.add_argument("--processes", action="store_true", help="run every node as its own process (installed executables, lockstep)")
+    parser.add_argument("--scenario", metavar="NAME",
+                        help=f"shipped scenario to run (default {DEFAULT_SCENARIO} unless --params-file is given; --list lists them)")
+    parser.add_argument("--params-file", dest="params_files", action="append", default=[], metavar="FILE",
+                        help="a ROS 2 parameter file layered over the scenario (repeatable, later files win, then -p)")
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
-                        help="override a node parameter, e.g. -p large_controller.u0_v=10 (repeatable)")
+                        help="set a node parameter, e.g. -p large_controller.u0_v=10 (repeatable; wins over the files)")
+    parser.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default: the scenario's)")
+    parser.add_argument("--dump-params", action="store_true",
+                        help="print the resolved run as one parameter file (every parameter of every node) and exit")
+    parser.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
+    parser.add_argument("--bag", metavar="DIR", help="bag directory to create (default bags/<run name>-<time>)")
+    parser.add_argument("--processes", action="store_true", help="run every node as its own process (installed executables, lockstep)")
     parser.add_argument("--no-analysis", action="store_true", help="skip the analysis and plots at the end")
     return parser
+
+
+def list_scenarios() -> None:
+    """Name, duration and description of every shipped scenario (read from the files)."""
+    from scan_nodes.sim.scenarios import scenario
+
+    names = scenario_names()
+    width = max(map(len, names), default=0)
+    for name in names:
+        sc = scenario(name)
+        marker = " (default)" if name == DEFAULT_SCENARIO else ""
+        print(f"{name:<{width}}  {sc.spec.duration_s:g} s  {sc.description}{marker}")
 
 
 def _progress(sim_s: float, duration_s: float, rtf: float) -> None:
@@ -46,28 +62,27 @@ def _progress(sim_s: float, duration_s: float, rtf: float) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.list:
-        width = max(map(len, SCENARIOS))
-        for name, sc in SCENARIOS.items():
-            marker = " (default)" if name == DEFAULT_SCENARIO else ""
-            print(f"{name:<{width}}  {sc.spec.duration_s:g} s  {sc.description}{marker}")
+        list_scenarios()
         return 0
     try:
-        sc = scenario(args.scenario)
-        overrides: dict[str, dict] = defaultdict(dict)
-        for text in args.overrides:
-            node, param, value = parse_override(text)
-            overrides[node][param] = value
-        spec = sc.spec.with_overrides(overrides, args.duration)
-        spec.step_ns()
+        if args.bag and Path(args.bag).exists():
+            raise GraphError(f"--bag {args.bag} exists already; give a new directory")
+        run = resolve_run(args.scenario, args.params_files, args.overrides, args.duration)
     except GraphError as exc:
         print(f"scanner sim: {exc}", file=sys.stderr)
         return 2
-    bag = Path(args.bag) if args.bag else default_bag_dir(sc.name)
+    if args.dump_params:
+        sys.stdout.write(run.to_yaml())
+        return 0
+    spec = run.spec
+    bag = Path(args.bag) if args.bag else default_bag_dir(run.name)
     if bag.exists():
         print(f"scanner sim: --bag {bag} exists already; give a new directory", file=sys.stderr)
         return 2
     bag.parent.mkdir(parents=True, exist_ok=True)
-    print(f"scenario {sc.name}: {sc.description}", file=sys.stderr)
+    print(f"run {run.name}: {run.description}", file=sys.stderr)
+    for mirror, lead in run.auto_leads_deg.items():
+        print(f"  {mirror} mirror: automatic phase lead {lead:.4f} deg", file=sys.stderr)
     print(f"  {spec.duration_s:g} s simulated in steps of {spec.step_ns() * 1e-6:g} ms, recording to {bag}", file=sys.stderr)
     from scan_nodes.nodes.common import ParameterError
 

@@ -17,6 +17,7 @@ Everything here is SI and free of ROS.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from functools import lru_cache
 
@@ -41,6 +42,15 @@ class ActuatorParams:
     Kb: float = 0.283  # back-EMF constant [V s/rad]
     Lm: float = 4.5e-3  # LAT inductance [H]
 
+    def __post_init__(self) -> None:
+        for name in ("c", "h", "J", "Rm", "Kt", "Kb", "Lm"):
+            value = getattr(self, name)
+            positive = name in ("J", "Rm", "Kt", "Lm")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or (
+                value <= 0.0 if positive else value < 0.0
+            ):
+                raise ValueError(f"{name} must be a finite number {'>' if positive else '>='} 0, got {value!r}")
+
 
 # Report sections 3.3 (small) and 3.4.1 (large).
 LARGE_MIRROR = ActuatorParams(c=1.54, h=0.02, J=4.9e-3)
@@ -54,11 +64,16 @@ def check_choice(name: str, value: object, allowed: tuple) -> None:
         raise ValueError(f"{name} must be one of {', '.join(map(str, allowed))}, got {value!r}")
 
 
-def design_params(mirror: str, design: str) -> ActuatorParams:
-    """Parameters of ``mirror`` (``large``/``small``) in ``design`` (``nominal``/``c0``/``damped``)."""
+def design_params(mirror: str, design: str, physics: ActuatorParams | None = None) -> ActuatorParams:
+    """Parameters of ``mirror`` (``large``/``small``) in ``design`` (``nominal``/``c0``/``damped``).
+
+    ``physics``: the actuator's physical parameters before the design's correction (default: the
+    report's, :data:`NOMINAL_PARAMS`); ``c0`` then sets the stiffness to 0, ``damped`` multiplies
+    the damping by :data:`DAMPING_FACTOR`.
+    """
     check_choice("mirror", mirror, MIRRORS)
     check_choice("design", design, DESIGNS)
-    params = NOMINAL_PARAMS[mirror]
+    params = NOMINAL_PARAMS[mirror] if physics is None else physics
     if design == "c0":
         return replace(params, c=0.0)
     if design == "damped":
@@ -132,9 +147,9 @@ def _zoh(a_bytes: bytes, b_bytes: bytes, n: int, dt: float) -> tuple[np.ndarray,
     return phi, gamma
 
 
-def linear_model(mirror: str, design: str = "c0", order: int = 3) -> LinearModel:
-    """The linear model of ``mirror`` in ``design`` and ``order``."""
-    params = design_params(mirror, design)
+def linear_model(mirror: str, design: str = "c0", order: int = 3, physics: ActuatorParams | None = None) -> LinearModel:
+    """The linear model of ``mirror`` in ``design`` and ``order`` (``physics``: see :func:`design_params`)."""
+    params = design_params(mirror, design, physics)
     a, b = state_matrices(params, order)
     a.setflags(write=False)
     b.setflags(write=False)

@@ -24,40 +24,38 @@ and controller decisions at control instants, scan points.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from scan_nodes.core.actuator import MIRRORS, check_choice, linear_model
+from scan_nodes.core.actuator import MIRRORS, ActuatorParams, check_choice, linear_model
 from scan_nodes.core.controller import ControllerConfig, TrackingController
 from scan_nodes.core.demand import DemandConfig
-from scan_nodes.core.geometry import scan_point
+from scan_nodes.core.geometry import GeometryConfig, scan_point
+from scan_nodes.core.plant import PlantConfig
 from scan_nodes.core.stickslip import StickSlipPlant
 
 NS_PER_S = 1_000_000_000
-DEFAULT_SCAN_PERIOD_S = 0.004  # the demand/scan sampling imposed by the scanning system (report 7.2)
-DEFAULT_RANGE_M = 200.0
-DEFAULT_MIRROR_DISTANCE_M = 0.30
-DEFAULT_FRICTION_TC_NM = 0.1  # model-facts: pinned by the report's section-6 run
 
 
 @dataclass(frozen=True)
 class MirrorScenario:
     """One mirror's part of a scenario: demand, controller, plant and its output period.
 
-    ``plant_period_s = None`` means the controller's period. ``auto_phase_shift = True``:
-    :func:`simulate` replaces ``demand.phase_shift_deg`` by
-    :func:`scan_nodes.analysis.phase.auto_phase_shift_deg` of this scenario (deterministic).
+    The plant fields are those of :class:`~scan_nodes.core.plant.PlantConfig` (same defaults);
+    ``plant_period_s = None`` means the controller's period; ``plant_physics = None`` the report's
+    physical parameters. The demand's phase shift is a number: an automatic lead is resolved
+    before (:func:`scan_nodes.core.phaselead.resolve_phase_leads`).
     """
 
     demand: DemandConfig
     controller: ControllerConfig
-    plant_design: str = "c0"
-    plant_order: int = 3
-    friction_tc_nm: float = DEFAULT_FRICTION_TC_NM
+    plant_design: str = PlantConfig.design
+    plant_order: int = PlantConfig.order
+    friction_tc_nm: float = PlantConfig.friction_tc_nm
     plant_period_s: float | None = None
-    auto_phase_shift: bool = False
+    plant_physics: ActuatorParams | None = None
 
     @property
     def plant_period(self) -> float:
@@ -70,9 +68,9 @@ class ScenarioConfig:
 
     mirrors: dict[str, MirrorScenario]
     duration_s: float
-    scan_period_s: float = DEFAULT_SCAN_PERIOD_S
-    range_m: float = DEFAULT_RANGE_M
-    mirror_distance_m: float = DEFAULT_MIRROR_DISTANCE_M
+    scan_period_s: float = GeometryConfig.period_s
+    range_m: float = GeometryConfig.range_m
+    mirror_distance_m: float = GeometryConfig.mirror_distance_m
 
 
 @dataclass
@@ -144,26 +142,12 @@ def _ticks(period_ns: int, dt_ns: int, name: str) -> int:
     return period_ns // dt_ns
 
 
-def resolve_phase_shifts(config: ScenarioConfig) -> ScenarioConfig:
-    """``config`` with the phase shift of every ``auto_phase_shift`` mirror computed and filled in."""
-    mirrors = {}
-    for name, ms in config.mirrors.items():
-        if ms.auto_phase_shift:
-            from scan_nodes.analysis.phase import auto_phase_shift_deg  # the analysis builds on this module
-
-            shift = auto_phase_shift_deg(ms)
-            ms = replace(ms, demand=replace(ms.demand, phase_shift_deg=shift), auto_phase_shift=False)
-        mirrors[name] = ms
-    return replace(config, mirrors=mirrors)
-
-
 def simulate(config: ScenarioConfig, keep_decisions: bool = False) -> ClosedLoopResult:
     """Run ``config`` and return every published value (see the module docstring for the timing)."""
     if not config.mirrors:
         raise ValueError("a scenario needs at least one mirror")
     for name in config.mirrors:
         check_choice("mirror", name, MIRRORS)
-    config = resolve_phase_shifts(config)
     duration_ns = _ns(config.duration_s, "duration_s")
     with_scan = {"large", "small"} <= set(config.mirrors)
     periods: dict[str, int] = {}
@@ -179,7 +163,7 @@ def simulate(config: ScenarioConfig, keep_decisions: bool = False) -> ClosedLoop
 
     loops = {}
     for name, ms in config.mirrors.items():
-        model = linear_model(name, ms.plant_design, ms.plant_order)
+        model = linear_model(name, ms.plant_design, ms.plant_order, ms.plant_physics)
         loops[name] = {
             "cfg": ms,
             "plant": StickSlipPlant(model, friction_tc_nm=ms.friction_tc_nm),

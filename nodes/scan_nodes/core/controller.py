@@ -44,10 +44,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from .actuator import MIRRORS, ORDERS, check_choice, linear_model
+from .params import param
 from .timeoptimal import TimeOptimalSolver
 
 __all__ = [
     "AIMS",
+    "BANG_TIE_S",
     "OUTPUT_RULES",
     "TARGET_MODES",
     "CONTROLLER_DESIGNS",
@@ -61,7 +63,9 @@ AIMS = ("latest", "next")
 OUTPUT_RULES = ("bang", "average", "rounded")
 TARGET_MODES = ("auto", "static", "equilibrium")
 CONTROLLER_DESIGNS = ("c0", "damped")  # real eigenvalues: the time-optimal method applies
-DEFAULT_TIE_S = 0.5e-6  # model-facts: a first interval shorter than ~0.5 us is a numerical tie
+# model-facts: a plan whose first interval is shorter than about 0.5 us is a numerical tie and
+# counts as already switched (the reading that reproduces the report's section-6 runs).
+BANG_TIE_S = 0.5e-6
 
 
 def _finite_positive(name: str, value: object, unit: str) -> None:
@@ -71,20 +75,23 @@ def _finite_positive(name: str, value: object, unit: str) -> None:
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Configuration of one mirror's tracking controller (see the module docstring)."""
+    """Configuration of one mirror's tracking controller (see the module docstring).
 
-    mirror: str
-    design: str = "c0"
-    order: int = 3
-    u0_v: float = 20.0
-    control_period_s: float = 1e-3
-    prediction: bool = True
-    aim: str = "latest"
-    output_rule: str = "bang"
-    target_mode: str = "auto"
-    computation_delay: bool = True
-    tie_s: float = DEFAULT_TIE_S
-    warm_start: bool = True  # "corrected" warm start: same plans as cold, faster (bench solver)
+    Each field is also the controller node's parameter of that name (:func:`~scan_nodes.core.params.param`).
+    """
+
+    mirror: str = param("large", "which mirror this controller drives", choices=MIRRORS)
+    design: str = param("c0", "controller model design: c0 (zero pivot stiffness) or damped (damping x10)", choices=CONTROLLER_DESIGNS)
+    order: int = param(3, "order of the controller's model", choices=ORDERS)
+    u0_v: float = param(20.0, "control bound |u| <= u0", unit="V", low=0.0, high=100.0, low_open=True)
+    control_period_s: float = param(1e-3, "control period (e.g. 0.004, 0.001 or 0.0001)", unit="s", low=1e-5, high=0.1)
+    prediction: bool = param(True, "one-step prediction: solve from the state predicted for the next instant")
+    aim: str = param("latest", "which demand sample is aimed at", choices=AIMS)
+    output_rule: str = param("bang", "output when the plan is shorter than a period", choices=OUTPUT_RULES)
+    target_mode: str = param("auto", "target: static [phi_d,0,0], equilibrium (shifted bounds), auto by design", choices=TARGET_MODES)
+    computation_delay: bool = param(True, "apply the voltage computed at t_k from t_k + Ts (one period of computation)")
+    tie_s: float = param(BANG_TIE_S, "bang rule: a plan's first interval shorter than this counts as already switched", unit="s", low=0.0, high=0.1, high_open=True)
+    warm_start: bool = param(True, "warm-start the solver from the previous plan (same plans as cold, faster)")
 
     def __post_init__(self) -> None:
         check_choice("mirror", self.mirror, MIRRORS)

@@ -19,14 +19,25 @@ time that is ``k Ts`` up to float rounding counts as sample ``k`` (see ``sample_
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["WAVEFORMS", "DemandConfig", "default_demand", "SAMPLE_INSTANT_TOLERANCE"]
+from .params import FLOAT, STRING, param
+
+__all__ = ["DEMAND_SAMPLE_PERIOD_S", "REPORT_DEMANDS", "WAVEFORMS", "DemandConfig", "default_demand", "SAMPLE_INSTANT_TOLERANCE"]
 
 WAVEFORMS = ("sine", "cosine", "square", "constant")
+# The report's demand sampling (4 ms, imposed by the scanning system, section 7.2), also the
+# default period of the scan points.
+DEMAND_SAMPLE_PERIOD_S = 0.004
+# The report's demands (Tables 1 and 2, model-facts): large 8.35 deg cos(2 pi 2.5 t), small -3.57 deg sin(2 pi 20 t).
+REPORT_DEMANDS: dict[str, dict[str, float | str]] = {
+    "large": {"waveform": "cosine", "amplitude_deg": 8.35, "frequency_hz": 2.5},
+    "small": {"waveform": "sine", "amplitude_deg": -3.57, "frequency_hz": 20.0},
+}
 # A time within this fraction of a sample period BELOW a sample instant counts as that instant:
 # t = k*Ts evaluated in floating point can land one ulp short of it.
 SAMPLE_INSTANT_TOLERANCE = 1e-9
@@ -36,13 +47,18 @@ TWO_PI = 2.0 * math.pi
 
 @dataclass(frozen=True)
 class DemandConfig:
-    """A demand signal and its sampling.  All methods return radians."""
+    """A demand signal and its sampling.  All methods return radians.
 
-    waveform: str
-    amplitude_deg: float
-    frequency_hz: float = 0.0
-    phase_shift_deg: float = 0.0
-    sample_period_s: float = 0.004
+    The fields are the demand generator's parameters (``sample_period_s`` once, the others once
+    per mirror, prefixed ``large.`` / ``small.``; their defaults there are :data:`REPORT_DEMANDS`).
+    """
+
+    waveform: str = param(dataclasses.MISSING, "demand waveform", type=STRING, choices=WAVEFORMS)
+    amplitude_deg: float = param(dataclasses.MISSING, "signed demand amplitude", type=FLOAT, unit="deg", low=-30.0, high=30.0)
+    frequency_hz: float = param(0.0, "demand frequency", unit="Hz", low=0.0, high=500.0)
+    phase_shift_deg: float = param(0.0, "phase lead added to the waveform's argument ('auto': the lead the loop needs, resolved before the run)",
+                                   unit="deg", low=-360.0, high=360.0, words=("auto",))
+    sample_period_s: float = param(DEMAND_SAMPLE_PERIOD_S, "demand sampling period (zero-order hold)", unit="s", low=1e-5, high=1.0)
 
     def __post_init__(self) -> None:
         if self.waveform not in WAVEFORMS:
@@ -111,11 +127,6 @@ def default_demand(mirror: str, **overrides: float | str) -> DemandConfig:
 
     ``large``: ``8.35 deg cos(2 pi 2.5 t)``; ``small``: ``-3.57 deg sin(2 pi 20 t)``; 4 ms hold.
     """
-    if mirror == "large":
-        base = dict(waveform="cosine", amplitude_deg=8.35, frequency_hz=2.5)
-    elif mirror == "small":
-        base = dict(waveform="sine", amplitude_deg=-3.57, frequency_hz=20.0)
-    else:
-        raise ValueError(f"mirror must be one of large, small, got {mirror!r}")
-    base.update(overrides)
-    return DemandConfig(**base)  # type: ignore[arg-type]
+    if mirror not in REPORT_DEMANDS:
+        raise ValueError(f"mirror must be one of {', '.join(REPORT_DEMANDS)}, got {mirror!r}")
+    return DemandConfig(**{**REPORT_DEMANDS[mirror], **overrides})  # type: ignore[arg-type]

@@ -11,12 +11,14 @@ the beam by twice its mechanical angle.  Exact ray tracing gives (model-facts)::
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from .demand import default_demand
+from .demand import DEMAND_SAMPLE_PERIOD_S, default_demand
+from .params import declared, param
 
-__all__ = ["scan_point", "ideal_scan_pattern", "DEFAULT_RANGE_M", "DEFAULT_MIRROR_DISTANCE_M"]
+__all__ = ["scan_point", "ideal_scan_pattern", "DEFAULT_RANGE_M", "DEFAULT_MIRROR_DISTANCE_M", "GeometryConfig"]
 
 DEFAULT_RANGE_M = 200.0  # Table 1
 DEFAULT_MIRROR_DISTANCE_M = 0.30  # e, distance between the mirror axes (model-facts)
@@ -74,3 +76,22 @@ def ideal_scan_pattern(
     small = default_demand("small", phase_shift_deg=small_phase_shift_deg).angle(t)
     x, y = scan_point(large, small, range_m, mirror_distance_m)
     return {"theta_large": large, "theta_small": small, "x": x, "y": y}
+
+
+@dataclass(frozen=True)
+class GeometryConfig:
+    """The scan geometry node's parameters (also the closed loop's scan points)."""
+
+    range_m: float = param(DEFAULT_RANGE_M, "range of the vertical plane from the large mirror's axis", unit="m",
+                           low=0.0, high=100_000.0, low_open=True)
+    mirror_distance_m: float = param(DEFAULT_MIRROR_DISTANCE_M, "distance e between the mirror axes", unit="m", low=0.0, high=10.0)
+    period_s: float = param(DEMAND_SAMPLE_PERIOD_S, "publishing period of the scan points", unit="s", low=1e-5, high=1.0)
+    every_state: bool = param(False, "publish a point for every small-mirror state instead of every period")
+    latest_only: bool = param(
+        False, "queue only the latest state of each mirror (enough when no plant can run ahead of this node, as in one lockstep process)",
+        set_by_runner=True,
+    )
+
+    def __post_init__(self) -> None:
+        for p in declared(GeometryConfig):
+            p.check(getattr(self, p.name))

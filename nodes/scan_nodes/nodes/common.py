@@ -1,25 +1,30 @@
 """What every scanner node shares: validated parameters, QoS, stamps, input checks, ``main``.
 
-Parameters are declared with a description and their allowed range or choices (visible to
-``ros2 param describe``), and validated here so that a bad value stops the node at start
-with one message naming the parameter and what is allowed, never a traceback. Numbers given
-as integers on the command line (``-p u0_v:=20``) are accepted for float parameters.
+Parameters come from the core's table (:mod:`scan_nodes.core.nodeparams`): declared with a
+description and their allowed range or choices (visible to ``ros2 param describe``), and
+checked with the table so that a bad value stops the node at start with one message naming
+the parameter and what is allowed, never a traceback. Numbers given as integers on the
+command line (``-p u0_v:=20``) are accepted for float parameters.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-MIRRORS = ("large", "small")
+from scan_nodes.core.actuator import MIRRORS  # noqa: F401 - the nodes' mirrors are the core's
+from scan_nodes.core.nodeparams import build_config, node_params
+from scan_nodes.core.params import FLOAT, INT, Param, ParameterError
+
 MAX_ANGLE_RAD = math.radians(45.0)  # beyond the mechanical range of either mirror
 
 # Reliable and deep enough that a lockstep step (or a window of steps over processes) never
@@ -39,118 +44,66 @@ LATEST_ONLY_QOS = QoSProfile(
 )
 
 
-class ParameterError(ValueError):
-    """A node parameter outside what the node allows."""
-
-
-def _describe_range(low: float | None, high: float | None, low_open: bool, high_open: bool, unit: str) -> str:
-    left = "(" if low_open else "["
-    right = ")" if high_open else "]"
-    lo = "-inf" if low is None else f"{low:g}"
-    hi = "inf" if high is None else f"{high:g}"
-    return f"a number in {left}{lo}, {hi}{right}{' ' + unit if unit else ''}"
-
-
 class Parameters:
-    """Declares and validates the parameters of one node."""
+    """Declares one node's parameters from the core's table and checks them with it.
+
+    Each is declared with its description, what it allows (``additional_constraints``), its
+    range (``floating_point_range`` / ``integer_range``) and ``read_only`` as the table says, so
+    ``ros2 param describe`` shows them; a bad value stops the node with one message naming the
+    parameter and what is allowed (the same words as ``./scanner sim`` uses before a run).
+    """
 
     def __init__(self, node: Node) -> None:
         self._node = node
 
-    def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
-        desc = ParameterDescriptor(description=description, **descriptor)
-        try:
-            return self._node.declare_parameter(name, default, desc).value
-        except Exception as exc:  # rclpy raises several types; all mean "bad value"
-            raise ParameterError(f"{self._node.get_name()}: parameter {name}: {exc}") from None
+    def _fail(self, p: Param, value: Any) -> ParameterError:
+        return ParameterError(f"{self._node.get_name()}: parameter {p.name} must be {p.allowed()}, got {value!r}")
 
-    def number(
-        self,
-        name: str,
-        default: float,
-        description: str,
-        *,
-        low: float | None = None,
-        high: float | None = None,
-        low_open: bool = False,
-        high_open: bool = False,
-        unit: str = "",
-    ) -> float:
-        """A float parameter in the given interval (integers accepted)."""
-        allowed = _describe_range(low, high, low_open, high_open, unit)
-        extra: dict[str, Any] = {"dynamic_typing": True}
-        value = self._declare(name, float(default), f"{description} ({allowed})", **extra)
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        if ok:
-            value = float(value)
-            ok = not (
-                (low is not None and (value < low or (low_open and value == low)))
-                or (high is not None and (value > high or (high_open and value == high)))
-            )
-        if not ok:
-            raise ParameterError(f"{self._node.get_name()}: parameter {name} must be {allowed}, got {value!r}")
-        return value
-
-    def number_or(
-        self,
-        name: str,
-        default: float,
-        description: str,
-        *,
-        low: float,
-        high: float,
-        unit: str = "",
-        words: Sequence[str],
-    ) -> float | str:
-        """A float parameter in ``[low, high]``, or one of the keywords ``words``."""
-        value = self._declare(name, float(default), description, dynamic_typing=True)
-        if isinstance(value, str) and value in words:
-            return value
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and low <= value <= high
-        if not ok:
-            allowed = _describe_range(low, high, False, False, unit) + " or " + " or ".join(repr(w) for w in words)
-            raise ParameterError(f"{self._node.get_name()}: parameter {name} must be {allowed}, got {value!r}")
-        return float(value)
-
-    def integer(self, name: str, default: int, description: str, *, choices: Sequence[int]) -> int:
-        """An integer parameter from ``choices``."""
-        rng = IntegerRange(from_value=min(choices), to_value=max(choices), step=1)
-        value = self._declare(name, default, description, dynamic_typing=True, integer_range=[rng])
-        if isinstance(value, bool) or not isinstance(value, int) or value not in choices:
-            allowed = ", ".join(map(str, choices))
-            raise ParameterError(f"{self._node.get_name()}: parameter {name} must be one of {allowed}, got {value!r}")
-        return int(value)
-
-    def choice(self, name: str, default: str, description: str, *, choices: Sequence[str]) -> str:
-        """A string parameter from ``choices``."""
-        allowed = ", ".join(choices)
-        value = self._declare(
-            name, default, description, dynamic_typing=True, additional_constraints=f"one of: {allowed}"
+    def declare(self, p: Param) -> Any:
+        """Declare ``p`` and return its checked value (a double given as an integer becomes a float)."""
+        descriptor = ParameterDescriptor(
+            description=p.description, additional_constraints=p.allowed(), read_only=p.read_only, dynamic_typing=True
         )
-        if value not in choices:
-            raise ParameterError(f"{self._node.get_name()}: parameter {name} must be one of {allowed}, got {value!r}")
-        return str(value)
+        if p.type == INT and p.choices:
+            descriptor.integer_range = [IntegerRange(from_value=min(p.choices), to_value=max(p.choices), step=1)]
+        if p.type == FLOAT and p.low is not None and p.high is not None:
+            descriptor.floating_point_range = [FloatingPointRange(from_value=p.low, to_value=p.high, step=0.0)]
+        default = list(p.default) if isinstance(p.default, tuple) else p.default
+        try:
+            value = self._node.declare_parameter(p.name, default, descriptor).value
+        except Exception:  # rclpy refused the value (range, type): say it in the table's words
+            # rclpy has no public accessor for the value it refused; its overrides table holds it.
+            override = getattr(self._node, "_parameter_overrides", {}).get(p.name)
+            raise self._fail(p, override.value if override is not None else default) from None
+        if p.words and value in p.words:
+            raise ParameterError(
+                f"{self._node.get_name()}: parameter {p.name} is {value!r}, which a run description resolves before the run "
+                f"('./scanner sim --dump-params' prints the value); a node takes {dataclasses.replace(p, words=()).allowed()}"
+            )
+        try:
+            return p.check(value)
+        except ParameterError:
+            raise self._fail(p, value) from None
 
-    def flag(self, name: str, default: bool, description: str) -> bool:
-        """A boolean parameter."""
-        value = self._declare(name, default, description, dynamic_typing=True)
-        if not isinstance(value, bool):
-            raise ParameterError(f"{self._node.get_name()}: parameter {name} must be true or false, got {value!r}")
-        return value
+    def declare_kind(self, kind: str) -> dict[str, Any]:
+        """Declare every parameter of node kind ``kind`` (``mirror`` first: the plant's defaults depend on it)."""
+        params = node_params(kind)
+        values: dict[str, Any] = {}
+        if any(p.name == "mirror" for p in params):
+            values["mirror"] = self.declare(next(p for p in params if p.name == "mirror"))
+            params = node_params(kind, values["mirror"])
+        for p in params:
+            if p.name not in values:
+                values[p.name] = self.declare(p)
+        return values
 
-    def text(self, name: str, default: str, description: str) -> str:
-        """A free string parameter."""
-        value = self._declare(name, default, description, dynamic_typing=True)
-        if not isinstance(value, str):
-            raise ParameterError(f"{self._node.get_name()}: parameter {name} must be a string, got {value!r}")
-        return value
-
-    def strings(self, name: str, default: Sequence[str], description: str) -> list[str]:
-        """A string-array parameter."""
-        value = self._declare(name, list(default), description, dynamic_typing=True)
-        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
-            raise ParameterError(f"{self._node.get_name()}: parameter {name} must be a list of strings, got {value!r}")
-        return list(value)
+    def config(self, kind: str) -> Any:
+        """The core configuration of this ``kind`` node from its declared parameters."""
+        values = self.declare_kind(kind)
+        try:
+            return build_config(kind, values)
+        except ParameterError as exc:
+            raise ParameterError(f"{self._node.get_name()}: {exc}") from None
 
 
 def stamp_ns(stamp: Any) -> int:
@@ -206,24 +159,20 @@ class InputGuard:
         return True
 
 
-def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """``main`` of every node executable: init, build, spin, and shut down cleanly.
+def run_node(
+    factory: Callable[[], Node], args: Sequence[str] | None = None, *, spin: Callable[[Node], None] | None = None
+) -> int:
+    """``main`` of every node executable: init, build, spin (or ``spin(node)``), and shut down cleanly.
 
-    In lockstep mode (started by ``./scanner sim --processes``), the node is stepped by the
-    simulation's coordinator instead of spinning freely.
+    ``spin``: how to run the built node instead of ``rclpy.spin`` (the simulation's lockstep
+    worker, see :mod:`scan_nodes.sim.executables`); a bad parameter exits with code 2 and one line.
     """
-    from scan_nodes.sim.lockstep import LockstepWorker, lockstep_channel_from_env
-
     rclpy.init(args=args)
     node: Node | None = None
     code = 0
     try:
         node = factory()
-        channel = lockstep_channel_from_env()
-        if channel is not None:
-            LockstepWorker(node, channel).run()
-        else:
-            rclpy.spin(node)
+        (spin or rclpy.spin)(node)
     except ParameterError as exc:
         print(str(exc), file=sys.stderr)
         code = 2

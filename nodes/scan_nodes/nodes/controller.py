@@ -15,20 +15,13 @@ import sys
 from rclpy.node import Node
 from scan_msgs.msg import ControllerStatus, MirrorCommand, MirrorDemand, MirrorState
 
-from scan_nodes.core.controller import (
-    AIMS,
-    OUTPUT_RULES,
-    TARGET_MODES,
-    ControllerConfig,
-    TrackingController,
-)
+from scan_nodes.core.controller import ControllerConfig, TrackingController
 from scan_nodes.core.demand import DemandConfig
 from scan_nodes.core.timeoptimal import warm_up
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
     MAX_ANGLE_RAD,
-    MIRRORS,
     InputGuard,
     Parameters,
     now_ns,
@@ -67,20 +60,8 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("controller", **kwargs)
-        p = Parameters(self)
-        self.mirror = p.choice("mirror", "large", "which mirror this controller drives", choices=MIRRORS)
-        config = ControllerConfig(
-            mirror=self.mirror,
-            design=p.choice("design", "c0", "controller model design: c0 (zero pivot stiffness) or damped (damping x10)", choices=("c0", "damped")),
-            order=p.integer("order", 3, "order of the controller's model", choices=(2, 3)),
-            u0_v=p.number("u0_v", 20.0, "control bound |u| <= u0", low=0.0, high=100.0, low_open=True, unit="V"),
-            control_period_s=p.number("control_period_s", 1e-3, "control period (e.g. 0.004, 0.001 or 0.0001)", low=1e-5, high=0.1, unit="s"),
-            prediction=p.flag("prediction", True, "one-step prediction: solve from the state predicted for the next instant"),
-            computation_delay=p.flag("computation_delay", True, "apply the voltage computed at t_k from t_k + Ts (one period of computation)"),
-            aim=p.choice("aim", "latest", "which demand sample is aimed at", choices=AIMS),
-            output_rule=p.choice("output_rule", "bang", "output when the plan is shorter than a period", choices=OUTPUT_RULES),
-            target_mode=p.choice("target_mode", "auto", "target: static [phi_d,0,0], equilibrium (shifted bounds), auto by design", choices=TARGET_MODES),
-        )
+        config: ControllerConfig = Parameters(self).config("controller")
+        self.mirror = config.mirror
         self.config = config
         self._aim_next = config.aim == "next"
         # Load (or compile) the solver's kernels now: the first control instant must not pay it.

@@ -7,18 +7,15 @@ period on ``/<mirror>/state``. The physics is :class:`scan_nodes.core.stickslip.
 
 from __future__ import annotations
 
-import math
 import sys
 
 from rclpy.node import Node
 from scan_msgs.msg import MirrorCommand, MirrorState
 
-from scan_nodes.core.actuator import DESIGNS, linear_model
-from scan_nodes.core.stickslip import StickSlipPlant
+from scan_nodes.core.plant import PlantConfig
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
-    MIRRORS,
     InputGuard,
     Parameters,
     now_ns,
@@ -38,16 +35,11 @@ class PlantNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("plant", **kwargs)
-        p = Parameters(self)
-        self.mirror = p.choice("mirror", "large", "which mirror this plant simulates", choices=MIRRORS)
-        design = p.choice("design", "c0", "actuator design: nominal (report data), c0 (zero pivot stiffness), damped (damping x10)", choices=DESIGNS)
-        order = p.integer("order", 3, "model order: 3 [phi, omega, i] or 2 (simplified, no inductance)", choices=(2, 3))
-        friction = p.number("friction_tc_nm", 0.1, "Coulomb friction level T_C", low=0.0, high=10.0, unit="N m")
-        self.period_s = p.number("period_s", 1e-3, "integration and publishing period", low=1e-5, high=0.1, unit="s")
-        angle0 = p.number("initial_angle_deg", 0.0, "initial mirror angle (at rest)", low=-30.0, high=30.0, unit="deg")
-        model = linear_model(self.mirror, design, order)
-        x0 = [math.radians(angle0)] + [0.0] * (order - 1)
-        self.plant = StickSlipPlant(model, friction_tc_nm=friction, x0=x0, record_events=False)
+        config: PlantConfig = Parameters(self).config("plant")
+        self.config = config
+        self.mirror = config.mirror
+        self.period_s = config.period_s
+        self.plant = config.make_plant()
         self.guard = InputGuard(self)
         self._held_v = 0.0  # at rest with u = 0 until the first command takes effect
         self._pending: list[tuple[int, float]] = []  # (stamp ns, voltage) not yet in effect

@@ -19,6 +19,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from scan_nodes.bag.errors import BagError
 from scan_nodes.bag.typesys import SCAN_TOPICS
 from scan_nodes.bag.writer import BagWriter
+from scan_nodes.core.nodeparams import RecorderConfig
 from scan_nodes.nodes.common import ParameterError, Parameters, run_node
 
 RECORD_QOS = QoSProfile(
@@ -40,14 +41,10 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("recorder", **kwargs)
-        p = Parameters(self)
-        bag_path = p.text("bag_path", "", "directory of the bag to create (must not exist)")
-        topics = p.strings("topics", list(SCAN_TOPICS), "topics to record (default: every topic of the graph and /clock)")
+        config: RecorderConfig = Parameters(self).config("recorder")
+        bag_path, topics = config.bag_path, config.topics
         if not bag_path:
             raise ParameterError("recorder: parameter bag_path must name a directory to create, got ''")
-        unknown = [t for t in topics if t not in SCAN_TOPICS]
-        if unknown:
-            raise ParameterError(f"recorder: parameter topics must be among {', '.join(SCAN_TOPICS)}, got {unknown}")
         if Path(bag_path).exists():
             raise ParameterError(f"recorder: parameter bag_path must not exist yet, got {bag_path!r}")
         self.topics = {t: SCAN_TOPICS[t] for t in topics}

@@ -13,7 +13,7 @@ import sys
 from rclpy.node import Node
 from scan_msgs.msg import MirrorState, ScanPoint
 
-from scan_nodes.core.geometry import scan_point
+from scan_nodes.core.geometry import GeometryConfig, scan_point
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
@@ -37,15 +37,12 @@ class ScanGeometryNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("scan_geometry", **kwargs)
-        p = Parameters(self)
-        self.range_m = p.number("range_m", 200.0, "range of the vertical plane from the large mirror's axis", low=0.0, high=100_000.0, low_open=True, unit="m")
-        self.mirror_distance_m = p.number("mirror_distance_m", 0.30, "distance between the mirror axes", low=0.0, high=10.0, unit="m")
-        self.period_s = p.number("period_s", 0.004, "publishing period", low=1e-5, high=1.0, unit="s")
-        self.every_state = p.flag("every_state", False, "publish a point for every small-mirror state instead of every period")
-        latest_only = p.flag(
-            "latest_only", False,
-            "queue only the latest state of each mirror (enough when no plant can run ahead of this node, as in one lockstep process)",
-        )
+        config: GeometryConfig = Parameters(self).config("scan_geometry")
+        self.range_m = config.range_m
+        self.mirror_distance_m = config.mirror_distance_m
+        self.period_s = config.period_s
+        self.every_state = config.every_state
+        latest_only = config.latest_only
         self.guard = InputGuard(self)
         self._small: list[tuple[int, float]] = []  # (stamp ns, angle rad) since the last tick
         self._large_history: list[tuple[int, float]] = []  # the latest first, newer ones after it

@@ -16,8 +16,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import reduce
+from functools import cached_property, reduce
 from typing import Any
+
+from scan_nodes.core.actuator import MIRRORS
+from scan_nodes.core.nodeparams import TIMER_PERIOD, build_config, node_params
+from scan_nodes.core.params import Param, ParameterError, did_you_mean
+from scan_nodes.core.params import format_value as _format_value
+from scan_nodes.sim.errors import GraphError
+from scan_nodes.sim.paramfile import ParamFileError, parse_value
+from scan_nodes.sim.reference import closedloop_config
 
 # (node name, executable in scan_nodes)
 NODE_ORDER: tuple[tuple[str, str], ...] = (
@@ -31,101 +39,165 @@ NODE_ORDER: tuple[tuple[str, str], ...] = (
 )
 NODE_NAMES = tuple(name for name, _ in NODE_ORDER)
 EXECUTABLES = dict(NODE_ORDER)
+# The run's own settings (duration, description) in a parameter file: a node name no node has,
+# so the same file still serves 'ros2 run ... --params-file' (rcl keeps parameters of every name).
+RUN_NODE = "scanner_run"
 
-# Parameters that set a node's timer period, and their defaults in the nodes.
-PERIOD_PARAMETERS: dict[str, tuple[str, float]] = {
-    "demand_generator": ("sample_period_s", 0.004),
-    "large_plant": ("period_s", 1e-3),
-    "small_plant": ("period_s", 1e-3),
-    "large_controller": ("control_period_s", 1e-3),
-    "small_controller": ("control_period_s", 1e-3),
-    "scan_geometry": ("period_s", 0.004),
-}
+MAX_DURATION_S = 3600.0  # one simulated hour: 36 million steps at 0.1 ms, far beyond any experiment here
 
 
-class GraphError(ValueError):
-    """A graph description that cannot run (unknown node, inconsistent periods)."""
+def node_kind(name: str) -> str:
+    """The node kind (executable) of graph node ``name``."""
+    try:
+        return EXECUTABLES[name]
+    except KeyError:
+        hint = did_you_mean(name, NODE_NAMES) or f"; the graph's nodes are {', '.join(NODE_NAMES)}"
+        raise GraphError(f"unknown node {name}{hint}") from None
+
+
+def node_mirror(name: str) -> str | None:
+    """The mirror a ``<mirror>_controller`` / ``<mirror>_plant`` node serves (its name says it)."""
+    prefix = name.split("_", 1)[0]
+    return prefix if prefix in MIRRORS and name.endswith(("_controller", "_plant")) else None
+
+
+def _table(name: str) -> tuple[Param, ...]:
+    """Every parameter of graph node ``name``; a mirror's node defaults to the mirror its name says."""
+    mirror = node_mirror(name)
+    params = node_params(node_kind(name), mirror)
+    return tuple(p.with_default(mirror) if mirror is not None and p.name == "mirror" else p for p in params)
+
+
+def graph_params(name: str) -> tuple[Param, ...]:
+    """Parameters of graph node ``name`` a run description holds (those its runner sets left out)."""
+    return tuple(p for p in _table(name) if not p.set_by_runner)
 
 
 def format_value(value: Any) -> str:
-    """A parameter value as ``-p name:=value`` text (YAML, as ros2 parses it)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        text = repr(value)
-        return text if any(c in text for c in ".eEn") else text + ".0"
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(format_value(v) for v in value) + "]"
-    if isinstance(value, str):
-        # Quote strings that YAML would read as another type.
-        plain = value and all(c.isalnum() or c in "._/-" for c in value)
-        if plain and value.lower() not in ("true", "false", "yes", "no", "on", "off", "null", "~"):
-            try:
-                float(value)
-            except ValueError:
-                return value
-        return "'" + value.replace("'", "''") + "'"
-    return str(value)
+    """A parameter value as ``-p name:=value`` text (YAML, as rcl parses it)."""
+    return _format_value(value)
+
+
+def _check_node(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
+    """Every parameter of node ``name`` (given or default), checked; ``auto`` leads kept."""
+    table = {p.name: p for p in _table(name)}
+    values: dict[str, Any] = {}
+    for key, value in given.items():
+        p = table.get(key)
+        if p is None:
+            raise GraphError(f"unknown parameter {name}.{key}{did_you_mean(key, table)}")
+        if p.set_by_runner:
+            raise GraphError(f"{name}.{key} is set by the runner ('./scanner sim --bag' names the bag), not by a run description")
+        try:
+            values[key] = p.check(value, words=True, label=f"{name}.{key}")
+        except ParameterError as exc:
+            raise GraphError(str(exc)) from None
+    full = {p.name: values.get(p.name, p.default) for p in table.values() if not p.set_by_runner}
+    mirror = node_mirror(name)
+    if mirror is not None and full["mirror"] != mirror:
+        raise GraphError(f"{name}.mirror must be {mirror} (the node's name says which mirror it serves), got {full['mirror']!r}")
+    probe = {k: (0.0 if v in ("auto",) and k.endswith("phase_shift_deg") else v) for k, v in full.items()}
+    extra = {p.name: p.default for p in table.values() if p.set_by_runner}
+    try:
+        build_config(node_kind(name), {**probe, **extra})
+    except ParameterError as exc:
+        raise GraphError(f"{name}: {exc}") from None
+    return full
 
 
 @dataclass(frozen=True)
 class GraphSpec:
-    """Parameters of every node of the graph, and how long to run it."""
+    """Every parameter of every node of the graph (defaults filled in), and how long to run it.
+
+    ``parameters`` may be given in part: it is checked against the core's parameter table and
+    completed with the defaults, so a spec that exists is one that can run (unknown names are
+    refused with the closest valid ones, values must be of the declared type and range, every
+    period a whole multiple of the step, the duration finite and at most :data:`MAX_DURATION_S`).
+    A demand's ``phase_shift_deg`` may be ``auto``: :meth:`resolved` computes it (once).
+    """
 
     parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     duration_s: float = 1.0
 
     def __post_init__(self) -> None:
-        unknown = sorted(set(self.parameters) - set(NODE_NAMES))
-        if unknown:
-            raise GraphError(f"unknown node(s) {', '.join(unknown)}; the graph's nodes are {', '.join(NODE_NAMES)}")
-        if not (isinstance(self.duration_s, (int, float)) and math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise GraphError(f"duration must be > 0 s, got {self.duration_s!r}")
+        for name in self.parameters:
+            node_kind(name)
+        full = {name: _check_node(name, self.parameters.get(name, {})) for name in NODE_NAMES}
+        object.__setattr__(self, "parameters", full)
+        d = self.duration_s
+        if isinstance(d, bool) or not isinstance(d, (int, float)) or not (math.isfinite(d) and 0.0 < d <= MAX_DURATION_S):
+            raise GraphError(f"duration must be a number in (0, {MAX_DURATION_S:g}] s, got {d!r}")
+        object.__setattr__(self, "duration_s", float(d))
+        self.step_ns()  # every period whole ns and a multiple of the step
+        for mirror in MIRRORS:
+            if full["demand_generator"][f"{mirror}.phase_shift_deg"] == "auto":
+                waveform = full["demand_generator"][f"{mirror}.waveform"]
+                if waveform not in ("sine", "cosine"):
+                    raise GraphError(
+                        f"demand_generator.{mirror}.phase_shift_deg is 'auto', which needs a sine or cosine demand; "
+                        f"{mirror}.waveform is {waveform!r}"
+                    )
 
     def node_parameters(self, name: str) -> dict[str, Any]:
-        params = dict(self.parameters.get(name, {}))
-        if name.startswith(("large_", "small_")):
-            params.setdefault("mirror", name.split("_", 1)[0])
-        if name == "demand_generator":
-            # An automatic phase lead is computed for the loop this graph actually runs.
-            for mirror in ("large", "small"):
-                if params.get(f"{mirror}.phase_shift_deg") == "auto":
-                    controller = self.parameters.get(f"{mirror}_controller", {})
-                    plant = self.parameters.get(f"{mirror}_plant", {})
-                    for key, value in (
-                        ("auto_control_period_s", controller.get("control_period_s", PERIOD_PARAMETERS[f"{mirror}_controller"][1])),
-                        ("auto_u0_v", controller.get("u0_v")),
-                        ("auto_design", controller.get("design")),
-                        ("auto_friction_tc_nm", plant.get("friction_tc_nm")),
-                    ):
-                        if value is not None:
-                            params.setdefault(f"{mirror}.{key}", value)
-        return params
+        """Every parameter of node ``name`` (a copy)."""
+        node_kind(name)
+        return dict(self.parameters[name])
+
+    def auto_mirrors(self) -> tuple[str, ...]:
+        """Mirrors whose demand phase lead is ``auto`` (not resolved yet)."""
+        demand = self.parameters["demand_generator"]
+        return tuple(m for m in MIRRORS if demand[f"{m}.phase_shift_deg"] == "auto")
+
+    @cached_property
+    def _resolution(self) -> tuple[GraphSpec, dict[str, float]]:
+        autos = self.auto_mirrors()
+        if not autos:
+            return self, {}
+        from scan_nodes.core.phaselead import auto_phase_shift_deg
+
+        # The lead of each mirror's loop as it runs here (the iteration starts from no lead).
+        zero = self.with_overrides({"demand_generator": {f"{m}.phase_shift_deg": 0.0 for m in autos}})
+        loops = closedloop_config(zero).mirrors
+        leads = {m: float(auto_phase_shift_deg(loops[m])) for m in autos}
+        resolved = zero.with_overrides({"demand_generator": {f"{m}.phase_shift_deg": leads[m] for m in autos}})
+        return resolved, leads
+
+    def resolved(self) -> GraphSpec:
+        """This spec with every ``auto`` phase lead computed (deterministic; once per spec)."""
+        return self._resolution[0]
+
+    def auto_leads_deg(self) -> dict[str, float]:
+        """The automatic leads :meth:`resolved` computed, per mirror (deg)."""
+        return dict(self._resolution[1])
 
     def ros_args(self, name: str, *, extra: Mapping[str, Any] | None = None) -> list[str]:
         """The ``--ros-args`` of node ``name``, as ``ros2 run scan_nodes <exe>`` would get them."""
         args = ["--ros-args", "-r", f"__node:={name}", "-p", "use_sim_time:=true"]
-        for key, value in {**self.node_parameters(name), **(extra or {})}.items():
+        for key, value in {**self.resolved().node_parameters(name), **(extra or {})}.items():
             args += ["-p", f"{key}:={format_value(value)}"]
         return args
 
     def periods_ns(self) -> dict[str, int]:
         """Timer period of every timed node, in integer nanoseconds."""
         periods = {}
-        for name, (param, default) in PERIOD_PARAMETERS.items():
-            value = self.node_parameters(name).get(param, default)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
-                raise GraphError(f"{name}.{param} must be a number > 0 s, got {value!r}")
-            periods[name] = int(round(float(value) * 1e9))
+        for name in NODE_NAMES:
+            param = TIMER_PERIOD.get(node_kind(name))
+            if param is None:
+                continue
+            value = float(self.parameters[name][param])
+            ns = round(value * 1e9)
+            if ns < 1 or abs(ns - value * 1e9) > 1e-6 * ns:
+                raise GraphError(f"{name}.{param} must be a whole number of nanoseconds, got {value!r} s")
+            periods[name] = int(ns)
         return periods
 
     def step_ns(self) -> int:
-        """The engine's step: the greatest common divisor of every period (usually the smallest)."""
+        """The engine's step: the greatest common divisor of every period, which must be the smallest."""
         periods = self.periods_ns()
         step = reduce(math.gcd, periods.values())
         if step < min(periods.values()):
             detail = ", ".join(f"{n}: {p * 1e-9:g} s" for n, p in periods.items())
-            raise GraphError(f"every period must be a multiple of the smallest one ({detail})")
+            raise GraphError(f"every period must be a whole multiple of the smallest one ({detail})")
         return step
 
     def n_steps(self) -> int:
@@ -133,26 +205,24 @@ class GraphSpec:
         return int(round(self.duration_s * 1e9)) // self.step_ns() + 1
 
     def with_overrides(self, overrides: Mapping[str, Mapping[str, Any]], duration_s: float | None = None) -> GraphSpec:
+        """A new spec with ``overrides`` (``{node: {param: value}}``) applied, checked as a whole."""
         merged = {name: dict(self.parameters.get(name, {})) for name in NODE_NAMES}
         for name, params in overrides.items():
-            if name not in merged:
-                raise GraphError(f"unknown node {name!r} in an override; the graph's nodes are {', '.join(NODE_NAMES)}")
+            node_kind(name)
             merged[name].update(params)
-        return GraphSpec({k: v for k, v in merged.items() if v}, self.duration_s if duration_s is None else duration_s)
+        return GraphSpec(merged, self.duration_s if duration_s is None else duration_s)
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:
-    """``node.param=value`` (``value`` as YAML) -> ``(node, param, value)``."""
-    import yaml
-
+    """``node.param=value`` (``value`` typed as rcl types it: ``1e1`` is 10.0) -> ``(node, param, value)``."""
     key, sep, raw = text.partition("=")
-    node, dot, param = key.partition(".")
+    node, dot, param = key.strip().partition(".")
     if not sep or not dot or not param:
         raise GraphError(f"-p takes node.param=value (e.g. large_controller.u0_v=10), got {text!r}")
-    if node not in NODE_NAMES:
-        raise GraphError(f"-p {text!r}: unknown node {node!r}; the graph's nodes are {', '.join(NODE_NAMES)}")
+    if node != RUN_NODE:
+        node_kind(node)
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError as exc:
-        raise GraphError(f"-p {text!r}: value is not valid YAML ({exc})") from None
+        value = parse_value(raw.strip(), f"-p {key.strip()}")
+    except ParamFileError as exc:
+        raise GraphError(str(exc)) from None
     return node, param, value

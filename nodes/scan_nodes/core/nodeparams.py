@@ -1,0 +1,122 @@
+"""The parameter table of every node kind of the scanner graph, and the configurations built from it.
+
+Each node kind's parameters are the fields of a core configuration (:func:`node_params`):
+
+- ``controller``: :class:`~scan_nodes.core.controller.ControllerConfig`;
+- ``plant``: :class:`~scan_nodes.core.plant.PlantConfig` (physical defaults: the report's for the
+  plant's mirror);
+- ``demand_generator``: ``sample_period_s`` and, per mirror, ``<mirror>.<field>`` of
+  :class:`~scan_nodes.core.demand.DemandConfig` (defaults: the report's demands);
+- ``scan_geometry``: :class:`~scan_nodes.core.geometry.GeometryConfig`;
+- ``recorder``: :class:`RecorderConfig`.
+
+:func:`build_config` turns checked values into that configuration, so the nodes, the run
+description and the pure closed loop all read one table. No ROS import here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+from .actuator import MIRRORS
+from .controller import ControllerConfig
+from .demand import REPORT_DEMANDS, DemandConfig
+from .geometry import GeometryConfig
+from .params import STRING_LIST, Param, ParameterError, declared, param
+from .plant import PHYSICS_FIELDS, PlantConfig
+
+__all__ = [
+    "DEMAND_FIELDS", "GRAPH_TOPICS", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "build_config", "mirror_topic", "node_params",
+]
+
+NODE_KINDS = ("demand_generator", "plant", "controller", "scan_geometry", "recorder")
+# The parameter that sets each timed node kind's timer period (the recorder has no timer).
+TIMER_PERIOD = {"demand_generator": "sample_period_s", "plant": "period_s", "controller": "control_period_s", "scan_geometry": "period_s"}
+DEMAND_FIELDS = ("waveform", "amplitude_deg", "frequency_hz", "phase_shift_deg")  # per mirror
+_MIRROR_TOPIC_KINDS = ("demand", "command", "controller_status", "state")
+
+
+def mirror_topic(mirror: str, kind: str) -> str:
+    """``/<mirror>/<kind>``: the topics of one mirror's loop (demand, command, controller_status, state)."""
+    if mirror not in MIRRORS or kind not in _MIRROR_TOPIC_KINDS:
+        raise ValueError(f"no topic {kind!r} for mirror {mirror!r}")
+    return f"/{mirror}/{kind}"
+
+
+# Every topic of the graph, and /clock.
+GRAPH_TOPICS: tuple[str, ...] = (
+    "/clock",
+    *(mirror_topic(m, kind) for kind in _MIRROR_TOPIC_KINDS for m in MIRRORS),
+    "/scan/point",
+)
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """The recorder node's parameters."""
+
+    bag_path: str = param("", "directory of the bag to create (must not exist)", set_by_runner=True)
+    topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record (default: every topic of the graph and /clock)",
+                                    type=STRING_LIST, choices=GRAPH_TOPICS)
+
+
+def node_params(kind: str, mirror: str | None = None) -> tuple[Param, ...]:
+    """The parameters of node kind ``kind`` in declaration order.
+
+    ``mirror``: the plant's mirror, for the defaults of its physical parameters (without it they
+    are ``None``: declare ``mirror`` first, then ask again).
+    """
+    if kind == "controller":
+        return declared(ControllerConfig)
+    if kind == "plant":
+        params = declared(PlantConfig)
+        if mirror is None:
+            return params
+        defaults = PlantConfig.report_defaults(mirror)
+        return tuple(p.with_default(defaults[p.name]) if p.name in PHYSICS_FIELDS else p for p in params)
+    if kind == "demand_generator":
+        fields = {p.name: p for p in declared(DemandConfig)}
+        out = [fields["sample_period_s"]]
+        for m in MIRRORS:
+            for name in DEMAND_FIELDS:
+                p = fields[name]
+                out.append(replace(p, name=f"{m}.{name}", default=REPORT_DEMANDS[m].get(name, p.default),
+                                   description=f"{m} mirror: {p.description}"))
+        return tuple(out)
+    if kind == "scan_geometry":
+        return declared(GeometryConfig)
+    if kind == "recorder":
+        return declared(RecorderConfig)
+    raise ValueError(f"unknown node kind {kind!r}; the kinds are {', '.join(NODE_KINDS)}")
+
+
+def build_config(kind: str, values: Mapping[str, Any]) -> Any:
+    """The configuration of a ``kind`` node from its checked ``values`` (every parameter of the kind).
+
+    Returns a ControllerConfig, a PlantConfig, ``{mirror: DemandConfig}``, a GeometryConfig or a
+    RecorderConfig; a rule between parameters that does not hold raises :class:`ParameterError`.
+    """
+    try:
+        if kind == "controller":
+            return ControllerConfig(**values)
+        if kind == "plant":
+            return PlantConfig(**values)
+        if kind == "demand_generator":
+            demands = {}
+            for m in MIRRORS:
+                try:
+                    demands[m] = DemandConfig(**{f: values[f"{m}.{f}"] for f in DEMAND_FIELDS}, sample_period_s=values["sample_period_s"])
+                except ValueError as exc:
+                    raise ParameterError(f"{m}.{exc}") from None
+            return demands
+        if kind == "scan_geometry":
+            return GeometryConfig(**values)
+        if kind == "recorder":
+            return RecorderConfig(**{**values, "topics": tuple(values["topics"])})
+    except ParameterError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(str(exc)) from None
+    raise ValueError(f"unknown node kind {kind!r}; the kinds are {', '.join(NODE_KINDS)}")
