@@ -129,7 +129,7 @@ def _convert(p: Param, value: Any) -> tuple[bool, Any]:
     if p.type == STRING_LIST:
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
             return False, value
-        return (not p.choices or all(v in p.choices for v in value)), list(value)
+        return (not p.choices or all(v in p.choices for v in value)), tuple(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return False, value
     if p.type == INT:

@@ -92,7 +92,7 @@ def _check_node(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
             values[key] = p.check(value, words=True, label=f"{name}.{key}")
         except ParameterError as exc:
             raise GraphError(str(exc)) from None
-    full = {p.name: values.get(p.name, p.default) for p in table.values() if not p.set_by_runner}
+    full = {p.name: values[p.name] if p.name in values else p.check(p.default) for p in table.values() if not p.set_by_runner}
     mirror = node_mirror(name)
     if mirror is not None and full["mirror"] != mirror:
         raise GraphError(f"{name}.mirror must be {mirror} (the node's name says which mirror it serves), got {full['mirror']!r}")
