@@ -106,7 +106,8 @@ DEFINITIONS: dict[str, tuple[str, str, str]] = {
     "scan_distance": (
         "m",
         "Distance in the vertical plane between each recorded scan point and the ideal point of the same instant "
-        "(section-2 geometry fed with the two ideal sinusoids, at the recorded range, mirror distance 0.30 m): "
+        "(section-2 geometry fed with the two ideal sinusoids, at the recorded range, mirror distance "
+        f"{DEFAULT_MIRROR_DISTANCE_M:.2f} m): "
         "RMS and largest over all points, per pass (pass k covers [(k-1) P, k P), P = half the large mirror's "
         "period = 200 ms; odd passes one way, even back) and in steady state (complete passes starting at or "
         "after the steady start).",

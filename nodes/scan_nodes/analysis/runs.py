@@ -18,9 +18,8 @@ import numpy as np
 
 from scan_nodes.analysis.metrics import Sinusoid, reference_sinusoid
 # Recorded scan points (m, rad): the same series the core closed loop produces.
+from scan_nodes.core.actuator import MIRRORS as MIRROR_NAMES
 from scan_nodes.core.closedloop import ScanTrace as ScanRun
-
-MIRROR_NAMES = ("large", "small")
 
 
 @dataclass(frozen=True)

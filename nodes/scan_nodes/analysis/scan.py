@@ -15,9 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scan_nodes.analysis.metrics import STAMP_TOLERANCE_S, ErrorStats, Sinusoid
-from scan_nodes.core.geometry import scan_point
-
-DEFAULT_MIRROR_DISTANCE_M = 0.30  # report section 2 (e), see model-facts
+from scan_nodes.core.geometry import DEFAULT_MIRROR_DISTANCE_M, scan_point
 
 
 def ideal_points(

@@ -31,12 +31,13 @@ import numpy as np
 
 from scan_nodes.core._timeoptimal_kernel import WS_OUT_ITER
 from scan_nodes.core.actuator import linear_model
+from scan_nodes.core.controller import BANG_TIE_S
 from scan_nodes.core.timeoptimal import TimeOptimalSolver, equilibrium_target, warm_up
 
 DESIGNS = (("large", "c0"), ("small", "c0"), ("large", "damped"))
 U0_V = 20.0
 CONTROL_PERIOD_S = 1e-4
-TIE_S = 0.5e-6
+TIE_S = BANG_TIE_S
 
 
 @dataclass(frozen=True)

@@ -318,13 +318,13 @@ class TrackingController:
 def benchmark(n_steps: int = 20_000) -> dict[str, float]:
     """Micro-benchmark: mean microseconds per :meth:`TrackingController.step` (solver included)."""
     from .demand import default_demand
-    from .stickslip import StickSlipPlant
+    from .stickslip import DEFAULT_FRICTION_TC_NM, StickSlipPlant
 
     results: dict[str, float] = {}
-    for mirror in ("large", "small"):
+    for mirror in MIRRORS:
         config = ControllerConfig(mirror, u0_v=20.0, control_period_s=1e-4)
         ctrl = TrackingController(config)
-        plant = StickSlipPlant(linear_model(mirror, "c0", 3), 0.1, record_events=False)
+        plant = StickSlipPlant(linear_model(mirror, "c0", 3), DEFAULT_FRICTION_TC_NM, record_events=False)
         demand = default_demand(mirror)
         states = []
         voltages = []
