@@ -278,3 +278,15 @@ def test_dumped_params_run_to_the_same_bag_value_for_value(tmp_path: Path, capsy
             del bag.topics[topic]["solve_time"]
     assert a.count("/small/state") == 201
     assert compare_columns(a.topics, b.topics) == []
+
+
+def test_the_readme_example_is_a_valid_run(tmp_path: Path, repo: Path) -> None:
+    text = (repo / "README.md").read_text()
+    block = text.split("A run of your own, `my-run.yaml`:\n\n```yaml\n", 1)[1].split("```", 1)[0]
+    from scan_nodes.sim.run import layer_files
+
+    # Checked as a whole, without computing its automatic lead (that takes a while).
+    nodes, settings = layer_files([("README", write(tmp_path, "my-run.yaml", block))])
+    spec = GraphSpec(nodes, settings["duration_s"])
+    assert spec.parameters["large_plant"]["inertia_kg_m2"] == 5.39e-3 and spec.duration_s == 1.0
+    assert spec.auto_mirrors() == ("large",)
