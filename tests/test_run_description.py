@@ -290,3 +290,19 @@ def test_the_readme_example_is_a_valid_run(tmp_path: Path, repo: Path) -> None:
     spec = GraphSpec(nodes, settings["duration_s"])
     assert spec.parameters["large_plant"]["inertia_kg_m2"] == 5.39e-3 and spec.duration_s == 1.0
     assert spec.auto_mirrors() == ("large",)
+
+
+@requires_ros
+def test_the_bag_holds_its_run_and_the_stored_file_runs_again(tmp_path: Path) -> None:
+    from scan_nodes.sim import run_in_process
+    from scan_nodes.sim.run import stored_run
+
+    run = resolve_run("section7.1", overrides=["large_controller.u0_v=15"], duration_s=0.02)
+    run_in_process(run.spec, str(tmp_path / "bag"))
+    text = stored_run(tmp_path / "bag")
+    assert text == run.to_yaml() and "-p large_controller.u0_v=15" in text
+    again = resolve_run(params_files=[write(tmp_path, "stored.yaml", text)])
+    assert again.spec == run.spec and again.name == run.name
+    run_in_process(run.spec.with_overrides({}), str(tmp_path / "plain"))  # a spec made in code records none
+    with pytest.raises(GraphError, match="holds no run description"):
+        stored_run(tmp_path / "plain")

@@ -28,7 +28,7 @@ from .params import STRING_LIST, Param, ParameterError, declared, param
 from .plant import PHYSICS_FIELDS, PlantConfig
 
 __all__ = [
-    "DEMAND_FIELDS", "GRAPH_TOPICS", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "build_config", "mirror_topic", "node_params",
+    "DEMAND_FIELDS", "GRAPH_TOPICS", "RUN_CUSTOM_DATA_KEY", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "build_config", "mirror_topic", "node_params",
 ]
 
 NODE_KINDS = ("demand_generator", "plant", "controller", "scan_geometry", "recorder")
@@ -45,6 +45,9 @@ def mirror_topic(mirror: str, kind: str) -> str:
     return f"/{mirror}/{kind}"
 
 
+# Where a bag keeps the parameter file of the run that recorded it (rosbag2 metadata.yaml custom_data).
+RUN_CUSTOM_DATA_KEY = "scanner.run"
+
 # Every topic of the graph, and /clock.
 GRAPH_TOPICS: tuple[str, ...] = (
     "/clock",
@@ -60,6 +63,8 @@ class RecorderConfig:
     bag_path: str = param("", "directory of the bag to create (must not exist)", set_by_runner=True)
     topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record (default: every topic of the graph and /clock)",
                                     type=STRING_LIST, choices=GRAPH_TOPICS)
+    run_description: str = param("", f"the resolved run (a parameter file's text), stored in the bag: metadata.yaml custom_data "
+                                     f"{RUN_CUSTOM_DATA_KEY!r}", set_by_runner=True)
 
 
 def node_params(kind: str, mirror: str | None = None) -> tuple[Param, ...]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 import re
 from collections.abc import Iterable
@@ -227,5 +228,6 @@ def format_value(value: Any) -> str:
         plain = bool(value) and all(c.isalnum() or c in "._/-+" for c in value)
         if plain and parse_scalar(value) == value and value.lower() not in ("null", "~"):
             return value
-        return "'" + value.replace("'", "''") + "'"
+        # A JSON string is a YAML double-quoted scalar: newlines and quotes survive as escapes.
+        return json.dumps(value, ensure_ascii=False)
     raise TypeError(f"cannot write a {type(value).__name__} as a parameter value")

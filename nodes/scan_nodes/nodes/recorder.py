@@ -19,7 +19,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from scan_nodes.bag.errors import BagError
 from scan_nodes.bag.typesys import SCAN_TOPICS
 from scan_nodes.bag.writer import BagWriter
-from scan_nodes.core.nodeparams import RecorderConfig
+from scan_nodes.core.nodeparams import RUN_CUSTOM_DATA_KEY, RecorderConfig
 from scan_nodes.nodes.common import ParameterError, Parameters, run_node
 
 RECORD_QOS = QoSProfile(
@@ -48,8 +48,9 @@ class RecorderNode(Node):
         if Path(bag_path).exists():
             raise ParameterError(f"recorder: parameter bag_path must not exist yet, got {bag_path!r}")
         self.topics = {t: SCAN_TOPICS[t] for t in topics}
+        custom_data = {RUN_CUSTOM_DATA_KEY: config.run_description} if config.run_description else None
         try:
-            self.writer = BagWriter(bag_path, self.topics).open()
+            self.writer = BagWriter(bag_path, self.topics, custom_data=custom_data).open()
         except BagError as exc:
             raise ParameterError(f"recorder: cannot create the bag at {bag_path!r}: {exc}") from None
         self.bag_path = bag_path

@@ -118,6 +118,8 @@ class GraphSpec:
 
     parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     duration_s: float = 1.0
+    # The run's parameter file, for the recorder to store in the bag (not part of what runs).
+    run_description: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
         for name in self.parameters:
@@ -173,7 +175,8 @@ class GraphSpec:
     def ros_args(self, name: str, *, extra: Mapping[str, Any] | None = None) -> list[str]:
         """The ``--ros-args`` of node ``name``, as ``ros2 run scan_nodes <exe>`` would get them."""
         args = ["--ros-args", "-r", f"__node:={name}", "-p", "use_sim_time:=true"]
-        for key, value in {**self.resolved().node_parameters(name), **(extra or {})}.items():
+        stored = {"run_description": self.run_description} if node_kind(name) == "recorder" and self.run_description else {}
+        for key, value in {**self.resolved().node_parameters(name), **stored, **(extra or {})}.items():
             args += ["-p", f"{key}:={format_value(value)}"]
         return args
 

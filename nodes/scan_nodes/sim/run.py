@@ -22,17 +22,21 @@ A block ``/**`` applies to every node that has the parameter (a parameter no nod
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import yaml
+
+from scan_nodes.core.nodeparams import RUN_CUSTOM_DATA_KEY
 from scan_nodes.core.params import FLOAT, STRING, STRING_LIST, Param, ParameterError, did_you_mean
 from scan_nodes.sim.graph import MAX_DURATION_S, NODE_NAMES, RUN_NODE, GraphError, GraphSpec, graph_params, parse_override
 from scan_nodes.sim.paramfile import WILDCARD, ParamFileError, dump_param_yaml, load_param_file
 
 __all__ = [
-    "DEFAULT_SCENARIO", "RUN_PARAMS", "RunDescription", "layer_files", "resolve_run", "scenario_dir", "scenario_names", "scenario_path",
+    "DEFAULT_SCENARIO", "RUN_PARAMS", "RunDescription", "layer_files", "resolve_run", "stored_run", "scenario_dir", "scenario_names", "scenario_path",
 ]
 
 DEFAULT_SCENARIO = "section7.2"
@@ -205,10 +209,26 @@ def resolve_run(
     if run.get("duration_s") is None:
         raise GraphError(f"the run has no duration: give --duration S or {RUN_NODE}.duration_s in a parameter file")
     spec = GraphSpec(node_values, run["duration_s"])
-    return RunDescription(
+    description = RunDescription(
         name=run.get("name") or name,
         description=run.get("description", ""),
         spec=spec.resolved(),
         sources=tuple(sources),
         auto_leads_deg=spec.auto_leads_deg(),
     )
+    # The recorder stores the resolved file in the bag, so the bag says how to run it again.
+    return dataclasses.replace(description, spec=dataclasses.replace(description.spec, run_description=description.to_yaml()))
+
+
+def stored_run(bag_path: str | Path) -> str:
+    """The parameter file of the run that recorded the bag at ``bag_path`` (its ``metadata.yaml``)."""
+    metadata = Path(bag_path) / "metadata.yaml"
+    try:
+        info = yaml.safe_load(metadata.read_text(encoding="utf-8"))
+        text = ((info or {}).get("rosbag2_bagfile_information") or {}).get("custom_data") or {}
+        text = text.get(RUN_CUSTOM_DATA_KEY)
+    except (OSError, yaml.YAMLError, AttributeError) as exc:
+        raise GraphError(f"cannot read the run of bag {str(bag_path)!r}: {exc}") from None
+    if not isinstance(text, str):
+        raise GraphError(f"bag {str(bag_path)!r} holds no run description ({metadata.name} has no custom_data {RUN_CUSTOM_DATA_KEY!r})")
+    return text
