@@ -48,10 +48,13 @@ def test_format_value_reads_back_exactly_in_rcl_and_yaml11() -> None:
         assert parse_scalar(text) == v, text
         back = yaml.safe_load(text)
         assert isinstance(back, float) and back == v, text  # YAML 1.1 needs a dot and a signed exponent
-    for v in (True, False, 3, "sine", "10", "yes", "a b", "x'y", ["/clock", "/scan/point"]):
+    from scan_nodes.sim.paramfile import parse_value  # the run description's reader of -p values
+
+    for v in (True, False, 3, "sine", "10", "yes", "a b", "x'y", 'multi\nline "quoted"', ["/clock", "/scan/point"]):
         text = format_value(v)
         assert yaml.safe_load(text) == v, text
-        assert (parse_scalar(text) if not isinstance(v, list) else v) == v or text.startswith("'"), text
+        back = parse_value(text, "test")
+        assert (list(v) if isinstance(v, list) else v) == back and type(back) is type(v), text
 
 
 def test_refusals_say_what_is_allowed() -> None:

@@ -247,7 +247,8 @@ def test_a_node_reads_its_block_of_a_shipped_scenario_file() -> None:
         try:
             assert (node.config.mirror, node.config.control_period_s, node.config.u0_v) == ("small", 0.001, 20.0)
             described = node.describe_parameter("u0_v")
-            assert described.read_only and described.additional_constraints == "a number in (0, 100] V"
+            assert not described.read_only and described.additional_constraints == "a number in (0, 100] V"
+            assert node.describe_parameter("order").read_only  # all but u0_v cannot change while running
             assert (described.floating_point_range[0].from_value, described.floating_point_range[0].to_value) == (0.0, 100.0)
         finally:
             node.destroy_node()

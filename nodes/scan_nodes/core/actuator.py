@@ -22,7 +22,6 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import expm
 
 MIRRORS = ("large", "small")
 DESIGNS = ("nominal", "c0", "damped")
@@ -135,6 +134,8 @@ class LinearModel:
 
 @lru_cache(maxsize=64)
 def _zoh(a_bytes: bytes, b_bytes: bytes, n: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.linalg import expm  # here: importing scipy.linalg costs a node that never discretises ~0.2 s
+
     a = np.frombuffer(a_bytes).reshape(n, n)
     b = np.frombuffer(b_bytes)
     m = np.zeros((n + 1, n + 1))

@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from .actuator import MIRRORS, ORDERS, check_choice, linear_model
 from .params import param
@@ -83,7 +83,8 @@ class ControllerConfig:
     mirror: str = param("large", "which mirror this controller drives", choices=MIRRORS)
     design: str = param("c0", "controller model design: c0 (zero pivot stiffness) or damped (damping x10)", choices=CONTROLLER_DESIGNS)
     order: int = param(3, "order of the controller's model", choices=ORDERS)
-    u0_v: float = param(20.0, "control bound |u| <= u0", unit="V", low=0.0, high=100.0, low_open=True)
+    u0_v: float = param(20.0, "control bound |u| <= u0 (may change while running: from the next control instant)", unit="V",
+                        low=0.0, high=100.0, low_open=True, read_only=False)
     control_period_s: float = param(1e-3, "control period (e.g. 0.004, 0.001 or 0.0001)", unit="s", low=1e-5, high=0.1)
     prediction: bool = param(True, "one-step prediction: solve from the state predicted for the next instant")
     aim: str = param("latest", "which demand sample is aimed at", choices=AIMS)
@@ -180,6 +181,17 @@ class TrackingController:
         self._phi = tuple(float(v) for v in phi.ravel())
         self._gamma = tuple(float(v) for v in gamma)
         self.reset()
+
+    def retune(self, u0_v: float) -> None:
+        """A new control bound from the next :meth:`step` on (a runtime change of ``u0_v``).
+
+        The voltage already committed for the next period stays; the solver starts afresh with
+        the new bounds (a cold start: the same plans, see ``warm_start``).
+        """
+        self.config = replace(self.config, u0_v=u0_v)  # checked like any configuration
+        self._u0 = float(u0_v)
+        self.solver = TimeOptimalSolver(self.model, -self._u0, self._u0, warm_start=self.config.warm_start)
+        self._kernel, self._ws = self.solver.fast_path()
 
     def reset(self) -> None:
         """Back to the initial condition: 0 V committed, no previous plan."""

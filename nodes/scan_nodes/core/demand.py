@@ -56,8 +56,9 @@ class DemandConfig:
     waveform: str = param(dataclasses.MISSING, "demand waveform", type=STRING, choices=WAVEFORMS)
     amplitude_deg: float = param(dataclasses.MISSING, "signed demand amplitude", type=FLOAT, unit="deg", low=-30.0, high=30.0)
     frequency_hz: float = param(0.0, "demand frequency", unit="Hz", low=0.0, high=500.0)
-    phase_shift_deg: float = param(0.0, "phase lead added to the waveform's argument ('auto': the lead the loop needs, resolved before the run)",
-                                   unit="deg", low=-360.0, high=360.0, words=("auto",))
+    phase_shift_deg: float = param(0.0, "phase lead added to the waveform's argument ('auto': the lead the loop needs, resolved before "
+                                   "the run; may change while running: from the next sample)",
+                                   unit="deg", low=-360.0, high=360.0, words=("auto",), read_only=False)
     sample_period_s: float = param(DEMAND_SAMPLE_PERIOD_S, "demand sampling period (zero-order hold)", unit="s", low=1e-5, high=1.0)
 
     def __post_init__(self) -> None:

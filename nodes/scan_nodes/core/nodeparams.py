@@ -16,19 +16,21 @@ description and the pure closed loop all read one table. No ROS import here.
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
 from .actuator import MIRRORS
-from .controller import ControllerConfig
-from .demand import REPORT_DEMANDS, DemandConfig
-from .geometry import GeometryConfig
-from .params import STRING_LIST, Param, ParameterError, declared, param
-from .plant import PHYSICS_FIELDS, PlantConfig
+from .params import STRING_LIST, Param, ParameterError, declared, param, parse_scalar
+
+# Each kind's configuration module is imported when that kind is asked for: a node loads only
+# its own (the controller's brings numba, the plant's scipy: seconds per process under load).
 
 __all__ = [
-    "DEMAND_FIELDS", "GRAPH_TOPICS", "RUN_CUSTOM_DATA_KEY", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "build_config", "mirror_topic", "node_params",
+    "DEMAND_FIELDS", "GRAPH_TOPICS", "RUN_CUSTOM_DATA_KEY", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "SCHEDULED_CHANGES",
+    "build_config", "mirror_topic", "node_params", "parse_change", "runtime_params",
 ]
 
 NODE_KINDS = ("demand_generator", "plant", "controller", "scan_geometry", "recorder")
@@ -67,6 +69,29 @@ class RecorderConfig:
                                      f"{RUN_CUSTOM_DATA_KEY!r}", set_by_runner=True)
 
 
+# Scheduled changes of a node's runtime parameters, each "T_S name=value" (from the run
+# description's scanner_run.changes): applied at the node's first instant at or after T_S.
+SCHEDULED_CHANGES = Param(
+    "scheduled_changes", STRING_LIST, (),
+    "changes of this node's runtime parameters at simulated instants, each 'T_S name=value'", set_by_runner=True,
+)
+_CHANGE = re.compile(r"\s*(\S+)\s+([^=\s]+)\s*=\s*(.*?)\s*")
+
+
+def parse_change(text: str) -> tuple[float, str, Any]:
+    """``"0.5 u0_v=10.0"`` -> ``(0.5, "u0_v", 10.0)`` (the value typed as rcl types it)."""
+    match = _CHANGE.fullmatch(text)
+    t = parse_scalar(match.group(1)) if match else None
+    if match is None or isinstance(t, (bool, str)) or not math.isfinite(t) or t < 0.0:
+        raise ParameterError(f"a scheduled change is 'T_S name=value' with T_S >= 0 s (e.g. '0.5 u0_v=10.0'), got {text!r}")
+    return float(t), match.group(2), parse_scalar(match.group(3))
+
+
+def runtime_params(kind: str) -> dict[str, Param]:
+    """The parameters of node kind ``kind`` that may change while it runs."""
+    return {p.name: p for p in node_params(kind) if not p.read_only}
+
+
 def node_params(kind: str, mirror: str | None = None) -> tuple[Param, ...]:
     """The parameters of node kind ``kind`` in declaration order.
 
@@ -74,14 +99,20 @@ def node_params(kind: str, mirror: str | None = None) -> tuple[Param, ...]:
     are ``None``: declare ``mirror`` first, then ask again).
     """
     if kind == "controller":
-        return declared(ControllerConfig)
+        from .controller import ControllerConfig
+
+        return (*declared(ControllerConfig), SCHEDULED_CHANGES)
     if kind == "plant":
+        from .plant import PHYSICS_FIELDS, PlantConfig
+
         params = declared(PlantConfig)
         if mirror is None:
             return params
         defaults = PlantConfig.report_defaults(mirror)
         return tuple(p.with_default(defaults[p.name]) if p.name in PHYSICS_FIELDS else p for p in params)
     if kind == "demand_generator":
+        from .demand import REPORT_DEMANDS, DemandConfig
+
         fields = {p.name: p for p in declared(DemandConfig)}
         out = [fields["sample_period_s"]]
         for m in MIRRORS:
@@ -89,8 +120,10 @@ def node_params(kind: str, mirror: str | None = None) -> tuple[Param, ...]:
                 p = fields[name]
                 out.append(replace(p, name=f"{m}.{name}", default=REPORT_DEMANDS[m].get(name, p.default),
                                    description=f"{m} mirror: {p.description}"))
-        return tuple(out)
+        return (*out, SCHEDULED_CHANGES)
     if kind == "scan_geometry":
+        from .geometry import GeometryConfig
+
         return declared(GeometryConfig)
     if kind == "recorder":
         return declared(RecorderConfig)
@@ -103,12 +136,19 @@ def build_config(kind: str, values: Mapping[str, Any]) -> Any:
     Returns a ControllerConfig, a PlantConfig, ``{mirror: DemandConfig}``, a GeometryConfig or a
     RecorderConfig; a rule between parameters that does not hold raises :class:`ParameterError`.
     """
+    values = {k: v for k, v in values.items() if k != SCHEDULED_CHANGES.name}  # the node applies those itself
     try:
         if kind == "controller":
+            from .controller import ControllerConfig
+
             return ControllerConfig(**values)
         if kind == "plant":
+            from .plant import PlantConfig
+
             return PlantConfig(**values)
         if kind == "demand_generator":
+            from .demand import DemandConfig
+
             demands = {}
             for m in MIRRORS:
                 try:
@@ -117,6 +157,8 @@ def build_config(kind: str, values: Mapping[str, Any]) -> Any:
                     raise ParameterError(f"{m}.{exc}") from None
             return demands
         if kind == "scan_geometry":
+            from .geometry import GeometryConfig
+
             return GeometryConfig(**values)
         if kind == "recorder":
             return RecorderConfig(**{**values, "topics": tuple(values["topics"])})

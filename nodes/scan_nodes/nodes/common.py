@@ -16,13 +16,14 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from scan_nodes.core.actuator import MIRRORS  # noqa: F401 - the nodes' mirrors are the core's
-from scan_nodes.core.nodeparams import build_config, node_params
+from scan_nodes.core.nodeparams import SCHEDULED_CHANGES, build_config, node_params, parse_change, runtime_params
 from scan_nodes.core.params import FLOAT, INT, Param, ParameterError
 
 MAX_ANGLE_RAD = math.radians(45.0)  # beyond the mechanical range of either mirror
@@ -100,10 +101,70 @@ class Parameters:
     def config(self, kind: str) -> Any:
         """The core configuration of this ``kind`` node from its declared parameters."""
         values = self.declare_kind(kind)
+        self.scheduled_changes: tuple[str, ...] = tuple(values.get(SCHEDULED_CHANGES.name, ()))
         try:
             return build_config(kind, values)
         except ParameterError as exc:
             raise ParameterError(f"{self._node.get_name()}: {exc}") from None
+
+    def runtime(self, kind: str) -> RuntimeParameters:
+        """The node's runtime parameters (call after :meth:`config`, once every parameter is declared)."""
+        return RuntimeParameters(self._node, kind, getattr(self, "scheduled_changes", ()))
+
+
+class RuntimeParameters:
+    """The node's parameters that may change while it runs (``read_only: false`` in the table).
+
+    A change (``ros2 param set``, a ``SetParameters`` request, or a scheduled change of the
+    run description, parameter ``scheduled_changes``) is checked with the table and refused
+    with its reason when it is out of range; an accepted one is applied at the node's next
+    instant (:meth:`due`, called first in the node's timer) and logged once. Scheduled
+    changes apply at the first instant at or after their simulated time, so a run gives the
+    same values every time; a change by hand applies whenever it arrives.
+    """
+
+    def __init__(self, node: Node, kind: str, scheduled: Sequence[str] = ()) -> None:
+        self._node = node
+        self._params = runtime_params(kind)
+        self._pending: dict[str, Any] = {}
+        schedule = []
+        for text in scheduled:
+            try:
+                t_s, name, value = parse_change(text)
+                if name not in self._params:
+                    allowed = ", ".join(self._params) or "none"
+                    raise ParameterError(f"{name} cannot change while the node runs (runtime parameters: {allowed})")
+                value = self._params[name].check(value)
+            except ParameterError as exc:
+                raise ParameterError(f"{node.get_name()}: parameter scheduled_changes: {exc}") from None
+            schedule.append((round(t_s * 1e9), name, value))
+        self._schedule = sorted(schedule, key=lambda item: item[0])  # stable: same instant, given order
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, parameters: list[Parameter]) -> SetParametersResult:
+        accepted = {}
+        for parameter in parameters:
+            p = self._params.get(parameter.name)
+            if p is None:
+                continue  # not ours to check (read-only ones rclpy refuses itself)
+            try:
+                accepted[p.name] = p.check(parameter.value)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        self._pending.update(accepted)
+        return SetParametersResult(successful=True)
+
+    def due(self, t_ns: int) -> dict[str, Any]:
+        """The changes to apply at ``t_ns`` (scheduled ones due by then, then those set by hand), logged."""
+        while self._schedule and self._schedule[0][0] <= t_ns:
+            _, name, value = self._schedule.pop(0)
+            result = self._node.set_parameters([Parameter(name, value=value)])[0]
+            if not result.successful:
+                raise ParameterError(f"{self._node.get_name()}: scheduled change of {name} refused: {result.reason}")
+        changes, self._pending = self._pending, {}
+        for name, value in changes.items():
+            self._node.get_logger().info(f"{name} = {value!r} from t = {t_ns * 1e-9:.9g} s")
+        return changes
 
 
 def stamp_ns(stamp: Any) -> int:

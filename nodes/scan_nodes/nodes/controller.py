@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 
 from rclpy.node import Node
 from scan_msgs.msg import ControllerStatus, MirrorCommand, MirrorDemand, MirrorState
@@ -60,13 +61,15 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("controller", **kwargs)
-        config: ControllerConfig = Parameters(self).config("controller")
+        params = Parameters(self)
+        config: ControllerConfig = params.config("controller")
         self.mirror = config.mirror
         self.config = config
         self._aim_next = config.aim == "next"
         # Load (or compile) the solver's kernels now: the first control instant must not pay it.
         warm_up()
         self.controller = TrackingController(config)
+        self.runtime = params.runtime("controller")
         self.guard = InputGuard(self)
         self._state: tuple[float, ...] | None = None
         self._demand: MirrorDemand | None = None
@@ -99,12 +102,16 @@ class ControllerNode(Node):
             self._demand = msg
 
     def on_control_tick(self) -> None:
+        t_ns = now_ns(self)
+        changes = self.runtime.due(t_ns)
+        if "u0_v" in changes:
+            self.controller.retune(changes["u0_v"])
+            self.config = self.controller.config
         if self._state is None or self._demand is None:
             if not self._waiting_said:
                 self._waiting_said = True
                 self.get_logger().info(f"waiting for {self._state_topic} and {self._demand_topic}")
             return
-        t_ns = now_ns(self)
         demand = self._demand
         next_angle = next_demand_sample(demand) if self._aim_next else None
         decision = self.controller.step(self._state, demand.angle, next_angle)
@@ -118,8 +125,8 @@ class ControllerNode(Node):
         )))
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(ControllerNode, args)
+def main(args: list[str] | None = None, spin: Callable[[Node], None] | None = None) -> int:
+    return run_node(ControllerNode, args, spin=spin)
 
 
 if __name__ == "__main__":

@@ -8,8 +8,10 @@ generator knows about it, so that a controller can aim at a later sample if conf
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
+from collections.abc import Callable
 
 from rclpy.node import Node
 from scan_msgs.msg import MirrorDemand
@@ -23,7 +25,8 @@ class DemandGeneratorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("demand_generator", **kwargs)
-        self.demands: dict[str, DemandConfig] = Parameters(self).config("demand_generator")
+        params = Parameters(self)
+        self.demands: dict[str, DemandConfig] = params.config("demand_generator")
         self.sample_period_s = self.demands[MIRRORS[0]].sample_period_s
         self._period_ns = period_ns(self.sample_period_s)
         self._pubs = {}
@@ -38,10 +41,15 @@ class DemandGeneratorNode(Node):
             msg.sample_period = self.sample_period_s
             self._msgs[mirror] = msg
             self._pubs[mirror] = self.create_publisher(MirrorDemand, f"/{mirror}/demand", GRAPH_QOS)
+        self.runtime = params.runtime("demand_generator")
         self.create_timer(self.sample_period_s, self.on_sample)
 
     def on_sample(self) -> None:
         t_ns = now_ns(self)
+        for name, value in self.runtime.due(t_ns).items():  # '<mirror>.phase_shift_deg'
+            mirror = name.split(".", 1)[0]
+            self.demands[mirror] = dataclasses.replace(self.demands[mirror], phase_shift_deg=value)
+            self._msgs[mirror].phase_shift = math.radians(value)
         # The sample's index on the integer-ns grid, and its value as the core defines it
         # (angle at k * Ts), so that every run computes bit-identical demands.
         k = (t_ns + self._period_ns // 2) // self._period_ns
@@ -52,8 +60,8 @@ class DemandGeneratorNode(Node):
             self._pubs[mirror].publish(msg)
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(DemandGeneratorNode, args)
+def main(args: list[str] | None = None, spin: Callable[[Node], None] | None = None) -> int:
+    return run_node(DemandGeneratorNode, args, spin=spin)
 
 
 if __name__ == "__main__":

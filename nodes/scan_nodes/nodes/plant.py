@@ -8,6 +8,7 @@ period on ``/<mirror>/state``. The physics is :class:`scan_nodes.core.stickslip.
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 
 from rclpy.node import Node
 from scan_msgs.msg import MirrorCommand, MirrorState
@@ -85,8 +86,8 @@ class PlantNode(Node):
         )))
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(PlantNode, args)
+def main(args: list[str] | None = None, spin: Callable[[Node], None] | None = None) -> int:
+    return run_node(PlantNode, args, spin=spin)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from rclpy.node import Node
@@ -80,8 +81,8 @@ class RecorderNode(Node):
             self.get_logger().info(f"bag {self.bag_path} closed; received {summary}")
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(RecorderNode, args)
+def main(args: list[str] | None = None, spin: Callable[[Node], None] | None = None) -> int:
+    return run_node(RecorderNode, args, spin=spin)
 
 
 if __name__ == "__main__":

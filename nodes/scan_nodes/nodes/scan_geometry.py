@@ -9,6 +9,7 @@ The geometry is :func:`scan_nodes.core.geometry.scan_point`.
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 
 from rclpy.node import Node
 from scan_msgs.msg import MirrorState, ScanPoint
@@ -92,8 +93,8 @@ class ScanGeometryNode(Node):
         del smalls[:-1]
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(ScanGeometryNode, args)
+def main(args: list[str] | None = None, spin: Callable[[Node], None] | None = None) -> int:
+    return run_node(ScanGeometryNode, args, spin=spin)
 
 
 if __name__ == "__main__":

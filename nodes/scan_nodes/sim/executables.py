@@ -5,18 +5,17 @@
 :data:`~scan_nodes.sim.lockstep.LOCKSTEP_ENV` names the coordinator's socket), the node is
 handed to :class:`~scan_nodes.sim.lockstep.LockstepWorker` instead of ``rclpy.spin``. The entry
 points live here, above the nodes, so that no node imports the simulation (layers: core < bag
-< nodes < sim); each node module's own ``main`` spins plainly.
+< nodes < sim); each node module's own ``main`` spins plainly. Only the node's own module is
+imported, so a recorder does not load the solver.
 """
 
 from __future__ import annotations
 
-import sys
+import importlib
 from collections.abc import Callable
 
 from rclpy.node import Node
 
-from scan_nodes.nodes.common import run_node
-from scan_nodes.sim.inprocess import node_class
 from scan_nodes.sim.lockstep import LockstepWorker, lockstep_channel_from_env
 
 
@@ -28,8 +27,9 @@ def _spin_for_environment() -> Callable[[Node], None] | None:
 
 
 def run_executable(executable: str, args: list[str] | None = None) -> int:
-    """Run node executable ``executable`` of scan_nodes (lockstep when the simulation started it)."""
-    return run_node(node_class(executable), args, spin=_spin_for_environment())
+    """Run node executable ``executable`` of scan_nodes (``scan_nodes.nodes.<executable>.main``),
+    in lockstep when the simulation started it."""
+    return importlib.import_module(f"scan_nodes.nodes.{executable}").main(args, spin=_spin_for_environment())
 
 
 def demand_generator(args: list[str] | None = None) -> int:
@@ -50,7 +50,3 @@ def scan_geometry(args: list[str] | None = None) -> int:
 
 def recorder(args: list[str] | None = None) -> int:
     return run_executable("recorder", args)
-
-
-if __name__ == "__main__":
-    sys.exit(run_executable(sys.argv[1], sys.argv[2:]))

@@ -20,7 +20,7 @@ from functools import cached_property, reduce
 from typing import Any
 
 from scan_nodes.core.actuator import MIRRORS
-from scan_nodes.core.nodeparams import TIMER_PERIOD, build_config, node_params
+from scan_nodes.core.nodeparams import TIMER_PERIOD, build_config, node_params, parse_change, runtime_params
 from scan_nodes.core.params import Param, ParameterError, did_you_mean
 from scan_nodes.core.params import format_value as _format_value
 from scan_nodes.sim.errors import GraphError
@@ -105,6 +105,26 @@ def _check_node(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
     return full
 
 
+def _check_change(text: str, duration_s: float) -> str:
+    """A scheduled change ``T_S node.param=value`` checked (a runtime parameter, T_S in the run), canonical."""
+    try:
+        t_s, key, value = parse_change(text)
+    except ParameterError as exc:
+        raise GraphError(str(exc)) from None
+    node, dot, param = key.partition(".")
+    runtime = runtime_params(node_kind(node))
+    if not dot or param not in runtime:
+        allowed = ", ".join(f"{n}.{p}" for n in NODE_NAMES for p in runtime_params(node_kind(n)))
+        raise GraphError(f"scheduled change {text!r}: {key} cannot change while the node runs (these can: {allowed})")
+    if t_s > duration_s:
+        raise GraphError(f"scheduled change {text!r}: {t_s:g} s is after the end of the run ({duration_s:g} s)")
+    try:
+        value = runtime[param].check(value, label=f"scheduled change {key}")
+    except ParameterError as exc:
+        raise GraphError(str(exc)) from None
+    return f"{format_value(t_s)} {key}={format_value(value)}"
+
+
 @dataclass(frozen=True)
 class GraphSpec:
     """Every parameter of every node of the graph (defaults filled in), and how long to run it.
@@ -114,10 +134,14 @@ class GraphSpec:
     refused with the closest valid ones, values must be of the declared type and range, every
     period a whole multiple of the step, the duration finite and at most :data:`MAX_DURATION_S`).
     A demand's ``phase_shift_deg`` may be ``auto``: :meth:`resolved` computes it (once).
+    ``changes`` schedule runtime parameters (``"0.5 large_controller.u0_v=10.0"``): each node
+    applies its own at its first instant at or after the time, so every run is the same.
     """
 
     parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     duration_s: float = 1.0
+    # Changes of runtime parameters at simulated instants, each "T_S node.param=value".
+    changes: tuple[str, ...] = ()
     # The run's parameter file, for the recorder to store in the bag (not part of what runs).
     run_description: str = field(default="", compare=False)
 
@@ -130,6 +154,7 @@ class GraphSpec:
         if isinstance(d, bool) or not isinstance(d, (int, float)) or not (math.isfinite(d) and 0.0 < d <= MAX_DURATION_S):
             raise GraphError(f"duration must be a number in (0, {MAX_DURATION_S:g}] s, got {d!r}")
         object.__setattr__(self, "duration_s", float(d))
+        object.__setattr__(self, "changes", tuple(_check_change(text, self.duration_s) for text in self.changes))
         self.step_ns()  # every period whole ns and a multiple of the step
         for mirror in MIRRORS:
             if full["demand_generator"][f"{mirror}.phase_shift_deg"] == "auto":
@@ -139,6 +164,16 @@ class GraphSpec:
                         f"demand_generator.{mirror}.phase_shift_deg is 'auto', which needs a sine or cosine demand; "
                         f"{mirror}.waveform is {waveform!r}"
                     )
+
+    def scheduled_changes(self, name: str) -> tuple[str, ...]:
+        """Node ``name``'s scheduled changes, as its ``scheduled_changes`` parameter takes them (``T_S param=value``)."""
+        out = []
+        for text in self.changes:
+            t_s, key, value = parse_change(text)
+            node, _, param = key.partition(".")
+            if node == name:
+                out.append(f"{format_value(t_s)} {param}={format_value(value)}")
+        return tuple(out)
 
     def node_parameters(self, name: str) -> dict[str, Any]:
         """Every parameter of node ``name`` (a copy)."""
@@ -159,7 +194,8 @@ class GraphSpec:
 
         # The lead of each mirror's loop as it runs here (the iteration starts from no lead).
         zero = self.with_overrides({"demand_generator": {f"{m}.phase_shift_deg": 0.0 for m in autos}})
-        loops = closedloop_config(zero).mirrors
+        # The loop before any scheduled change: the lead is the one for the configured loop.
+        loops = closedloop_config(GraphSpec(zero.parameters, zero.duration_s)).mirrors
         leads = {m: float(auto_phase_shift_deg(loops[m])) for m in autos}
         resolved = zero.with_overrides({"demand_generator": {f"{m}.phase_shift_deg": leads[m] for m in autos}})
         return resolved, leads
@@ -176,6 +212,8 @@ class GraphSpec:
         """The ``--ros-args`` of node ``name``, as ``ros2 run scan_nodes <exe>`` would get them."""
         args = ["--ros-args", "-r", f"__node:={name}", "-p", "use_sim_time:=true"]
         stored = {"run_description": self.run_description} if node_kind(name) == "recorder" and self.run_description else {}
+        if self.scheduled_changes(name):
+            stored["scheduled_changes"] = list(self.scheduled_changes(name))
         for key, value in {**self.resolved().node_parameters(name), **stored, **(extra or {})}.items():
             args += ["-p", f"{key}:={format_value(value)}"]
         return args
@@ -213,7 +251,7 @@ class GraphSpec:
         for name, params in overrides.items():
             node_kind(name)
             merged[name].update(params)
-        return GraphSpec(merged, self.duration_s if duration_s is None else duration_s)
+        return GraphSpec(merged, self.duration_s if duration_s is None else duration_s, self.changes)
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:

@@ -24,6 +24,8 @@ if TYPE_CHECKING:
 
 def closedloop_config(spec: GraphSpec) -> ScenarioConfig:
     """The core closed loop equivalent to running ``spec``'s graph (``auto`` leads resolved first)."""
+    if spec.changes:
+        raise GraphError(f"the core closed loop runs without scheduled changes (the nodes apply them), got {', '.join(spec.changes)}")
     spec = spec.resolved()
     demands = build_config("demand_generator", spec.node_parameters("demand_generator"))
     mirrors = {}

@@ -49,6 +49,7 @@ RUN_PARAMS: tuple[Param, ...] = (
     Param("description", STRING, "", "what the run is, in one line"),
     Param("duration_s", FLOAT, None, "simulated time", unit="s", low=0.0, high=MAX_DURATION_S, low_open=True),
     Param("sources", STRING_LIST, None, "what the run was resolved from (scenario, files, -p overrides), for the record"),
+    Param("changes", STRING_LIST, None, "runtime parameters changed at simulated instants, each 'T_S node.param=value'"),
 )
 _RUN_BY_NAME = {p.name: p for p in RUN_PARAMS}
 
@@ -102,6 +103,8 @@ class RunDescription:
         run: dict[str, Any] = {"name": self.name, "description": self.description, "duration_s": self.duration_s}
         if self.sources:
             run["sources"] = list(self.sources)
+        if self.spec.changes:
+            run["changes"] = list(self.spec.changes)
         nodes: dict[str, Mapping[str, Any]] = {RUN_NODE: run}
         for name in NODE_NAMES:
             nodes[name] = {p.name: self.spec.parameters[name][p.name] for p in graph_params(name)}
@@ -208,7 +211,7 @@ def resolve_run(
             raise GraphError(str(exc)) from None
     if run.get("duration_s") is None:
         raise GraphError(f"the run has no duration: give --duration S or {RUN_NODE}.duration_s in a parameter file")
-    spec = GraphSpec(node_values, run["duration_s"])
+    spec = GraphSpec(node_values, run["duration_s"], tuple(run.get("changes") or ()))
     description = RunDescription(
         name=run.get("name") or name,
         description=run.get("description", ""),
