@@ -56,6 +56,7 @@ class Parameters:
 
     def __init__(self, node: Node) -> None:
         self._node = node
+        self.scheduled_changes: tuple[str, ...] = ()  # set by config(): the node applies them itself
 
     def _fail(self, p: Param, value: Any) -> ParameterError:
         return ParameterError(f"{self._node.get_name()}: parameter {p.name} must be {p.allowed()}, got {value!r}")
@@ -101,7 +102,7 @@ class Parameters:
     def config(self, kind: str) -> Any:
         """The core configuration of this ``kind`` node from its declared parameters."""
         values = self.declare_kind(kind)
-        self.scheduled_changes: tuple[str, ...] = tuple(values.get(SCHEDULED_CHANGES.name, ()))
+        self.scheduled_changes = tuple(values.get(SCHEDULED_CHANGES.name, ()))
         try:
             return build_config(kind, values)
         except ParameterError as exc:
@@ -109,7 +110,7 @@ class Parameters:
 
     def runtime(self, kind: str) -> RuntimeParameters:
         """The node's runtime parameters (call after :meth:`config`, once every parameter is declared)."""
-        return RuntimeParameters(self._node, kind, getattr(self, "scheduled_changes", ()))
+        return RuntimeParameters(self._node, kind, self.scheduled_changes)
 
 
 class RuntimeParameters:

@@ -2,8 +2,10 @@
 
 Per mirror (parameters prefixed ``large.`` and ``small.``): ``waveform``, ``amplitude_deg``
 (signed), ``frequency_hz`` and ``phase_shift_deg`` (a phase lead added to the waveform's
-argument, a number: ``auto`` is resolved by the run description before the run). Publishes ``/large/demand`` and ``/small/demand`` with the sample and what the
-generator knows about it, so that a controller can aim at a later sample if configured to.
+argument: a number, ``auto`` is resolved by the run description before the run; it may change
+while running, from the next sample on). Publishes ``/large/demand`` and ``/small/demand`` with
+the sample and what the generator knows about it, so that a controller can aim at a later
+sample if configured to.
 """
 
 from __future__ import annotations

@@ -21,8 +21,7 @@ from typing import Any
 
 from scan_nodes.core.actuator import MIRRORS
 from scan_nodes.core.nodeparams import TIMER_PERIOD, build_config, node_params, parse_change, runtime_params
-from scan_nodes.core.params import Param, ParameterError, did_you_mean
-from scan_nodes.core.params import format_value as _format_value
+from scan_nodes.core.params import Param, ParameterError, did_you_mean, format_value
 from scan_nodes.sim.errors import GraphError
 from scan_nodes.sim.paramfile import ParamFileError, parse_value
 from scan_nodes.sim.reference import closedloop_config
@@ -73,11 +72,6 @@ def graph_params(name: str) -> tuple[Param, ...]:
     return tuple(p for p in _table(name) if not p.set_by_runner)
 
 
-def format_value(value: Any) -> str:
-    """A parameter value as ``-p name:=value`` text (YAML, as rcl parses it)."""
-    return _format_value(value)
-
-
 def _check_node(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
     """Every parameter of node ``name`` (given or default), checked; ``auto`` leads kept."""
     table = {p.name: p for p in _table(name)}
@@ -87,7 +81,8 @@ def _check_node(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
         if p is None:
             raise GraphError(f"unknown parameter {name}.{key}{did_you_mean(key, table)}")
         if p.set_by_runner:
-            raise GraphError(f"{name}.{key} is set by the runner ('./scanner sim --bag' names the bag), not by a run description")
+            hint = {"bag_path": " ('./scanner sim --bag' names the bag)", "scheduled_changes": " (a run schedules them in scanner_run.changes)"}
+            raise GraphError(f"{name}.{key} is set by the runner, not by a run description{hint.get(key, '')}")
         try:
             values[key] = p.check(value, words=True, label=f"{name}.{key}")
         except ParameterError as exc:
@@ -96,7 +91,8 @@ def _check_node(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
     mirror = node_mirror(name)
     if mirror is not None and full["mirror"] != mirror:
         raise GraphError(f"{name}.mirror must be {mirror} (the node's name says which mirror it serves), got {full['mirror']!r}")
-    probe = {k: (0.0 if v in ("auto",) and k.endswith("phase_shift_deg") else v) for k, v in full.items()}
+    # An 'auto' lead is resolved later (GraphSpec.resolved); the rest is checked as the node will build it.
+    probe = {k: (0.0 if k.endswith("phase_shift_deg") and v == "auto" else v) for k, v in full.items()}
     extra = {p.name: p.default for p in table.values() if p.set_by_runner}
     try:
         build_config(node_kind(name), {**probe, **extra})
