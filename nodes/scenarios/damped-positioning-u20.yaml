@@ -4,7 +4,7 @@
 # keep their defaults ('./scanner sim --scenario NAME --dump-params' prints every one).
 scanner_run:
   ros__parameters:
-    description: 'section 4.1: large mirror with damping x10, positioning to 8.35 deg at 1 ms, u0 = 20 V, friction'
+    description: "section 4.1: large mirror with damping x10, positioning to 8.35 deg at 1 ms, u0 = 20 V, friction"
     duration_s: 0.3
 demand_generator:
   ros__parameters:
@@ -19,13 +19,11 @@ large_plant:
   ros__parameters:
     mirror: large
     period_s: 0.001
-    friction_tc_nm: 0.1
     design: damped
 small_plant:
   ros__parameters:
     mirror: small
     period_s: 0.001
-    friction_tc_nm: 0.1
 large_controller:
   ros__parameters:
     mirror: large

@@ -4,7 +4,7 @@
 # keep their defaults ('./scanner sim --scenario NAME --dump-params' prints every one).
 scanner_run:
   ros__parameters:
-    description: 'sections 4.2.3.1/5.1.2.1: positioning from rest to 8.35 / 3.57 deg, 1 ms control, u0 = 10 V, friction'
+    description: "sections 4.2.3.1/5.1.2.1: positioning from rest to 8.35 / 3.57 deg, 1 ms control, u0 = 10 V, friction"
     duration_s: 0.3
 demand_generator:
   ros__parameters:
@@ -19,12 +19,10 @@ large_plant:
   ros__parameters:
     mirror: large
     period_s: 0.001
-    friction_tc_nm: 0.1
 small_plant:
   ros__parameters:
     mirror: small
     period_s: 0.001
-    friction_tc_nm: 0.1
 large_controller:
   ros__parameters:
     mirror: large

@@ -4,7 +4,7 @@
 # keep their defaults ('./scanner sim --scenario NAME --dump-params' prints every one).
 scanner_run:
   ros__parameters:
-    description: 'positioning to 8.35 / 3.57 deg, 1 ms control, u0 = 20 V, linear plants (no friction)'
+    description: "positioning to 8.35 / 3.57 deg, 1 ms control, u0 = 20 V, linear plants (no friction)"
     duration_s: 0.3
 demand_generator:
   ros__parameters:

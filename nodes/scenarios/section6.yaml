@@ -4,7 +4,7 @@
 # keep their defaults ('./scanner sim --scenario NAME --dump-params' prints every one).
 scanner_run:
   ros__parameters:
-    description: 'section 6: large mirror controlled at 4 ms, small mirror dual rate 4/1 ms, u0 = 20 V, friction, no phase shift, 2 s'
+    description: "section 6: large mirror controlled at 4 ms, small mirror dual rate 4/1 ms, u0 = 20 V, friction, no phase shift, 2 s"
     duration_s: 2.0
 demand_generator:
   ros__parameters:
@@ -13,12 +13,10 @@ large_plant:
   ros__parameters:
     mirror: large
     period_s: 0.004
-    friction_tc_nm: 0.1
 small_plant:
   ros__parameters:
     mirror: small
     period_s: 0.001
-    friction_tc_nm: 0.1
 large_controller:
   ros__parameters:
     mirror: large

@@ -4,7 +4,7 @@
 # keep their defaults ('./scanner sim --scenario NAME --dump-params' prints every one).
 scanner_run:
   ros__parameters:
-    description: 'section 7.1: as section6 with the phase leads that reproduce Table 10 (11.85 / 51.2 deg)'
+    description: "section 7.1: as section6 with the phase leads that reproduce Table 10 (11.85 / 51.2 deg)"
     duration_s: 2.0
 demand_generator:
   ros__parameters:
@@ -17,12 +17,10 @@ large_plant:
   ros__parameters:
     mirror: large
     period_s: 0.004
-    friction_tc_nm: 0.1
 small_plant:
   ros__parameters:
     mirror: small
     period_s: 0.001
-    friction_tc_nm: 0.1
 large_controller:
   ros__parameters:
     mirror: large

@@ -4,7 +4,7 @@
 # keep their defaults ('./scanner sim --scenario NAME --dump-params' prints every one).
 scanner_run:
   ros__parameters:
-    description: 'section 7.2: control at 0.1 ms, demand every 4 ms, phase leads 9.58 / 49.11 deg, friction, 2 s'
+    description: "section 7.2: control at 0.1 ms, demand every 4 ms, phase leads 9.58 / 49.11 deg, friction, 2 s"
     duration_s: 2.0
 demand_generator:
   ros__parameters:
@@ -17,12 +17,10 @@ large_plant:
   ros__parameters:
     mirror: large
     period_s: 0.0001
-    friction_tc_nm: 0.1
 small_plant:
   ros__parameters:
     mirror: small
     period_s: 0.0001
-    friction_tc_nm: 0.1
 large_controller:
   ros__parameters:
     mirror: large

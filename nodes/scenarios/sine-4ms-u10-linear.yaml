@@ -4,7 +4,7 @@
 # keep their defaults ('./scanner sim --scenario NAME --dump-params' prints every one).
 scanner_run:
   ros__parameters:
-    description: 'sections 4.2.3.2/5.1.2.2: sine tracking, demand every 4 ms, control every 4 ms, u0 = 10 V, linear plants'
+    description: "sections 4.2.3.2/5.1.2.2: sine tracking, demand every 4 ms, control every 4 ms, u0 = 10 V, linear plants"
     duration_s: 1.0
 demand_generator:
   ros__parameters:

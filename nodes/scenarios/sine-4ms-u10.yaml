@@ -4,7 +4,7 @@
 # keep their defaults ('./scanner sim --scenario NAME --dump-params' prints every one).
 scanner_run:
   ros__parameters:
-    description: 'sections 4.2.3.2/5.1.2.2: sine tracking, demand every 4 ms, control every 4 ms, u0 = 10 V, friction'
+    description: "sections 4.2.3.2/5.1.2.2: sine tracking, demand every 4 ms, control every 4 ms, u0 = 10 V, friction"
     duration_s: 1.0
 demand_generator:
   ros__parameters:
@@ -13,12 +13,10 @@ large_plant:
   ros__parameters:
     mirror: large
     period_s: 0.004
-    friction_tc_nm: 0.1
 small_plant:
   ros__parameters:
     mirror: small
     period_s: 0.004
-    friction_tc_nm: 0.1
 large_controller:
   ros__parameters:
     mirror: large

@@ -4,7 +4,7 @@
 # keep their defaults ('./scanner sim --scenario NAME --dump-params' prints every one).
 scanner_run:
   ros__parameters:
-    description: 'section 4.2 (Figures 33-34): large mirror square wave 8.35 deg 2.5 Hz, 1 ms control, u0 = 20 V, friction'
+    description: "section 4.2 (Figures 33-34): large mirror square wave 8.35 deg 2.5 Hz, 1 ms control, u0 = 20 V, friction"
     duration_s: 1.0
 demand_generator:
   ros__parameters:
@@ -16,12 +16,10 @@ large_plant:
   ros__parameters:
     mirror: large
     period_s: 0.001
-    friction_tc_nm: 0.1
 small_plant:
   ros__parameters:
     mirror: small
     period_s: 0.001
-    friction_tc_nm: 0.1
 large_controller:
   ros__parameters:
     mirror: large
