@@ -1,7 +1,10 @@
 """Numbers printed in the report that reproduce compares with (strings keep the printed digits).
 
-Table 2 (section 2): time (s), large and small mirror positions (deg), horizontal and vertical
-position in the scan plane at 200 m (m), as printed (101 rows, 0 .. 0.4 s every 4 ms).
+- :data:`TABLE_2` (section 2): time (s), large and small mirror positions (deg), horizontal and
+  vertical position in the scan plane at 200 m (m), as printed (101 rows, 0 .. 0.4 s every 4 ms);
+- :data:`TRANSFER_FUNCTIONS` (sections 3.3-4.2.1): the printed gains and denominators;
+- :data:`BODE_AMPLITUDES` (section 3.4.4): the printed frequency-response amplitudes;
+- :data:`SMALL_MIRROR_ACCURACY` (section 5.1.2.2) and :data:`PHASE_LEADS_7_2` (section 7.2).
 """
 
 from __future__ import annotations
@@ -109,3 +112,40 @@ TABLE_2: tuple[tuple[str, str, str, str, str], ...] = (
     ("0.396", "8.33", "1.72", "59.88", "12.57"),
     ("0.400", "8.35", "0.00", "60.00", "0.00"),
 )
+
+
+# Transfer functions phi(p)/u(p) = K / (a0 p^n + ... ) as printed:
+# (section, mirror, design, order, K, (a0, a1, ...)). The denominator's lowest non-zero
+# coefficient is normalised to 1 and not printed (for c = 0 the constant term is 0, so the p
+# coefficient is the normalised one, section 4.2.1); the simplified model of 4.1 is printed
+# without its denominator.
+TRANSFER_FUNCTIONS: tuple[tuple[str, str, str, int, str, tuple[str, ...]], ...] = (
+    ("3.3", "small", "nominal", 3, "0.0030678", ("3.4146e-8", "5.8374e-5", "0.0039072")),
+    ("3.3.1", "small", "nominal", 2, "0.0030678", ("5.6911e-5", "0.0033072")),
+    ("3.4.2", "large", "nominal", 3, "0.0245", ("1.9091e-6", "0.00319", "0.0205")),
+    ("3.4.3", "large", "nominal", 2, "0.0245", ("0.003182", "0.01992")),
+    ("4.1", "large", "damped", 2, "0.0245", ()),
+    ("4.2.1", "large", "c0", 3, "1.23", ("9.5832e-5", "0.16011")),
+)
+
+# Section 3.4.4: |W(j omega)| at the driving frequency (rad/V) and the steady amplitude under a
+# 5 V sinusoid (deg). mirror -> (frequency Hz, |W| of the linear model, |W| of the simplified
+# model or None when not printed, amplitude). The small mirror's figures are printed once,
+# "in the same manner" as the large mirror's linear-model ones.
+BODE_AMPLITUDES: dict[str, tuple[float, str, str | None, str]] = {
+    "large": (2.5, "0.064444", "0.064544", "18.5"),
+    "small": (20.0, "0.00717", None, "2.05"),
+}
+
+# Section 5.1.2.2: the small mirror's tracking "accuracy" (deg), u0 = 20 V, sine 3.57 deg 20 Hz.
+# label -> (control period s, demand sample period s, friction, printed accuracy). Only the
+# dual-rate system samples its demand at 4 ms; the others at their control period.
+SMALL_MIRROR_ACCURACY: tuple[tuple[str, float, float, bool, str], ...] = (
+    ("0.1 ms, linear", 1e-4, 1e-4, False, "0.0217"),
+    ("1 ms, linear", 1e-3, 1e-3, False, "0.1181"),
+    ("1 ms, with friction", 1e-3, 1e-3, True, "0.0775"),
+    ("dual rate 4/1 ms, with friction", 1e-3, 4e-3, True, "0.1759"),
+)
+
+# Section 7.2: the positive phase shifts (deg) of the 0.1 ms loops (demand held 4 ms, u0 = 20 V).
+PHASE_LEADS_7_2: dict[str, str] = {"large": "9.58", "small": "49.11"}

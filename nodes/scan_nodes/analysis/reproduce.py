@@ -10,6 +10,15 @@ the definition used, the difference, the tolerance and whether it holds. Toleran
   mirror's "accuracy", the phase shifts, closed-loop timings): a stated engineering tolerance,
   justified in the row's ``tolerance_reason``.
 
+Each row ends in one of three statuses:
+
+- ``within``: the project's value, by the row's definition, is within the tolerance;
+- ``explained``: it is not, and evidence computed in the same run shows why: the report's figure
+  is the simplified model's (3.4.4), a candidate definition of an undefined figure matches it
+  within the printed rounding (5.1.2), or one reading of how the report measured its phase leads
+  reproduces both (7.2). The row's ``explanation`` says which, and ``evidence`` holds the values;
+- ``outside``: neither; the ``explanation`` lists the candidates that were tried.
+
 Sections covered: Table 2 (section 2), the model figures of section 3 (and 4.1, 4.2.1, 5.1),
 the friction statements of 3.5, Tables 3-8 (time-optimal positioning), the closed-loop
 positioning of 4.2.3.1/5.1.2.1, the tracking figures of 4.2.3.2 and 5.1.2.2, the phase shifts
@@ -20,7 +29,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from decimal import Decimal
 from pathlib import Path
 from typing import Any, Callable
@@ -28,7 +37,13 @@ from typing import Any, Callable
 import numpy as np
 
 from scan_nodes.analysis.report import mirror_metrics
-from scan_nodes.analysis.report_numbers import TABLE_2
+from scan_nodes.analysis.report_numbers import (
+    BODE_AMPLITUDES,
+    PHASE_LEADS_7_2,
+    SMALL_MIRROR_ACCURACY,
+    TABLE_2,
+    TRANSFER_FUNCTIONS,
+)
 from scan_nodes.analysis.runs import run_from_closedloop
 from scan_nodes.core.actuator import (
     frequency_response,
@@ -63,6 +78,30 @@ class Row:
     within: bool
     comparison: str = "abs"  # "abs": |difference| <= tolerance; "lt": project < report; "le"; "eq"
     tolerance_reason: str = "half a unit of the last printed digit"
+    explained: bool = False  # set only by explain(), never together with within
+    explanation: str = ""
+    evidence: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def status(self) -> str:
+        """``within``, ``explained`` or ``outside`` (see the module docstring)."""
+        if self.within:
+            return "within"
+        return "explained" if self.explained else "outside"
+
+
+STATUSES = ("within", "explained", "outside")
+
+
+def explain(row: Row, explains: bool, explanation: str, evidence: dict[str, Any]) -> Row:
+    """Attach computed evidence to ``row``; an outside row becomes explained when ``explains``.
+
+    A row within its tolerance keeps that status (the evidence is shown beside it).
+    """
+    row.explanation = explanation
+    row.evidence = dict(evidence)
+    row.explained = bool(explains) and not row.within
+    return row
 
 
 def half_unit(printed: str) -> float:
@@ -145,15 +184,7 @@ def model_rows() -> list[Row]:
                                              ("3.4.3", "large", 2, 1, "7.7")]:
         rows.append(printed_row(sec, f"B[{idx + 1}] of the {mirror} mirror, order {order}", printed,
                                 float(linear_model(mirror, "nominal", order).B[idx]), "SI", "input matrix"))
-    tfs = [
-        ("3.3", "small", "nominal", 3, "0.0030678", ["3.4146e-8", "5.8374e-5", "0.0039072"]),
-        ("3.3.1", "small", "nominal", 2, "0.0030678", ["5.6911e-5", "0.0033072"]),
-        ("3.4.2", "large", "nominal", 3, "0.0245", ["1.9091e-6", "0.00319", "0.0205"]),
-        ("3.4.3", "large", "nominal", 2, "0.0245", ["0.003182", "0.01992"]),
-        ("4.1", "large", "damped", 2, "0.0245", []),
-        ("4.2.1", "large", "c0", 3, "1.23", ["9.5832e-5", "0.16011"]),
-    ]
-    for sec, mirror, design, order, k_printed, den in tfs:
+    for sec, mirror, design, order, k_printed, den in TRANSFER_FUNCTIONS:
         k, coef = transfer_function(linear_model(mirror, design, order))
         unit = "rad/(V s)" if design == "c0" else "rad/V"
         rows.append(printed_row(sec, f"K of the {mirror} mirror, {design}, order {order}", k_printed, k, unit,
@@ -191,23 +222,84 @@ def model_rows() -> list[Row]:
             if ip is not None:
                 rows.append(printed_row(sec, f"eigenvalue {n + 1} of the {mirror} mirror, {design}, order {order}: |imag part|",
                                         ip, abs(float(value.imag)), "rad/s", "eigenvalues of A"))
-    w_l, w_s = 2 * math.pi * 2.5, 2 * math.pi * 20.0
-    rows += [
-        printed_row("3.4.4", "|W(j 2 pi 2.5)| of the large mirror, order 3", "0.064444",
-                    abs(frequency_response(linear_model("large", "nominal", 3), w_l)), "rad/V", "Bode amplitude"),
-        printed_row("3.4.4", "|W(j 2 pi 2.5)| of the large mirror, simplified", "0.064544",
-                    abs(frequency_response(linear_model("large", "nominal", 2), w_l)), "rad/V", "Bode amplitude"),
-        printed_row("3.4.4", "steady amplitude of the large mirror under 5 V at 2.5 Hz", "18.5",
-                    math.degrees(steady_amplitude(linear_model("large", "nominal", 3), w_l, 5.0)), "deg", "5 |W| in degrees"),
-    ]
-    # The report's small-mirror figures match its simplified (order-2) model, not the order-3 one:
-    # both rows are shown so the table says so.
+    return rows + bode_rows()
+
+
+def printed_transfer_function(mirror: str, design: str, order: int) -> tuple[float, tuple[float, ...]]:
+    """``(K, (a0, ..., an))`` as the report prints them, with the unprinted normalised coefficient 1."""
+    for _sec, m, d, o, k, den in TRANSFER_FUNCTIONS:
+        if (m, d, o) == (mirror, design, order) and den:
+            if design == "c0":
+                return float(k), tuple(float(a) for a in den) + (1.0, 0.0)
+            return float(k), tuple(float(a) for a in den) + (1.0,)
+    raise ValueError(f"the report prints no transfer function of the {mirror} mirror, {design}, order {order}")
+
+
+def printed_bode_amplitude(mirror: str, design: str, order: int, omega_rad_s: float) -> float:
+    """``|W(j omega)|`` (rad/V) of the transfer function as printed, ``K / |a0 (j w)^n + ... + an|``."""
+    k, den = printed_transfer_function(mirror, design, order)
+    return float(abs(k / np.polyval(den, 1j * omega_rad_s)))
+
+
+def rounds_to(value: float, printed: str) -> bool:
+    """``value`` prints as ``printed`` (within half a unit of its last digit)."""
+    return bool(math.isfinite(value) and abs(value - float(printed)) <= half_unit(printed) * (1 + 1e-9))
+
+
+def model_choice_explanation(printed: str, linear: dict[str, float], simplified: dict[str, float]) -> tuple[bool, str]:
+    """Whether ``printed`` is the simplified model's figure: all its values round to it, no linear one does."""
+    explains = all(rounds_to(v, printed) for v in simplified.values()) and not any(rounds_to(v, printed) for v in linear.values())
+    listed = "; ".join(f"{name} {value:.5g}{' (rounds to it)' if rounds_to(value, printed) else ''}"
+                       for name, value in {**linear, **simplified}.items())
+    if explains:
+        return True, f"the printed {printed} is the simplified (order-2) model's, not the order-3 one's: {listed}"
+    return False, f"neither model alone gives the printed {printed}: {listed}"
+
+
+def bode_evidence(mirror: str, omega_rad_s: float) -> dict[str, float]:
+    """``|W(j omega)|`` (rad/V) of both model orders, from the project's models and from the report's printed transfer functions."""
+    out = {}
     for order in (3, 2):
-        model = linear_model("small", "nominal", order)
-        rows.append(printed_row("3.4.4", f"|W(j 2 pi 20)| of the small mirror, order {order}", "0.00717",
-                                abs(frequency_response(model, w_s)), "rad/V", "Bode amplitude"))
-        rows.append(printed_row("3.4.4", f"steady amplitude of the small mirror under 5 V at 20 Hz, order {order}", "2.05",
-                                math.degrees(steady_amplitude(model, w_s, 5.0)), "deg", "5 |W| in degrees"))
+        coefficients = "a0..a2" if order == 3 else "a0, a1"
+        out[f"order {order}, project model"] = abs(frequency_response(linear_model(mirror, "nominal", order), omega_rad_s))
+        out[f"order {order}, report's printed K and {coefficients}"] = printed_bode_amplitude(mirror, "nominal", order, omega_rad_s)
+    return out
+
+
+def bode_rows() -> list[Row]:
+    """3.4.4: Bode amplitudes at the driving frequency and the steady amplitudes under 5 V.
+
+    The large mirror's figures are printed per model. The small mirror's are printed once: both
+    orders get a row, each with the evidence of which model the printed figure comes from (the
+    project's models and the report's own printed transfer functions, evaluated independently).
+    """
+    rows: list[Row] = []
+    for mirror, (freq, w_linear, w_simplified, amplitude) in BODE_AMPLITUDES.items():
+        omega = 2 * math.pi * freq
+        w_claim = f"|W(j 2 pi {freq:g})| of the {mirror} mirror"
+        a_claim = f"steady amplitude of the {mirror} mirror under 5 V at {freq:g} Hz"
+
+        def w_row(order: int, printed: str, suffix: str) -> Row:
+            return printed_row("3.4.4", f"{w_claim}, {suffix}", printed,
+                               abs(frequency_response(linear_model(mirror, "nominal", order), omega)), "rad/V", "Bode amplitude")
+
+        def a_row(order: int, suffix: str) -> Row:
+            return printed_row("3.4.4", a_claim + suffix, amplitude,
+                               math.degrees(steady_amplitude(linear_model(mirror, "nominal", order), omega, 5.0)), "deg",
+                               "5 |W| in degrees")
+
+        if w_simplified is not None:
+            rows += [w_row(3, w_linear, "order 3"), w_row(2, w_simplified, "simplified"), a_row(3, "")]
+            continue
+        w_values = bode_evidence(mirror, omega)
+        a_values = {name: 5.0 * math.degrees(value) for name, value in w_values.items()}
+        for order in (3, 2):
+            for row, printed, values in ((w_row(order, w_linear, f"order {order}"), w_linear, w_values),
+                                         (a_row(order, f", order {order}"), amplitude, a_values)):
+                linear = {k: v for k, v in values.items() if k.startswith("order 3")}
+                simplified = {k: v for k, v in values.items() if k.startswith("order 2")}
+                explains, text = model_choice_explanation(printed, linear, simplified)
+                rows.append(explain(row, explains, text, values))
     return rows
 
 
@@ -318,40 +410,98 @@ def _run(mirror: str, scenario: MirrorScenario, duration: float):
     return simulate(ScenarioConfig({mirror: scenario}, duration_s=duration)).mirrors[mirror]
 
 
+# "(very) close to the time-optimal transition": within this fraction of the plan's total time
+# (arrival candidates) or of the step (distance from the plan's trajectory).
+CLOSE_FRACTION = 0.1
+PRIMARY_ARRIVAL = "first within 0.01 deg"  # a key of undefined_figures.transition_candidates
+OSCILLATION_PRINTED = "0.5"
+
+
+def _listed(candidates: dict[str, Any], fmt: Callable[[str, Any], str]) -> str:
+    return "; ".join(fmt(name, value) for name, value in candidates.items())
+
+
+def transition_explanation(total_time_s: float, step_deg: float, candidates: dict[str, float | None]) -> tuple[bool, str]:
+    """Whether a candidate other than the primary arrival time puts the loop 'close' to the plan, and the list."""
+    def holds(name: str, value: float | None) -> bool:
+        if value is None or not math.isfinite(value):
+            return False
+        if name == "largest |angle - plan angle|":
+            return value <= CLOSE_FRACTION * abs(step_deg)
+        return abs(value - total_time_s) <= CLOSE_FRACTION * total_time_s
+
+    def fmt(name: str, value: float | None) -> str:
+        shown = "never" if value is None else (f"{value:.4g} deg" if name.endswith("plan angle|") else f"{value * 1e3:.4g} ms")
+        return f"{name} {shown} ({'holds' if holds(name, value) else 'no'})"
+
+    others = [n for n, v in candidates.items() if n != PRIMARY_ARRIVAL and holds(n, v)]
+    bounds = (f"{CLOSE_FRACTION:.0%} of the plan's {total_time_s * 1e3:.4g} ms for the times, "
+              f"of the {abs(step_deg):g} deg step for the distance")
+    text = f"candidates ({bounds}): {_listed(candidates, fmt)}"
+    return bool(others), (f"explained by {', '.join(others)}; " if others else "no candidate holds; tried ") + text
+
+
+def printed_candidates_explanation(printed: str, candidates: dict[str, float], unit: str,
+                                   tolerance: float | None = None) -> tuple[bool, str]:
+    """Whether any candidate value matches ``printed`` within ``tolerance`` (default: its rounding), and the list."""
+    tol = half_unit(printed) if tolerance is None else tolerance
+    ok = {n: bool(math.isfinite(v) and abs(v - float(printed)) <= tol * (1 + 1e-9)) for n, v in candidates.items()}
+    matches = [n for n in candidates if ok[n]]
+    nearest = min(candidates, key=lambda n: abs(candidates[n] - float(printed)) if math.isfinite(candidates[n]) else math.inf)
+    listed = _listed(candidates, lambda n, v: f"{n} {v:.4g}")
+    if matches:
+        return True, f"matched within +/-{tol:g} {unit} by {', '.join(matches)}; candidates: {listed}"
+    return False, (f"no candidate within +/-{tol:g} {unit} (nearest: {nearest} {candidates[nearest]:.4g}); "
+                   f"tried {len(candidates)}: {listed}")
+
+
 def positioning_rows(quick: bool) -> list[Row]:
     """4.2.3.1 and 5.1.2.1: closed-loop positioning at 1 ms vs the time-optimal transition."""
+    from scan_nodes.analysis.metrics import stick_phases
+    from scan_nodes.analysis.undefined_figures import OSCILLATION_WINDOWS_S, oscillation_candidates, transition_candidates, window_label
+
+    # The window the rows always used: the last 0.15 s of the 0.3 s record.
+    primary_oscillation = f"largest |angle - demand| {window_label(*OSCILLATION_WINDOWS_S[-1])}"
     rows: list[Row] = []
     duration = 0.3
-    for sec, mirror, phi in (("4.2.3.1, Figures 43-46", "large", 8.35), ("5.1.2.1, Figures 63-66", "small", 3.57)):
-        amps = {}
+    for sec, mirror, phi, wording in (("4.2.3.1, Figures 43-46", "large", 8.35, "very close"),
+                                      ("5.1.2.1, Figures 63-66", "small", 3.57, "close")):
+        traces = {}
+        model = linear_model(mirror, "c0", 3)
         for u0 in (10.0, 20.0):
-            tf = time_optimal_plan(linear_model(mirror, "c0", 3), np.zeros(3), [math.radians(phi), 0, 0], -u0, u0).total_time_s
+            plan = time_optimal_plan(model, np.zeros(3), [math.radians(phi), 0, 0], -u0, u0)
+            tf = plan.total_time_s
             for friction in (0.0, FRICTION_TC_NM):
                 tr = _run(mirror, _scenario(mirror, u0, 1e-3, 1e-3, friction, constant_deg=phi), duration)
-                err = np.degrees(tr.angle) - phi
-                reach = float(tr.t[np.argmax(np.abs(err) <= 0.01)]) if np.any(np.abs(err) <= 0.01) else None
+                traces[(u0, friction)] = tr
+                candidates = transition_candidates(tr, duration, phi, model, plan)
                 label = "with friction" if friction else "linear"
-                rows.append(tolerance_row(
-                    sec, f"{mirror}, u0 = {u0:g} V, {label}: closed loop 'very close' to the time-optimal transition", tf, reach,
-                    0.1 * tf, "s",
+                row = tolerance_row(
+                    sec, f"{mirror}, u0 = {u0:g} V, {label}: closed loop '{wording}' to the time-optimal transition", tf,
+                    candidates[PRIMARY_ARRIVAL], CLOSE_FRACTION * tf, "s",
                     "1 ms control with prediction; first instant within 0.01 deg of the demand vs the plan's total time",
-                    "'very close' read as within 10 % of the transition time"))
-                steady = tr.t >= 0.15
-                amps[(u0, friction)] = (float(np.max(np.abs(err[steady]))), float(np.max(np.abs(np.degrees(tr.velocity[steady])))))
+                    f"'{wording}' read as within {CLOSE_FRACTION:.0%} of the transition time")
+                explains, text = transition_explanation(tf, phi, candidates)
+                rows.append(explain(row, explains, text, candidates))
                 if friction:
-                    from scan_nodes.analysis.metrics import stick_phases
-
                     rows.append(equal_row(sec, f"{mirror}, u0 = {u0:g} V, with friction: only one sticking phase, at the beginning", 1,
                                           len(stick_phases(tr.t, tr.stuck)), "count", "runs of stuck plant samples over 0.3 s"))
         if mirror == "small":
             d = "1 ms control, linear plant; largest |angle - demand| (deg) and |velocity| (deg/s) over 0.15-0.3 s"
             for u0, vel in ((10.0, 50.0), (20.0, 100.0)):
-                amp, v = amps[(u0, 0.0)]
-                rows.append(tolerance_row("5.1.2.1", f"small, u0 = {u0:g} V, linear: steady oscillation 'around 0.5 deg'", 0.5, amp, 0.25,
-                                          "deg", d, "'around' read as +/- 50 %"))
+                tr, tr_f = traces[(u0, 0.0)], traces[(u0, FRICTION_TC_NM)]
+                steady = tr.t >= 0.15
+                candidates = oscillation_candidates(tr, phi)
+                amp = candidates[primary_oscillation]
+                row = tolerance_row("5.1.2.1", f"small, u0 = {u0:g} V, linear: steady oscillation 'around 0.5 deg'", 0.5, amp,
+                                    half_unit(OSCILLATION_PRINTED), "deg", d,
+                                    "'around 0.5' read as what prints as 0.5: half a unit of its last printed digit")
+                explains, text = printed_candidates_explanation(OSCILLATION_PRINTED, candidates, "deg")
+                rows.append(explain(row, explains, text, candidates))
+                v = float(np.max(np.abs(np.degrees(tr.velocity[steady]))))
                 rows.append(tolerance_row("5.1.2.1", f"small, u0 = {u0:g} V, linear: velocity oscillation {vel:g} deg/s", vel, v, 0.5 * vel,
                                           "deg/s", d, "'around' read as +/- 50 %"))
-                amp_f, _ = amps[(u0, FRICTION_TC_NM)]
+                amp_f = float(np.max(np.abs(np.degrees(tr_f.angle[tr_f.t >= 0.15]) - phi)))
                 rows.append(bound_row("5.1.2.1", f"small, u0 = {u0:g} V: friction gives 'significantly less' oscillation", 0.5 * amp, amp_f,
                                       "deg", d + ", with friction vs linear", "'significantly less' read as below half the linear one"))
     return rows
@@ -388,50 +538,31 @@ def large_tracking_rows(quick: bool) -> list[Row]:
     return rows
 
 
-ACCURACY_CANDIDATES = {
-    "peak_excess_deg": "largest |angle| in the steady window minus 3.57 deg",
-    "amplitude_error_deg": "|fitted steady amplitude - 3.57 deg|",
-    "lag_removed_error": "largest |angle - ideal(t - lag)| in the steady window",
-    "fit_residual": "largest |angle - fitted sinusoid| in the steady window (ripple)",
-    "error_vs_demand_rms": "RMS of angle - held demand in the steady window",
-}
-
-
-def _candidates(metrics: dict[str, Any]) -> dict[str, float]:
-    return {
-        "peak_excess_deg": metrics["peak_excess_deg"],
-        "amplitude_error_deg": abs(metrics["amplitude_error_deg"]),
-        "lag_removed_error": metrics["lag_removed_error"]["max_deg"],
-        "fit_residual": metrics["fit_residual"]["max_deg"],
-        "error_vs_demand_rms": metrics["error_vs_demand"]["steady"]["rms_deg"],
-    }
-
-
 def small_accuracy_rows(quick: bool) -> list[Row]:
-    """5.1.2.2: the small mirror's undefined 'accuracy' figures, with the best-matching definition."""
+    """5.1.2.2: the small mirror's undefined 'accuracy' figures against every candidate definition.
+
+    The same runs in a quick and a full reproduction (the small mirror's loop is cheap): the
+    candidates are ``analyze``'s metrics over the windows of the report's small-mirror figures
+    (see :mod:`scan_nodes.analysis.undefined_figures`).
+    """
+    from scan_nodes.analysis.undefined_figures import ACCURACY_WINDOWS_S, accuracy_candidates, window_label
+
+    # The row's own value: peak excess over the project's steady window (model-facts: the closest
+    # candidate found for 0.0217 deg); the other candidates may explain the row.
+    primary = f"peak_excess {window_label(*ACCURACY_WINDOWS_S[-1])}"
     rows: list[Row] = []
-    duration = 0.6 if quick else 1.2
-    cases = [
-        ("0.1 ms, linear", 1e-4, 1e-4, 0.0, 0.0217),
-        ("1 ms, linear", 1e-3, 1e-3, 0.0, 0.1181),
-        ("1 ms, with friction", 1e-3, 1e-3, FRICTION_TC_NM, 0.0775),
-        ("dual rate 4/1 ms, with friction", 1e-3, 4e-3, FRICTION_TC_NM, 0.1759),
-    ]
-    for label, control, demand, friction, printed in cases:
-        tr = _run("small", _scenario("small", 20.0, control, demand, friction), duration)
-        m = mirror_metrics(run_from_closedloop(_single(tr, duration)).mirrors["small"])
-        cands = _candidates(m)
-        best = min(cands, key=lambda k: abs(cands[k] - printed))
-        others = ", ".join(f"{k} {v:.4f}" for k, v in cands.items())
-        d = (f"u0 = 20 V, control {control * 1e3:g} ms, demand sampled {demand * 1e3:g} ms, {duration:g} s, steady from 0.4 s; "
-             f"best of the candidates ({others}): {best} = {ACCURACY_CANDIDATES[best]}")
-        row = tolerance_row("5.1.2.2, Figures 68-72", f"small mirror accuracy, {label} = {printed} deg", printed, cands[best],
-                            0.1 * printed, "deg", d,
-                            "the report does not define 'accuracy'; 10 % is how much the chattering loop's extremes move "
-                            "between readings of the open details")
-        if not row.within:
-            row.definition += "; NO candidate definition matches within the tolerance"
-        rows.append(row)
+    windows = ", ".join(f"[{a:g}, {b:g}] s" for a, b in ACCURACY_WINDOWS_S)
+    for label, control, demand, friction, printed in SMALL_MIRROR_ACCURACY:
+        scenario = _scenario("small", 20.0, control, demand, FRICTION_TC_NM if friction else 0.0)
+        candidates = accuracy_candidates(scenario)
+        d = (f"u0 = 20 V, control {control * 1e3:g} ms, demand sampled {demand * 1e3:g} ms; peak_excess_deg (largest |angle| "
+             f"minus 3.57 deg) over the steady window from 0.4 s of a 1.2 s record; candidates: every analyze metric over {windows}")
+        row = printed_row("5.1.2.2, Figures 68-72", f"small mirror accuracy, {label} = {printed} deg", printed,
+                          candidates[primary], "deg", d)
+        row.tolerance_reason = ("the report does not define 'accuracy': a candidate must print as the figure "
+                                "(half a unit of its last digit)")
+        explains, text = printed_candidates_explanation(printed, candidates, "deg")
+        rows.append(explain(row, explains, text, candidates))
     return rows
 
 
@@ -457,6 +588,85 @@ def section6_config(duration: float, large_shift: float = 0.0, small_shift: floa
     )
 
 
+LEAD_TOLERANCE_DEG = 0.05
+
+
+def matching_readings(study: dict[str, list[Any]], printed: dict[str, str], attribute: str = "lead_deg",
+                      tolerance_deg: float = LEAD_TOLERANCE_DEG) -> list[Any]:
+    """The readings whose ``attribute`` is within ``tolerance_deg`` of the printed lead for every mirror."""
+    by_reading: dict[Any, list[bool]] = {}
+    for mirror, results in study.items():
+        for r in results:
+            value = getattr(r, attribute)
+            by_reading.setdefault(r.reading, []).append(bool(math.isfinite(value) and abs(value - float(printed[mirror])) <= tolerance_deg))
+    return [reading for reading, ok in by_reading.items() if len(ok) == len(study) and all(ok)]
+
+
+def lead_rows() -> tuple[list[Row], dict[str, list[Any]]]:
+    """7.2: the printed leads against the automatic lead, explained by the reading that reproduces both.
+
+    The evidence is :func:`scan_nodes.analysis.lead_readings.lead_study` of each mirror's 0.1 ms
+    loop: every reading's synchronising lead and open delay. A row is explained only by a reading
+    that gives both mirrors' printed leads within the tolerance (one method for both).
+    """
+    from scan_nodes.analysis.lead_readings import lead_study
+
+    study = {mirror: lead_study(_scenario(mirror, 20.0, 1e-4, 4e-3, FRICTION_TC_NM)) for mirror in PHASE_LEADS_7_2}
+    matches = matching_readings(study, PHASE_LEADS_7_2)
+    open_matches = matching_readings(study, PHASE_LEADS_7_2, "open_delay_deg")
+    # How far the best non-matching reading is from reproducing both leads: what the tolerance must separate.
+    readings = [r.reading for r in next(iter(study.values()))]  # a list: deterministic order, unlike a set
+    miss = {reading: max(abs(r.lead_deg - float(PHASE_LEADS_7_2[m])) for m, results in study.items() for r in results
+                         if r.reading == reading) for reading in readings}
+    runner_up = min((reading for reading in miss if reading not in matches), key=lambda reading: miss[reading])
+    rows = []
+    for mirror, printed in PHASE_LEADS_7_2.items():
+        results = study[mirror]
+        auto = next(r for r in results if r.reading.is_automatic and r.reading.friction)
+        by_reading = {r.reading: r for r in results}
+        evidence = {f"lead, {r.reading.label}": r.lead_deg for r in results}
+        evidence.update({f"open delay, {r.reading.label}": r.open_delay_deg for r in results})
+        alone = [r for r in results if r.reading not in matches and abs(r.lead_deg - float(printed)) <= LEAD_TOLERANCE_DEG]
+        if matches:
+            found = "; ".join(f"{m.label}: lead {by_reading[m].lead_deg:.3f} deg (fixed-point residual {by_reading[m].residual_deg:+.3f}, "
+                              f"standard error {by_reading[m].standard_error_deg:.3f}), {by_reading[m].open_delay_deg:.3f} deg "
+                              f"measured without a lead" for m in matches)
+            text = f"of {len(results)} readings, only {found} gives both mirrors' printed leads within {LEAD_TOLERANCE_DEG} deg"
+        else:
+            text = f"none of {len(results)} readings gives both mirrors' printed leads within {LEAD_TOLERANCE_DEG} deg"
+        if alone:
+            text += "; for this mirror alone also " + "; ".join(f"{r.reading.label} ({r.lead_deg:.3f})" for r in alone)
+        text += (f"; the automatic lead fits the phase ({auto.lead_deg:.3f} deg); the {'next' if matches else 'nearest'} reading for both mirrors is "
+                 f"{runner_up.label}, {miss[runner_up]:.3f} deg from one printed lead; without a lead: "
+                 f"{', '.join(m.label for m in open_matches) or 'none'} within {LEAD_TOLERANCE_DEG} deg for both "
+                 "(all readings in the lead table)")
+        errors = [by_reading[m].standard_error_deg for m in matches]
+        reason = (f"{LEAD_TOLERANCE_DEG} deg: about 2 standard errors of the matching measurement over 1.6 s of steady output "
+                  f"(here {max(errors):.3f} deg)" if errors else f"{LEAD_TOLERANCE_DEG} deg, to tell the readings apart")
+        reason += (f"; the next reading misses by {miss[runner_up]:.2f} deg; the former 1 deg hid the "
+                   f"{abs(auto.lead_deg - float(printed)):.2f} deg between the fitted phase and the report")
+        row = tolerance_row(
+            "7.2, Figures 90, 92", f"phase shift of the {mirror} mirror at 0.1 ms control = {printed} deg", float(printed),
+            auto.lead_deg, LEAD_TOLERANCE_DEG, "deg",
+            "auto_phase_shift_deg: closed loop alone, u0 = 20 V, 0.1 ms control, demand held 4 ms, friction; steady "
+            "output's fitted phase brought to the ideal one by root finding", reason)
+        rows.append(explain(row, bool(matches), text, evidence))
+    return rows, study
+
+
+def lead_table(study: dict[str, list[Any]]) -> list[dict[str, Any]]:
+    """The lead study as rows: per reading, each mirror's lead, residual, standard error and open delay (deg)."""
+    table: dict[Any, dict[str, Any]] = {}
+    for mirror, results in study.items():
+        for r in results:
+            entry = table.setdefault(r.reading, {"reading": r.reading.label})
+            entry[f"{mirror} lead"] = r.lead_deg
+            entry[f"{mirror} residual"] = r.residual_deg
+            entry[f"{mirror} standard error"] = r.standard_error_deg
+            entry[f"{mirror} open delay"] = r.open_delay_deg
+    return list(table.values())
+
+
 def phase_and_transition_rows(quick: bool, out_dir: Path | None) -> tuple[list[Row], dict[str, Any]]:
     """7.2 phase shifts (automatic vs printed) and the '< 0.2 s' transition claims of 6, 7.1, 7.2, 8."""
     from scan_nodes.analysis.phase import auto_phase_shift_deg
@@ -465,16 +675,11 @@ def phase_and_transition_rows(quick: bool, out_dir: Path | None) -> tuple[list[R
     rows: list[Row] = []
     extras: dict[str, Any] = {}
     iters = 2 if quick else 8
-    shifts = {}
-    for mirror, printed in (("large", 9.58), ("small", 49.11)):
-        ms = _scenario(mirror, 20.0, 1e-4, 4e-3, FRICTION_TC_NM)
-        shifts[mirror] = auto_phase_shift_deg(ms, max_iterations=iters)
-        rows.append(tolerance_row(
-            "7.2, Figures 90, 92", f"phase shift of the {mirror} mirror at 0.1 ms control = {printed} deg", printed, shifts[mirror], 1.0,
-            "deg", "auto_phase_shift_deg: closed loop alone, u0 = 20 V, 0.1 ms control, demand held 4 ms, friction; steady "
-            "output's fitted phase brought to the ideal one by root finding",
-            "1 deg of phase moves the scan by about 1 m (large) / 0.4 m (small) at 200 m; the report does not say how it "
-            "measured its lag"))
+    lead_study_rows, study = lead_rows()
+    rows += lead_study_rows
+    shifts = {mirror: next(r.lead_deg for r in results if r.reading.is_automatic and r.reading.friction)
+              for mirror, results in study.items()}
+    extras["lead_readings"] = lead_table(study)
     duration = 1.0 if quick else 2.0
     # 7.2 with the report's own shifts.
     for mirror, printed, bound in (("large", 9.58, 0.2), ("small", 49.11, 0.1)):
@@ -537,29 +742,60 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
+def status_counts(rows: list[Row]) -> dict[str, int]:
+    """How many rows are within, explained and outside."""
+    return {status: sum(r.status == status for r in rows) for status in STATUSES}
+
+
+def counts_line(rows: list[Row]) -> str:
+    c = status_counts(rows)
+    return f"{c['within']} within their tolerance, {c['explained']} explained, {c['outside']} outside, of {len(rows)} claims."
+
+
+def _lead_table_markdown(table: list[dict[str, Any]]) -> list[str]:
+    keys = [k for k in table[0] if k != "reading"]
+    lines = ["## Section 7.2: the phase leads under each reading", "",
+             "Lead: the fixed point 'lead = delay measured with it applied' (residual: delay minus lead); open delay: "
+             "measured without a lead; standard error over the steady window's zero crossings or periods; all in deg.", "",
+             "| reading | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
+    lines += ["| " + row["reading"] + " | " + " | ".join(f"{row[k]:.3f}" for k in keys) + " |" for row in table]
+    return lines
+
+
 def format_markdown(rows: list[Row], extras: dict[str, Any] | None = None, quick: bool = False) -> str:
-    """The rows as a markdown table, with a count of the claims that hold."""
-    held = sum(r.within for r in rows)
-    lines = [f"# Reproduction of the report's claims{' (quick run)' if quick else ''}", "",
-             f"{held} of {len(rows)} claims hold within their tolerance.", "",
-             "| section | claim | report | project | unit | difference | tolerance | within | definition |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    """The rows as a markdown table with the three counts, then the lead study and the extras."""
+    lines = [f"# Reproduction of the report's claims{' (quick run)' if quick else ''}", "", counts_line(rows), "",
+             "| section | claim | report | project | unit | difference | tolerance | status | definition | explanation |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     esc = lambda text: str(text).replace("|", "\\|")  # noqa: E731 -- a literal | would end the cell
     for r in rows:
         tol = {"lt": "< bound", "eq": "equal"}.get(r.comparison, _fmt(r.tolerance))
+        status = r.status if r.status != "outside" else "**outside**"
         lines.append(f"| {esc(r.section)} | {esc(r.claim)} | {_fmt(r.report)} | {_fmt(r.project)} | {r.unit} | {_fmt(r.difference)} | "
-                     f"{tol} | {'yes' if r.within else '**no**'} | {esc(r.definition)} |")
+                     f"{tol} | {status} | {esc(r.definition)} | {esc(r.explanation)} |")
+    extras = dict(extras or {})
+    table = extras.pop("lead_readings", None)
+    if table:
+        lines += [""] + _lead_table_markdown(table)
     if extras:
         lines += ["", "## Extras", "", "```json", json.dumps(extras, indent=2, default=float), "```"]
     return "\n".join(lines) + "\n"
 
 
 def rows_json(rows: list[Row]) -> list[dict[str, Any]]:
+    """Each row as a JSON-ready dict: its fields, ``status`` and ``explanation`` (non-finite numbers as null)."""
     def clean(v: Any) -> Any:
         if isinstance(v, float) and not math.isfinite(v):
             return None
         if isinstance(v, np.generic):
             return v.item()
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
         return v
 
-    return [{k: clean(v) for k, v in asdict(r).items()} for r in rows]
+    out = []
+    for r in rows:
+        d = {k: clean(v) for k, v in asdict(r).items() if k != "explained"}
+        d["status"] = r.status
+        out.append(d)
+    return out

@@ -1,10 +1,12 @@
 """``./scanner reproduce [--out DIR] [--quick]``: the report's experiments, claim by claim.
 
-Runs the pure core (no ROS) and writes ``DIR/reproduction.md`` (a markdown table),
-``DIR/reproduction.json`` (a list of rows with keys claim, report, project, unit, definition,
-difference, tolerance, within, ...) and the phase-shift scan plots; prints the table.
-``--quick`` shortens the closed-loop runs (minutes -> seconds); its numbers settle less.
-Exit status 0 whether or not every claim holds (the table says which do not).
+Runs the pure core (no ROS) and writes ``DIR/reproduction.md`` (the claim table with the counts
+of claims within their tolerance, explained and outside, then the table of the 7.2 lead
+readings), ``DIR/reproduction.json`` (a list of rows with keys claim, report, project, unit,
+definition, difference, tolerance, within, status, explanation, evidence, ...) and the
+phase-shift scan plots; prints the markdown, then the counts line again.
+``--quick`` shortens the longer closed-loop runs; its numbers settle less.
+Exit status 0 whatever the statuses (the table says which claims are outside and why).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from scan_nodes.analysis.reproduce import format_markdown, rows_json, run_reproduction
+    from scan_nodes.analysis.reproduce import counts_line, format_markdown, rows_json, run_reproduction
 
     out = Path(args.out)
     started = time.perf_counter()
@@ -34,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     (out / "reproduction.md").write_text(text)
     (out / "reproduction.json").write_text(json.dumps(rows_json(rows), indent=2) + "\n")
     print(text)
+    print(counts_line(rows))
     print(f"written {out / 'reproduction.md'} and {out / 'reproduction.json'} in {time.perf_counter() - started:.1f} s")
     return 0
 
