@@ -627,19 +627,20 @@ def lead_rows() -> tuple[list[Row], dict[str, list[Any]]]:
         evidence = {f"lead, {r.reading.label}": r.lead_deg for r in results}
         evidence.update({f"open delay, {r.reading.label}": r.open_delay_deg for r in results})
         alone = [r for r in results if r.reading not in matches and abs(r.lead_deg - float(printed)) <= LEAD_TOLERANCE_DEG]
+        found = "; ".join(f"{m.label} (lead {by_reading[m].lead_deg:.3f} deg, fixed-point residual {by_reading[m].residual_deg:+.3f}, "
+                          f"standard error {by_reading[m].standard_error_deg:.3f}; {by_reading[m].open_delay_deg:.3f} deg measured "
+                          "without a lead)" for m in matches)
         if matches:
-            found = "; ".join(f"{m.label}: lead {by_reading[m].lead_deg:.3f} deg (fixed-point residual {by_reading[m].residual_deg:+.3f}, "
-                              f"standard error {by_reading[m].standard_error_deg:.3f}), {by_reading[m].open_delay_deg:.3f} deg "
-                              f"measured without a lead" for m in matches)
-            text = f"of {len(results)} readings, only {found} gives both mirrors' printed leads within {LEAD_TOLERANCE_DEG} deg"
+            text = (f"of {len(results)} readings, {'only one gives' if len(matches) == 1 else f'{len(matches)} give'} both mirrors' "
+                    f"printed leads within {LEAD_TOLERANCE_DEG} deg: {found}")
         else:
-            text = f"none of {len(results)} readings gives both mirrors' printed leads within {LEAD_TOLERANCE_DEG} deg"
+            text = f"none of {len(results)} readings gives both mirrors' printed leads within {LEAD_TOLERANCE_DEG} deg (tried: see the lead table)"
         if alone:
             text += "; for this mirror alone also " + "; ".join(f"{r.reading.label} ({r.lead_deg:.3f})" for r in alone)
-        text += (f"; the automatic lead fits the phase ({auto.lead_deg:.3f} deg); the {'next' if matches else 'nearest'} reading for both mirrors is "
-                 f"{runner_up.label}, {miss[runner_up]:.3f} deg from one printed lead; without a lead: "
-                 f"{', '.join(m.label for m in open_matches) or 'none'} within {LEAD_TOLERANCE_DEG} deg for both "
-                 "(all readings in the lead table)")
+        text += (f"; the {'next' if matches else 'nearest'} reading for both mirrors, {runner_up.label}, misses one printed lead "
+                 f"by {miss[runner_up]:.3f} deg; measured without a lead, "
+                 f"{', '.join(m.label for m in open_matches) or 'no reading'} gives both within {LEAD_TOLERANCE_DEG} deg; "
+                 f"the automatic lead fits the phase: {auto.lead_deg:.3f} deg")
         errors = [by_reading[m].standard_error_deg for m in matches]
         reason = (f"{LEAD_TOLERANCE_DEG} deg: about 2 standard errors of the matching measurement over 1.6 s of steady output "
                   f"(here {max(errors):.3f} deg)" if errors else f"{LEAD_TOLERANCE_DEG} deg, to tell the readings apart")
@@ -756,7 +757,9 @@ def _lead_table_markdown(table: list[dict[str, Any]]) -> list[str]:
     keys = [k for k in table[0] if k != "reading"]
     lines = ["## Section 7.2: the phase leads under each reading", "",
              "Lead: the fixed point 'lead = delay measured with it applied' (residual: delay minus lead); open delay: "
-             "measured without a lead; standard error over the steady window's zero crossings or periods; all in deg.", "",
+             "measured without a lead; standard error over the steady window's zero crossings or periods; all in deg. "
+             "At the 4 ms demand instants the held demand is the demand's own samples, so the two fitted readings "
+             "at 4 ms coincide.", "",
              "| reading | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
     lines += ["| " + row["reading"] + " | " + " | ".join(f"{row[k]:.3f}" for k in keys) + " |" for row in table]
     return lines
