@@ -4,18 +4,19 @@ the automatic lead, and the fixed-point iteration on known functions."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from scan_nodes.analysis.lead_readings import (
+    DelayMeasurement,
     LeadReading,
     LeadStudy,
     all_readings,
     fixed_point,
     phase_delay,
-    DelayMeasurement,
 )
 from scan_nodes.analysis.phase import auto_phase_shift_deg, steady_lag_deg
 from scan_nodes.core.closedloop import MirrorScenario
@@ -111,8 +112,6 @@ def test_automatic_reading_is_the_automatic_lead() -> None:
 
 
 def test_study_needs_friction_in_its_loop() -> None:
-    from dataclasses import replace
-
     with pytest.raises(ValueError, match="friction"):
         LeadStudy(replace(_loop(), friction_tc_nm=0.0))
 
