@@ -24,6 +24,10 @@ to (-180, 180]. For each reading two leads are computed:
   :func:`auto_phase_shift_deg`; the others iterate ``s <- delay(s)`` from its result;
 - the *open delay*: the delay of the loop run without a lead (one measurement).
 
+Against the demand sinusoid, the fixed point is exactly the lead that brings the output onto the
+*ideal* sinusoid (the demand without lead), and the open delay is the lag behind the ideal: reading
+the delay against the ideal sinusoid is this reading.
+
 Every run is the deterministic pure-core loop, so the study is repeatable value for value.
 """
 

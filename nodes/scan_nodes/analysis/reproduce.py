@@ -758,8 +758,9 @@ def _lead_table_markdown(table: list[dict[str, Any]]) -> list[str]:
     lines = ["## Section 7.2: the phase leads under each reading", "",
              "Lead: the fixed point 'lead = delay measured with it applied' (residual: delay minus lead); open delay: "
              "measured without a lead; standard error over the steady window's zero crossings or periods; all in deg. "
-             "At the 4 ms demand instants the held demand is the demand's own samples, so the two fitted readings "
-             "at 4 ms coincide.", "",
+             "Against the demand sinusoid the lead is the one that puts the output in phase with the ideal sinusoid, "
+             "and the open delay is the lag behind it. At the 4 ms demand instants the held demand is the demand's own "
+             "samples, so the two fitted readings at 4 ms coincide.", "",
              "| reading | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
     lines += ["| " + row["reading"] + " | " + " | ".join(f"{row[k]:.3f}" for k in keys) + " |" for row in table]
     return lines
