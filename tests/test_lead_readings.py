@@ -18,7 +18,7 @@ from scan_nodes.analysis.lead_readings import (
     fixed_point,
     phase_delay,
 )
-from scan_nodes.analysis.phase import auto_phase_shift_deg, steady_lag_deg
+from scan_nodes.core.phaselead import auto_phase_shift_deg, steady_lag_deg
 from scan_nodes.core.closedloop import MirrorScenario
 from scan_nodes.core.controller import ControllerConfig
 from scan_nodes.core.demand import default_demand

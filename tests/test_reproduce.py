@@ -18,7 +18,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from scan_nodes.analysis.phase import auto_phase_shift_deg, steady_lag_deg
+from scan_nodes.core.phaselead import auto_phase_shift_deg, steady_lag_deg
 from scan_nodes.analysis.report_numbers import PHASE_LEADS_7_2, SMALL_MIRROR_ACCURACY, TRANSFER_FUNCTIONS
 from scan_nodes.analysis.reproduce import (
     LEAD_TOLERANCE_DEG,

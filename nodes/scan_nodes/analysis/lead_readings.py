@@ -3,7 +3,7 @@
 Section 7.1 adds to each demand sinusoid a positive phase shift "which corresponds to the phase
 delay at the driven frequency"; section 7.2 prints 9.58 deg (large mirror) and 49.11 deg (small
 mirror) for its 0.1 ms loops, without saying how it measured them. The project's automatic lead,
-:func:`scan_nodes.analysis.phase.auto_phase_shift_deg`, fits the steady output's phase. This
+:func:`scan_nodes.core.phaselead.auto_phase_shift_deg`, fits the steady output's phase. This
 module computes the lead under each reading of "phase delay" (:class:`LeadReading`):
 
 - ``reference``: ``"demand"``, the continuous demand sinusoid (with the lead applied), or
@@ -48,7 +48,7 @@ from scan_nodes.analysis.metrics import (
     steady_window,
     wrap_angle,
 )
-from scan_nodes.analysis.phase import MIN_PERIODS, MIN_STEADY_S, auto_phase_shift_deg
+from scan_nodes.core.phaselead import MIN_PERIODS, MIN_STEADY_S, auto_phase_shift_deg
 from scan_nodes.core.closedloop import MirrorScenario, MirrorTrace, ScenarioConfig, simulate
 
 REFERENCES = ("demand", "held")
@@ -226,7 +226,7 @@ class LeadStudy:
         key = (friction, float(lead_deg))
         if key not in self._cache:
             ms = self.loop(friction)
-            ms = replace(ms, demand=replace(ms.demand, phase_shift_deg=float(lead_deg)), auto_phase_shift=False)
+            ms = replace(ms, demand=replace(ms.demand, phase_shift_deg=float(lead_deg)))
             name = ms.controller.mirror
             duration = record_s(ms.demand.frequency_hz, self.steady_start_s)
             self._cache[key] = simulate(ScenarioConfig(mirrors={name: ms}, duration_s=duration)).mirrors[name]

@@ -670,7 +670,7 @@ def lead_table(study: dict[str, list[Any]]) -> list[dict[str, Any]]:
 
 def phase_and_transition_rows(quick: bool, out_dir: Path | None) -> tuple[list[Row], dict[str, Any]]:
     """7.2 phase shifts (automatic vs printed) and the '< 0.2 s' transition claims of 6, 7.1, 7.2, 8."""
-    from scan_nodes.analysis.phase import auto_phase_shift_deg
+    from scan_nodes.core.phaselead import auto_phase_shift_deg
     from scan_nodes.analysis.report import analyze_run
 
     rows: list[Row] = []
