@@ -21,5 +21,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [f"{exe} = {PACKAGE}.nodes.{exe}:main" for exe in EXECUTABLES],
+        # The pytest plugin, under its module's name: a conftest naming it too registers it once.
+        "pytest11": [f"{PACKAGE}.testing = {PACKAGE}.testing"],
     },
 )

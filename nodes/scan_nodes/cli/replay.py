@@ -3,6 +3,12 @@
 Messages go out as recorded (raw CDR bytes), paced by the recorded times at ``--rate`` x real
 time, with ``/clock`` so that nodes with ``use_sim_time`` follow; ``--topics`` limits the
 topics. Other processes on this host and ROS domain see them.
+
+``./scanner replay BAG --into NODE [--into NODE ...] [-p NODE.param=value ...] [--bag OUT]``
+instead replays the bag into nodes of the graph, in this process, under the lockstep engine
+(:mod:`scan_nodes.sim.replay_into`): each named node gets exactly its recorded inputs at the
+recorded ``/clock`` instants, and its outputs are compared with the recorded ones. Exit 0: all
+equal; 1: they differ; 2: bad input.
 """
 
 from __future__ import annotations
@@ -19,11 +25,87 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rate", type=float, default=1.0, help="playback rate, x real time (0: as fast as possible; default 1)")
     parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
     parser.add_argument("--clock-period", type=float, default=1e-3, metavar="S", help="period of /clock messages in simulated seconds (default 0.001)")
+    _add_into_arguments(parser)
     return parser
 
 
+# --- replay into nodes (--into) ---------------------------------------------------------------
+def _add_into_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group(
+        "replay into nodes",
+        "run the named graph nodes in this process, in lockstep, fed exactly the recorded messages at the "
+        "recorded /clock instants, and compare their outputs with the recorded ones (exit 0 equal, 1 different)",
+    )
+    group.add_argument("--into", action="append", default=[], metavar="NODE",
+                       help="a node to replay into, e.g. large_controller (repeatable)")
+    group.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                       help="change a parameter of a replayed node, e.g. -p large_controller.u0_v=10 (repeatable)")
+    group.add_argument("--bag", dest="out_bag", metavar="OUT", help="record the replay to this new bag directory (default: a temporary one)")
+    group.add_argument("--scenario", metavar="NAME",
+                       help="the scenario the bag was recorded from (default: read from the bag folder's name, bags/<scenario>-<time>)")
+
+
+def _into_only_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list[str]:
+    """Options given that belong to the other mode."""
+    if args.into:
+        plain = {"--rate": args.rate != parser.get_default("rate"), "--topics": args.topics is not None,
+                 "--clock-period": args.clock_period != parser.get_default("clock_period")}
+    else:
+        plain = {"-p": bool(args.overrides), "--bag": args.out_bag is not None, "--scenario": args.scenario is not None}
+    return [name for name, given in plain.items() if given]
+
+
+def _recorded_run(bag: Path, scenario_name: str | None):
+    """The run description (GraphSpec) the bag was recorded from.
+
+    To be replaced by the run description stored in the bag (issue 8, self-describing bags):
+    until then it is the scenario named by ``--scenario``, or by the bag folder's name.
+    """
+    from scan_nodes.sim.graph import GraphError
+    from scan_nodes.sim.replay_into import scenario_of_bag
+    from scan_nodes.sim.scenarios import scenario
+
+    name = scenario_name or scenario_of_bag(bag)
+    if name is None:
+        raise GraphError(f"cannot tell the scenario of {bag} from its folder name; give --scenario NAME "
+                         "('./scanner sim --list' lists them)")
+    return scenario(name).spec
+
+
+def _replay_into_main(args: argparse.Namespace) -> int:
+    from scan_nodes.bag.errors import BagError
+    from scan_nodes.nodes.common import ParameterError
+    from scan_nodes.sim.graph import GraphError, parse_override
+    from scan_nodes.sim.replay_into import format_comparison, replay_into
+
+    if not Path(args.bag).exists():
+        print(f"scanner replay: no bag at {args.bag}", file=sys.stderr)
+        return 2
+    try:
+        spec = _recorded_run(Path(args.bag), args.scenario)
+        params = {}
+        for text in args.overrides:
+            node, param, value = parse_override(text)
+            params[f"{node}.{param}"] = value
+        comparison = replay_into(args.bag, args.into, spec, args.out_bag, params=params)
+    except (BagError, GraphError, ParameterError) as exc:
+        print(f"scanner replay: {exc}", file=sys.stderr)
+        return 2
+    print(format_comparison(comparison))
+    return 0 if comparison.identical else 1
+# --- end of replay into nodes -----------------------------------------------------------------
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    wrong_mode = _into_only_options(args, parser)
+    if wrong_mode:
+        mode = "not with --into (they belong to the plain replay)" if args.into else "only with --into"
+        print(f"scanner replay: {', '.join(wrong_mode)}: {mode}", file=sys.stderr)
+        return 2
+    if args.into:
+        return _replay_into_main(args)
     if not args.rate >= 0:
         print(f"scanner replay: --rate must be >= 0, got {args.rate}", file=sys.stderr)
         return 2

@@ -1,12 +1,16 @@
-"""``./scanner test``: the whole pytest suite in tests/, in the set-up environment."""
+"""``./scanner test [PATH ...] [pytest args]``: pytest in the set-up environment.
+
+Without a path it runs the project's suite in ``tests/``. A path outside the checkout (a user's
+own tests, with ``pytest_plugins = ["scan_nodes.testing"]`` in their conftest) runs with
+pytest's own choice of root directory and configuration there, in the project's environment.
+"""
 
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 from pathlib import Path
-
-import pytest
 
 NO_TESTS_COLLECTED = 5
 
@@ -19,14 +23,39 @@ def repo_root() -> Path:
     return Path(root)
 
 
+def _test_paths(args: list[str]) -> list[Path]:
+    """The arguments that name test files or folders (``file.py::test`` included)."""
+    return [Path(a.split("::", 1)[0]) for a in args if not a.startswith("-") and Path(a.split("::", 1)[0]).exists()]
+
+
+def _inside(path: Path, root: Path) -> bool:
+    return path.resolve().is_relative_to(root.resolve())
+
+
+def pytest_command(args: list[str], root: Path) -> list[str]:
+    """The pytest command line for ``./scanner test`` arguments ``args``."""
+    args = list(args)
+    paths = _test_paths(args)
+    options = ["-p", "no:cacheprovider"]
+    if not paths:
+        args.append(str(root / "tests"))
+    if all(_inside(p, root) for p in paths):
+        options += ["--rootdir", str(root)]
+    # A fresh interpreter, as a user's `python -m pytest` is: the package is not imported yet
+    # when pytest loads its plugin entry point (so pytest can rewrite its asserts, no warning).
+    return [sys.executable, "-m", "pytest", *options, *args]
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = list(argv or [])
-    tests = repo_root() / "tests"
-    if not any(not a.startswith("-") for a in args):
-        args.append(str(tests))
-    code = pytest.main(["-p", "no:cacheprovider", "--rootdir", str(tests.parent), *args])
+    process = subprocess.Popen(pytest_command(list(argv or []), repo_root()))
+    try:
+        code = process.wait()
+    except KeyboardInterrupt:
+        code = process.wait()  # pytest got the same SIGINT and ends its session itself
+    if code < 0:
+        return 128 - code  # killed by a signal: the shell's convention
     # An empty suite is not a failure of the set-up.
-    return 0 if code == NO_TESTS_COLLECTED else int(code)
+    return 0 if code == NO_TESTS_COLLECTED else code
 
 
 if __name__ == "__main__":

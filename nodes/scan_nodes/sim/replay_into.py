@@ -1,0 +1,542 @@
+"""Replaying a recorded bag into nodes of the graph, deterministically, and comparing their outputs.
+
+The ROS way to regression-test a node is to play a bag into it and compare what it publishes
+with what was recorded. Played on rclpy's stock executor against ``/clock`` that comparison
+cannot tell a changed node from a timing accident (when an input arrives relative to the node's
+timer is not fixed). Here the recorded run is re-enacted in the lockstep engine
+(:mod:`scan_nodes.sim.engine`), slot for slot:
+
+- every node of :data:`~scan_nodes.sim.graph.NODE_ORDER` that is replayed is built from the
+  run's ``--ros-args`` (with the changed parameters), as the in-process run builds it;
+- every other node is replaced, in its slot, by a stand-in (:class:`~scan_nodes.sim.replay.BagPlayer`)
+  that publishes at each step exactly the messages that node published in that step, in the
+  recorded order (each topic has one publishing node in this graph, and the recorder logs every
+  message at the simulated time of the step it was published in);
+- the engine steps through the bag's recorded ``/clock`` instants.
+
+So each replayed node receives its inputs exactly as in the recorded run: unchanged nodes
+reproduce their recorded outputs bit for bit. The replayed nodes' outputs, with everything the
+stand-ins published, are recorded to a normal bag by the normal recorder and compared field by
+field with the recorded ones (:class:`ReplayComparison`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scan_nodes.bag.columns import Column
+from scan_nodes.bag.reader import BagReader, load_bag
+from scan_nodes.bag.typesys import SCAN_TOPICS
+from scan_nodes.sim.graph import EXECUTABLES, NODE_NAMES, NODE_ORDER, PERIOD_PARAMETERS, GraphError, GraphSpec
+
+# Fields that hold wall-clock measurements, not simulated values: never equal from run to run.
+WALL_CLOCK_FIELDS: frozenset[str] = frozenset({"solve_time"})
+RECORDER = "recorder"
+REPLAYABLE: tuple[str, ...] = tuple(name for name in NODE_NAMES if name != RECORDER)
+# Topics every rclpy node has that are not the graph's data.
+_ROS_INTERNAL_TOPICS = frozenset({"/clock", "/parameter_events", "/rosout"})
+
+
+# --------------------------------------------------------------------------- the graph's topics
+def node_outputs(name: str, spec: GraphSpec) -> tuple[str, ...]:
+    """The topics node ``name`` of ``spec``'s graph publishes (each topic has one publisher).
+
+    Stand-ins publish these from the bag; for replayed nodes the engine checks the table
+    against the node's real publishers, and a test checks it for every node.
+    """
+    executable = EXECUTABLES.get(name)
+    mirror = spec.node_parameters(name).get("mirror")
+    if executable == "demand_generator":
+        return ("/large/demand", "/small/demand")
+    if executable == "plant":
+        return (f"/{mirror}/state",)
+    if executable == "controller":
+        return (f"/{mirror}/command", f"/{mirror}/controller_status")
+    if executable == "scan_geometry":
+        return ("/scan/point",)
+    if executable == RECORDER:
+        return ()
+    raise GraphError(f"unknown node {name!r}; the graph's nodes are {', '.join(NODE_NAMES)}")
+
+
+def graph_topics(node) -> tuple[set[str], set[str]]:
+    """``(published, subscribed)`` data topics of a built rclpy node (ROS-internal ones left out)."""
+    published = {p.topic_name for p in node.publishers} - _ROS_INTERNAL_TOPICS
+    subscribed = {s.topic_name for s in node.subscriptions} - _ROS_INTERNAL_TOPICS
+    return published, subscribed
+
+
+def nested_overrides(params: Mapping[str, Any] | None) -> dict[str, dict[str, Any]]:
+    """``{"large_controller.u0_v": 10.0}`` -> ``{"large_controller": {"u0_v": 10.0}}`` (node names checked)."""
+    nested: dict[str, dict[str, Any]] = {}
+    for key, value in (params or {}).items():
+        node, dot, param = str(key).partition(".")
+        if not dot or not param:
+            raise GraphError(f"parameter {key!r} must be named node.param (e.g. large_controller.u0_v)")
+        if node not in NODE_NAMES:
+            raise GraphError(f"parameter {key!r}: unknown node {node!r}; the graph's nodes are {', '.join(NODE_NAMES)}")
+        nested.setdefault(node, {})[param] = value
+    return nested
+
+
+# ./scanner sim names a bag bags/<scenario>-<YYYYmmdd-HHMMSS> (cli/sim.py default_bag_dir).
+_STAMPED_BAG = re.compile(r"^(?P<scenario>.+)-\d{8}-\d{6}$")
+
+
+def scenario_of_bag(bag_path: Path | str) -> str | None:
+    """The scenario a bag folder's name says it was recorded from, if it says one.
+
+    Stands in for the run description stored in the bag until bags carry one (issue 8).
+    """
+    from scan_nodes.sim.scenarios import SCENARIOS
+
+    name = Path(bag_path).resolve().name
+    match = _STAMPED_BAG.match(name)
+    for candidate in (name, match.group("scenario") if match else None):
+        if candidate in SCENARIOS:
+            return candidate
+    return None
+
+
+# --------------------------------------------------------------------------- the comparison
+@dataclass(frozen=True)
+class FieldDifference:
+    """How one field of one output topic differs between the replay and the recording.
+
+    ``differing``: messages (paired by log time) whose value differs; ``largest``: the largest
+    absolute difference of a numeric field (element-wise for numeric sequences; ``inf`` where
+    one side is not finite or a sequence changed length; ``None`` for text fields), at
+    ``largest_at_ns``; ``first_at_ns``: log time of the first differing message.
+    """
+
+    field: str
+    differing: int
+    first_at_ns: int
+    largest: float | None
+    largest_at_ns: int | None
+
+
+@dataclass(frozen=True)
+class TopicComparison:
+    """One output topic of a replayed node: the replay's messages against the recorded ones.
+
+    Messages are paired by log time (the simulated instant of the step they were published
+    in; several in one step by their order). ``equal`` counts pairs equal in every compared
+    field, bit for bit; an unpaired message on either side is a difference at its log time.
+    """
+
+    topic: str
+    node: str
+    recorded: int
+    replayed: int
+    equal: int
+    first_difference_ns: int | None
+    fields: tuple[FieldDifference, ...]
+
+    @property
+    def identical(self) -> bool:
+        return self.first_difference_ns is None
+
+
+@dataclass(frozen=True)
+class ReplayComparison:
+    """What replaying a bag into nodes gave, topic by topic (``identical``: every output reproduced)."""
+
+    bag: Path
+    nodes: tuple[str, ...]
+    params: dict[str, dict[str, Any]]
+    steps: int
+    first_ns: int
+    last_ns: int
+    out_bag: Path | None
+    topics: tuple[TopicComparison, ...]
+    ignored_fields: tuple[str, ...] = tuple(sorted(WALL_CLOCK_FIELDS))
+
+    @property
+    def identical(self) -> bool:
+        return all(t.identical for t in self.topics)
+
+    def __getitem__(self, topic: str) -> TopicComparison:
+        for t in self.topics:
+            if t.topic == topic:
+                return t
+        raise KeyError(f"{topic} is not an output of the replayed nodes; they publish {', '.join(t.topic for t in self.topics)}")
+
+    @property
+    def first_difference_ns(self) -> int | None:
+        """The earliest instant at which any output differs (None: all identical)."""
+        instants = [t.first_difference_ns for t in self.topics if t.first_difference_ns is not None]
+        return min(instants, default=None)
+
+
+def _pair_by_log_time(a_ns: np.ndarray, b_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """Indices of paired messages in ``a`` and ``b``, and the log times of the unpaired ones."""
+
+    def keyed(log_ns: np.ndarray) -> dict[tuple[int, int], int]:
+        keys: dict[tuple[int, int], int] = {}
+        rank: dict[int, int] = {}
+        for i, t in enumerate(log_ns.tolist()):
+            r = rank.get(t, 0)
+            rank[t] = r + 1
+            keys[(t, r)] = i
+        return keys
+
+    ka, kb = keyed(a_ns), keyed(b_ns)
+    pairs = [(i, kb[key]) for key, i in ka.items() if key in kb]
+    unpaired = [key[0] for key in ka.keys() - kb.keys()] + [key[0] for key in kb.keys() - ka.keys()]
+    ia = np.asarray([p[0] for p in pairs], dtype=np.intp)
+    ib = np.asarray([p[1] for p in pairs], dtype=np.intp)
+    return ia, ib, unpaired
+
+
+def _bitwise_equal(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Element-wise equality of the stored bits (NaN equals the same NaN; -0.0 differs from 0.0)."""
+    if x.dtype != y.dtype:
+        return np.zeros(len(x), dtype=bool)
+    width = x.dtype.itemsize
+    xb = np.ascontiguousarray(x).view(np.uint8).reshape(len(x), width)
+    yb = np.ascontiguousarray(y).view(np.uint8).reshape(len(y), width)
+    return np.all(xb == yb, axis=1)
+
+
+def _same(p: Any, q: Any) -> bool:
+    if isinstance(p, float) or isinstance(q, float):
+        return isinstance(p, float) and isinstance(q, float) and np.float64(p).tobytes() == np.float64(q).tobytes()
+    if isinstance(p, tuple) and isinstance(q, tuple):
+        return len(p) == len(q) and all(map(_same, p, q))
+    return type(p) is type(q) and p == q
+
+
+def _magnitude(p: Any, q: Any) -> float | None:
+    """|p - q| for numbers, the largest element-wise one for numeric sequences; None for text."""
+    if isinstance(p, tuple) and isinstance(q, tuple):
+        if len(p) != len(q):
+            return math.inf
+        return max((m for m in map(_magnitude, p, q) if m is not None), default=None)
+    if isinstance(p, str) or isinstance(q, str):
+        return None
+    diff = abs(float(p) - float(q))
+    return diff if math.isfinite(diff) else math.inf
+
+
+def _compare_field(name: str, x: Column, y: Column, log_ns: np.ndarray) -> tuple[np.ndarray, FieldDifference | None]:
+    """Per-pair equality of one column (already paired), and its difference summary."""
+    if isinstance(x, np.ndarray) and isinstance(y, np.ndarray):
+        equal = _bitwise_equal(x, y)
+        if equal.all():
+            return equal, None
+        bad = np.flatnonzero(~equal)
+        if x.dtype.kind in "biuf" and y.dtype.kind in "biuf":
+            with np.errstate(invalid="ignore", over="ignore"):
+                diff = np.abs(x[bad].astype(np.float64) - y[bad].astype(np.float64))
+            diff[~np.isfinite(diff)] = math.inf
+            k = int(np.argmax(diff))
+            largest, at = float(diff[k]), int(log_ns[bad[k]])
+        else:
+            largest, at = None, None
+    else:
+        equal = np.fromiter((_same(p, q) for p, q in zip(x, y)), dtype=bool, count=len(x))
+        if equal.all():
+            return equal, None
+        bad = np.flatnonzero(~equal)
+        largest, at = None, None
+        for i in bad:
+            m = _magnitude(x[i], y[i])
+            if m is not None and (largest is None or m > largest):
+                largest, at = m, int(log_ns[i])
+    return equal, FieldDifference(name, len(bad), int(log_ns[bad[0]]), largest, at)
+
+
+def _compared_columns(columns: Mapping[str, Column]) -> list[str]:
+    """Columns that carry a message's values: derived seconds and wall-clock fields left out."""
+    names = []
+    for name in columns:
+        if name.endswith("_s") and f"{name[:-2]}_ns" in columns:
+            continue  # seconds derived from the integer-ns column beside it
+        if name == "log_time_ns" or name in WALL_CLOCK_FIELDS:
+            continue
+        names.append(name)
+    return names
+
+
+def _take(column: Column, index: np.ndarray) -> Column:
+    return column[index] if isinstance(column, np.ndarray) else [column[i] for i in index]
+
+
+def compare_topic(topic: str, node: str, recorded: Mapping[str, Column], replayed: Mapping[str, Column]) -> TopicComparison:
+    """Compare one topic's decoded columns (as :func:`scan_nodes.bag.load_bag` gives them)."""
+    a_ns, b_ns = recorded["log_time_ns"], replayed["log_time_ns"]
+    ia, ib, unpaired = _pair_by_log_time(a_ns, b_ns)
+    log_ns = a_ns[ia]
+    all_equal = np.ones(len(ia), dtype=bool)
+    fields: list[FieldDifference] = []
+    names = _compared_columns(recorded)
+    extra = sorted(set(_compared_columns(replayed)) - set(names))
+    for name in names + extra:
+        if name not in recorded or name not in replayed:
+            all_equal[:] = False
+            if len(ia):
+                fields.append(FieldDifference(name, len(ia), int(log_ns[0]), None, None))
+            continue
+        xs, ys = _take(recorded[name], ia), _take(replayed[name], ib)
+        if isinstance(xs, np.ndarray) != isinstance(ys, np.ndarray):
+            xs, ys = list(xs), list(ys)
+        equal, difference = _compare_field(name, xs, ys, log_ns)
+        all_equal &= equal
+        if difference is not None:
+            fields.append(difference)
+    first = [int(log_ns[i]) for i in np.flatnonzero(~all_equal)[:1]] + unpaired
+    return TopicComparison(
+        topic=topic,
+        node=node,
+        recorded=len(a_ns),
+        replayed=len(b_ns),
+        equal=int(all_equal.sum()),
+        first_difference_ns=min(first) if first else None,
+        fields=tuple(fields),
+    )
+
+
+def format_comparison(comparison: ReplayComparison) -> str:
+    """The comparison as the command prints it."""
+    c = comparison
+    changed = ", ".join(f"{n}.{k} = {v!r}" for n, ps in c.params.items() for k, v in ps.items()) or "none"
+    lines = [
+        f"replayed {', '.join(c.nodes)} from {c.bag}: {c.steps} steps at the recorded /clock instants "
+        f"({c.first_ns * 1e-9:g}-{c.last_ns * 1e-9:g} s); changed parameters: {changed}",
+    ]
+    width = max([len(t.topic) for t in c.topics] + [5])
+    lines.append(f"  {'topic':<{width}}  {'messages':>8}  {'recorded':>8}  {'equal':>8}  first difference "
+                 "(then per field; differences in the messages' SI units)")
+    for t in c.topics:
+        first = "none" if t.first_difference_ns is None else f"t = {t.first_difference_ns * 1e-9:.6g} s"
+        lines.append(f"  {t.topic:<{width}}  {t.replayed:>8}  {t.recorded:>8}  {t.equal:>8}  {first}")
+        for f in t.fields:
+            size = "" if f.largest is None else f", largest |difference| {f.largest:.6g} at t = {f.largest_at_ns * 1e-9:.6g} s"
+            lines.append(f"      {f.field}: {f.differing} differ from t = {f.first_at_ns * 1e-9:.6g} s{size}")
+    verdict = "identical: every output equals the recorded one" if c.identical else (
+        f"DIFFERENT: first at t = {c.first_difference_ns * 1e-9:.6g} s")
+    lines.append(f"{verdict} (not compared: {', '.join(c.ignored_fields)}, wall-clock time)")
+    if c.out_bag is not None:
+        lines.append(f"bag: {c.out_bag}")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- the replay
+@dataclass(frozen=True)
+class _Recording:
+    msgtypes: dict[str, str]
+    clock_ns: np.ndarray
+
+
+def _read_recording(bag_path: Path) -> _Recording:
+    with BagReader(bag_path) as reader:
+        msgtypes = reader.msgtypes
+        if "/clock" not in msgtypes:
+            raise GraphError(f"bag {bag_path} has no /clock: the replay steps through the recorded /clock instants")
+        clock = reader.load(["/clock"])["/clock"]["stamp_ns"]
+    if len(clock) == 0:
+        raise GraphError(f"bag {bag_path} has no /clock message: nothing to replay")
+    if np.any(np.diff(clock) <= 0):
+        k = int(np.flatnonzero(np.diff(clock) <= 0)[0])
+        raise GraphError(f"bag {bag_path}: /clock does not increase at message {k + 1} ({clock[k]} ns then {clock[k + 1]} ns)")
+    return _Recording(msgtypes, clock)
+
+
+def _check_timers_on_clock(spec: GraphSpec, nodes: Sequence[str], clock_ns: np.ndarray) -> None:
+    """Every instant a replayed node's timer is due must be a recorded /clock instant."""
+    periods = spec.periods_ns()
+    last = int(clock_ns[-1])
+    for name in nodes:
+        period = periods[name]
+        due = np.arange(0, last + 1, period, dtype=np.int64)
+        due = due[due >= clock_ns[0]]
+        missing = due[~np.isin(due, clock_ns)]
+        if len(missing):
+            param = PERIOD_PARAMETERS[name][0]
+            step = int(np.min(np.diff(clock_ns))) if len(clock_ns) > 1 else 0
+            raise GraphError(
+                f"{name}.{param} = {period * 1e-9:g} s puts its timer at t = {missing[0] * 1e-9:g} s, "
+                f"which is not a recorded /clock instant (the bag's clock ticks every {step * 1e-9:g} s); "
+                "choose a multiple of that"
+            )
+
+
+def _check_nodes(nodes: Iterable[str]) -> tuple[str, ...]:
+    names = tuple(dict.fromkeys([nodes] if isinstance(nodes, str) else nodes))
+    if not names:
+        raise GraphError(f"name at least one node to replay into; one of {', '.join(REPLAYABLE)}")
+    unknown = [n for n in names if n not in REPLAYABLE]
+    if unknown:
+        raise GraphError(f"cannot replay into {', '.join(map(repr, unknown))}; the graph's nodes are {', '.join(REPLAYABLE)}")
+    return tuple(n for n in REPLAYABLE if n in names)  # graph order
+
+
+@contextmanager
+def _output_dir(out_bag: Path | str | None) -> Iterator[tuple[Path, bool]]:
+    """The bag directory to record to, and whether it is kept (a temporary one is removed)."""
+    if out_bag is not None:
+        path = Path(out_bag)
+        if path.exists():
+            raise GraphError(f"output bag {path} exists already; give a new directory")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        yield path, True
+        return
+    tmp = Path(tempfile.mkdtemp(prefix="scanner-replay-"))
+    try:
+        yield tmp / "replay", False
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def replay_into(
+    bag_path: Path | str,
+    nodes: str | Iterable[str],
+    spec: GraphSpec,
+    out_bag: Path | str | None = None,
+    *,
+    params: Mapping[str, Any] | None = None,
+) -> ReplayComparison:
+    """Replay the bag at ``bag_path`` into ``nodes`` of ``spec``'s graph and compare their outputs.
+
+    ``spec`` is the run the bag was recorded from (its parameters build the replayed nodes);
+    ``params`` (``{"large_controller.u0_v": 10.0}``) changes parameters of replayed nodes only.
+    The replay is recorded to ``out_bag`` (kept) or to a temporary bag (removed).
+
+    Raises:
+        GraphError: unknown node, a parameter of a node not replayed, a bag that lacks a topic
+            a replayed node needs (its inputs, and its recorded outputs to compare with), a
+            timer period off the bag's clock, an existing ``out_bag``.
+        BagError: the bag cannot be read.
+        ParameterError: a parameter value a node refuses.
+    """
+    from scan_nodes.sim.engine import EngineError, LockstepExecutor
+    from scan_nodes.sim.inprocess import build_nodes, close_nodes, private_context
+    from scan_nodes.sim.replay import BagPlayer
+
+    bag_path = Path(bag_path)
+    replayed = _check_nodes(nodes)
+    changes = nested_overrides(params)
+    foreign = sorted(set(changes) - set(replayed))
+    if foreign:
+        raise GraphError(
+            f"parameters of {', '.join(foreign)} cannot change: only replayed nodes ({', '.join(replayed)}) run; "
+            "the others' messages come from the bag"
+        )
+    spec = spec.with_overrides(changes)
+    recording = _read_recording(bag_path)
+    _check_timers_on_clock(spec, replayed, recording.clock_ns)
+    clock_ns = recording.clock_ns
+    shortest_step_ns = int(np.min(np.diff(clock_ns))) if len(clock_ns) > 1 else 1_000_000
+
+    outputs = {name: node_outputs(name, spec) for name in NODE_NAMES}
+    replayed_outputs = {t: n for n in replayed for t in outputs[n]}
+    missing_outputs = [t for t in replayed_outputs if t not in recording.msgtypes]
+    if missing_outputs:
+        raise GraphError(
+            f"bag {bag_path} lacks {', '.join(missing_outputs)}, the recorded output of "
+            f"{', '.join(sorted({replayed_outputs[t] for t in missing_outputs}))} to compare with"
+        )
+
+    with _output_dir(out_bag) as (out_path, keep), private_context() as context:
+        built: dict[str, Any] = {}
+        players: list[BagPlayer] = []
+        executor = None
+        clock_node = None
+        try:
+            for name in replayed:
+                built.update(build_nodes(spec, context, nodes=(name,)))
+                published, _ = graph_topics(built[name])
+                if published != set(outputs[name]):
+                    raise EngineError(f"{name} publishes {sorted(published)}, node_outputs says {sorted(outputs[name])}")
+            needed: dict[str, list[str]] = {}
+            for name in replayed:
+                for topic in sorted(graph_topics(built[name])[1] - set(replayed_outputs)):
+                    if topic not in recording.msgtypes:
+                        needed.setdefault(topic, []).append(name)
+            if needed:
+                detail = "; ".join(f"{t} (input of {', '.join(n)})" for t, n in needed.items())
+                raise GraphError(f"bag {bag_path} lacks a topic the replayed nodes need: {detail}")
+
+            from rclpy.logging import LoggingSeverity
+            from rclpy.node import Node
+
+            sim_time = ["--ros-args", "-p", "use_sim_time:=true"]
+            executor = LockstepExecutor(context=context)
+            clock_node = Node("sim_clock", context=context, cli_args=sim_time)
+            executor.enable_clock(clock_node)
+            executor.add_node(clock_node)
+            recorder_spec = spec.with_overrides(
+                {RECORDER: {"topics": [t for t in recording.msgtypes if t in SCAN_TOPICS]}}
+            )
+            for name, _executable in NODE_ORDER:
+                if name in built:
+                    executor.add_node(built[name])
+                elif name == RECORDER:
+                    built.update(build_nodes(recorder_spec, context, bag_path=str(out_path), nodes=(RECORDER,)))
+                    if not keep:  # its closing line would name a folder that is about to go
+                        built[RECORDER].get_logger().set_level(LoggingSeverity.WARN)
+                    executor.add_node(built[RECORDER])
+                else:
+                    topics = [t for t in outputs[name] if t in recording.msgtypes]
+                    if not topics:
+                        continue
+                    player = BagPlayer(str(bag_path), topics, name=f"{name}_from_bag", context=context, cli_args=sim_time)
+                    players.append(player)
+                    # A timer no longer than the shortest clock step is due at every step: the
+                    # stand-in then publishes each step's messages in its slot.
+                    player.drive_with_timer(shortest_step_ns * 1e-9)
+                    executor.add_node(player)
+            for t_ns in clock_ns.tolist():
+                executor.step(int(t_ns))
+            executor.drain()
+        finally:
+            close_nodes(built)  # the recorder closes the bag
+            for player in players:
+                player.close()
+                player.destroy_node()
+            if executor is not None:
+                executor.shutdown()
+            if clock_node is not None:
+                clock_node.destroy_node()
+
+        topics = list(replayed_outputs)
+        recorded = load_bag(bag_path, topics)
+        reproduced = load_bag(out_path, topics)
+        comparisons = tuple(
+            compare_topic(t, replayed_outputs[t], recorded[t], reproduced[t]) for t in topics
+        )
+        return ReplayComparison(
+            bag=bag_path,
+            nodes=replayed,
+            params=changes,
+            steps=len(clock_ns),
+            first_ns=int(clock_ns[0]),
+            last_ns=int(clock_ns[-1]),
+            out_bag=out_path if keep else None,
+            topics=comparisons,
+        )
+
+
+__all__ = [
+    "WALL_CLOCK_FIELDS",
+    "FieldDifference",
+    "ReplayComparison",
+    "TopicComparison",
+    "compare_topic",
+    "format_comparison",
+    "graph_topics",
+    "nested_overrides",
+    "node_outputs",
+    "replay_into",
+]
