@@ -316,17 +316,19 @@ def format_comparison(comparison: ReplayComparison) -> str:
         f"({c.first_ns * 1e-9:g}-{c.last_ns * 1e-9:g} s); changed parameters: {changed}",
     ]
     width = max([len(t.topic) for t in c.topics] + [5])
-    lines.append(f"  {'topic':<{width}}  {'messages':>8}  {'recorded':>8}  {'equal':>8}  first difference "
-                 "(then per field; differences in the messages' SI units)")
+    lines.append(f"  {'topic':<{width}}  {'messages':>8}  {'recorded':>8}  {'equal':>8}  first difference")
     for t in c.topics:
         first = "none" if t.first_difference_ns is None else f"t = {t.first_difference_ns * 1e-9:.6g} s"
         lines.append(f"  {t.topic:<{width}}  {t.replayed:>8}  {t.recorded:>8}  {t.equal:>8}  {first}")
         for f in t.fields:
             size = "" if f.largest is None else f", largest |difference| {f.largest:.6g} at t = {f.largest_at_ns * 1e-9:.6g} s"
             lines.append(f"      {f.field}: {f.differing} differ from t = {f.first_at_ns * 1e-9:.6g} s{size}")
-    verdict = "identical: every output equals the recorded one" if c.identical else (
-        f"DIFFERENT: first at t = {c.first_difference_ns * 1e-9:.6g} s")
-    lines.append(f"{verdict} (not compared: {', '.join(c.ignored_fields)}, wall-clock time)")
+    not_compared = f"not compared: {', '.join(c.ignored_fields)}, wall-clock time"
+    if c.identical:
+        lines.append(f"identical: every output equals the recorded one ({not_compared})")
+    else:
+        lines.append(f"DIFFERENT: first at t = {c.first_difference_ns * 1e-9:.6g} s "
+                     f"(differences in the messages' SI units; {not_compared})")
     if c.out_bag is not None:
         lines.append(f"bag: {c.out_bag}")
     return "\n".join(lines)
