@@ -99,3 +99,25 @@ def test_scanner_test_without_plugin_fails_the_user_tests(repo: Path, tmp_path: 
     proc = subprocess.run([str(repo / "scanner"), "test", str(user), "-q"],
                           capture_output=True, text=True, timeout=600, cwd=tmp_path, env=env)
     assert proc.returncode == 1 and "fixture 'scanner_graph' not found" in proc.stdout, proc.stdout
+
+
+def _has_resolve_run() -> bool:
+    import scan_nodes.sim
+
+    return hasattr(scan_nodes.sim, "resolve_run")
+
+
+@pytest.mark.skipif(not _has_resolve_run(), reason="params_file resolves through scan_nodes.sim.resolve_run (issue 8)")
+def test_scanner_graph_takes_a_ros2_parameter_file(scanner_graph, tmp_path: Path) -> None:
+    params = tmp_path / "u10.yaml"
+    params.write_text("large_controller:\n  ros__parameters:\n    u0_v: 10.0\n")
+    run = scanner_graph(scenario="section6", duration_s=0.02, params_file=params)
+    assert set(run["/large/controller_status"]["u_max"]) == {10.0}
+
+
+@pytest.mark.skipif(_has_resolve_run(), reason="this build resolves parameter files")
+def test_scanner_graph_without_resolve_run_says_what_params_file_needs(scanner_graph, tmp_path: Path) -> None:
+    from scan_nodes.sim.graph import GraphError
+
+    with pytest.raises(GraphError, match="params_file needs scan_nodes.sim.resolve_run"):
+        scanner_graph(scenario="section6", duration_s=0.02, params_file=tmp_path / "u10.yaml")

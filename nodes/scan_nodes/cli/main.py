@@ -12,10 +12,10 @@ import sys
 # name -> (module under scan_nodes.cli, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("sim", "run a scenario of the node graph in simulated time, record it to an MCAP bag, analyse it"),
-    "test": ("test", "run the whole test suite (pytest)"),
+    "test": ("test", "run the whole test suite, or the tests at PATH (pytest)"),
     "solve": ("solve", "solve one time-optimal positioning problem and print the plan"),
     "bench": ("bench", "benchmarks: 'bench solver' (solve times), 'bench graph' (real-time factors)"),
-    "replay": ("replay", "republish a recorded bag with /clock"),
+    "replay": ("replay", "republish a recorded bag with /clock; --into NODE: replay it into graph nodes and compare"),
     "bag": ("bag", "bag tools: 'bag info BAG' (topics, types, counts, like ros2 bag info)"),
     "analyze": ("analyze", "tracking and scan metrics and plots from a recorded bag"),
     "reproduce": ("reproduce", "run the report's experiments and compare claim by claim"),

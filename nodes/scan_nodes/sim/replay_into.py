@@ -30,14 +30,19 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from scan_nodes.bag.columns import Column
 from scan_nodes.bag.reader import BagReader, load_bag
 from scan_nodes.bag.typesys import SCAN_TOPICS
+from scan_nodes.core.actuator import MIRRORS
 from scan_nodes.sim.graph import EXECUTABLES, NODE_NAMES, NODE_ORDER, PERIOD_PARAMETERS, GraphError, GraphSpec
+from scan_nodes.sim.scenarios import SCENARIOS
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 # Fields that hold wall-clock measurements, not simulated values: never equal from run to run.
 WALL_CLOCK_FIELDS: frozenset[str] = frozenset({"solve_time"})
@@ -51,13 +56,13 @@ _ROS_INTERNAL_TOPICS = frozenset({"/clock", "/parameter_events", "/rosout"})
 def node_outputs(name: str, spec: GraphSpec) -> tuple[str, ...]:
     """The topics node ``name`` of ``spec``'s graph publishes (each topic has one publisher).
 
-    Stand-ins publish these from the bag; for replayed nodes the engine checks the table
-    against the node's real publishers, and a test checks it for every node.
+    Stand-ins publish these from the bag; :func:`replay_into` checks the table against the
+    real publishers of the nodes it replays, and a test checks it for every node.
     """
     executable = EXECUTABLES.get(name)
     mirror = spec.node_parameters(name).get("mirror")
     if executable == "demand_generator":
-        return ("/large/demand", "/small/demand")
+        return tuple(f"/{m}/demand" for m in MIRRORS)
     if executable == "plant":
         return (f"/{mirror}/state",)
     if executable == "controller":
@@ -69,7 +74,7 @@ def node_outputs(name: str, spec: GraphSpec) -> tuple[str, ...]:
     raise GraphError(f"unknown node {name!r}; the graph's nodes are {', '.join(NODE_NAMES)}")
 
 
-def graph_topics(node) -> tuple[set[str], set[str]]:
+def graph_topics(node: Node) -> tuple[set[str], set[str]]:
     """``(published, subscribed)`` data topics of a built rclpy node (ROS-internal ones left out)."""
     published = {p.topic_name for p in node.publishers} - _ROS_INTERNAL_TOPICS
     subscribed = {s.topic_name for s in node.subscriptions} - _ROS_INTERNAL_TOPICS
@@ -98,8 +103,6 @@ def scenario_of_bag(bag_path: Path | str) -> str | None:
 
     Stands in for the run description stored in the bag until bags carry one (issue 8).
     """
-    from scan_nodes.sim.scenarios import SCENARIOS
-
     name = Path(bag_path).resolve().name
     match = _STAMPED_BAG.match(name)
     for candidate in (name, match.group("scenario") if match else None):
@@ -422,10 +425,6 @@ def replay_into(
         BagError: the bag cannot be read.
         ParameterError: a parameter value a node refuses.
     """
-    from scan_nodes.sim.engine import EngineError, LockstepExecutor
-    from scan_nodes.sim.inprocess import build_nodes, close_nodes, private_context
-    from scan_nodes.sim.replay import BagPlayer
-
     bag_path = Path(bag_path)
     replayed = _check_nodes(nodes)
     changes = nested_overrides(params)
@@ -439,7 +438,6 @@ def replay_into(
     recording = _read_recording(bag_path)
     _check_timers_on_clock(spec, replayed, recording.clock_ns)
     clock_ns = recording.clock_ns
-    shortest_step_ns = int(np.min(np.diff(clock_ns))) if len(clock_ns) > 1 else 1_000_000
 
     outputs = {name: node_outputs(name, spec) for name in NODE_NAMES}
     replayed_outputs = {t: n for n in replayed for t in outputs[n]}
@@ -450,74 +448,11 @@ def replay_into(
             f"{', '.join(sorted({replayed_outputs[t] for t in missing_outputs}))} to compare with"
         )
 
-    with _output_dir(out_bag) as (out_path, keep), private_context() as context:
-        built: dict[str, Any] = {}
-        players: list[BagPlayer] = []
-        executor = None
-        clock_node = None
-        try:
-            for name in replayed:
-                built.update(build_nodes(spec, context, nodes=(name,)))
-                published, _ = graph_topics(built[name])
-                if published != set(outputs[name]):
-                    raise EngineError(f"{name} publishes {sorted(published)}, node_outputs says {sorted(outputs[name])}")
-            needed: dict[str, list[str]] = {}
-            for name in replayed:
-                for topic in sorted(graph_topics(built[name])[1] - set(replayed_outputs)):
-                    if topic not in recording.msgtypes:
-                        needed.setdefault(topic, []).append(name)
-            if needed:
-                detail = "; ".join(f"{t} (input of {', '.join(n)})" for t, n in needed.items())
-                raise GraphError(f"bag {bag_path} lacks a topic the replayed nodes need: {detail}")
-
-            from rclpy.logging import LoggingSeverity
-            from rclpy.node import Node
-
-            sim_time = ["--ros-args", "-p", "use_sim_time:=true"]
-            executor = LockstepExecutor(context=context)
-            clock_node = Node("sim_clock", context=context, cli_args=sim_time)
-            executor.enable_clock(clock_node)
-            executor.add_node(clock_node)
-            recorder_spec = spec.with_overrides(
-                {RECORDER: {"topics": [t for t in recording.msgtypes if t in SCAN_TOPICS]}}
-            )
-            for name, _executable in NODE_ORDER:
-                if name in built:
-                    executor.add_node(built[name])
-                elif name == RECORDER:
-                    built.update(build_nodes(recorder_spec, context, bag_path=str(out_path), nodes=(RECORDER,)))
-                    if not keep:  # its closing line would name a folder that is about to go
-                        built[RECORDER].get_logger().set_level(LoggingSeverity.WARN)
-                    executor.add_node(built[RECORDER])
-                else:
-                    topics = [t for t in outputs[name] if t in recording.msgtypes]
-                    if not topics:
-                        continue
-                    player = BagPlayer(str(bag_path), topics, name=f"{name}_from_bag", context=context, cli_args=sim_time)
-                    players.append(player)
-                    # A timer no longer than the shortest clock step is due at every step: the
-                    # stand-in then publishes each step's messages in its slot.
-                    player.drive_with_timer(shortest_step_ns * 1e-9)
-                    executor.add_node(player)
-            for t_ns in clock_ns.tolist():
-                executor.step(int(t_ns))
-            executor.drain()
-        finally:
-            close_nodes(built)  # the recorder closes the bag
-            for player in players:
-                player.close()
-                player.destroy_node()
-            if executor is not None:
-                executor.shutdown()
-            if clock_node is not None:
-                clock_node.destroy_node()
-
+    with _output_dir(out_bag) as (out_path, keep):
+        _record_replay(bag_path, spec, replayed, outputs, recording, out_path, quiet=not keep)
         topics = list(replayed_outputs)
         recorded = load_bag(bag_path, topics)
         reproduced = load_bag(out_path, topics)
-        comparisons = tuple(
-            compare_topic(t, replayed_outputs[t], recorded[t], reproduced[t]) for t in topics
-        )
         return ReplayComparison(
             bag=bag_path,
             nodes=replayed,
@@ -526,8 +461,80 @@ def replay_into(
             first_ns=int(clock_ns[0]),
             last_ns=int(clock_ns[-1]),
             out_bag=out_path if keep else None,
-            topics=comparisons,
+            topics=tuple(compare_topic(t, replayed_outputs[t], recorded[t], reproduced[t]) for t in topics),
         )
+
+
+def _record_replay(
+    bag_path: Path,
+    spec: GraphSpec,
+    replayed: tuple[str, ...],
+    outputs: Mapping[str, tuple[str, ...]],
+    recording: _Recording,
+    out_path: Path,
+    *,
+    quiet: bool,
+) -> None:
+    """Build the replayed nodes, the stand-ins and the recorder in graph order and step them."""
+    from rclpy.logging import LoggingSeverity
+    from rclpy.node import Node
+
+    from scan_nodes.sim.engine import EngineError, LockstepExecutor
+    from scan_nodes.sim.inprocess import build_nodes, close_nodes, private_context
+    from scan_nodes.sim.replay import BagPlayer
+
+    clock_ns = recording.clock_ns
+    shortest_step_ns = int(np.min(np.diff(clock_ns))) if len(clock_ns) > 1 else 1_000_000
+    replayed_outputs = {t for n in replayed for t in outputs[n]}
+    sim_time = ["--ros-args", "-p", "use_sim_time:=true"]
+    with private_context() as context:
+        built: dict[str, Node] = {}
+        players: list[BagPlayer] = []
+        executor = LockstepExecutor(context=context)
+        clock_node = Node("sim_clock", context=context, cli_args=sim_time)
+        try:
+            needed: dict[str, list[str]] = {}
+            for name in replayed:
+                built.update(build_nodes(spec, context, nodes=(name,)))
+                published, subscribed = graph_topics(built[name])
+                if published != set(outputs[name]):
+                    raise EngineError(f"{name} publishes {sorted(published)}, node_outputs says {sorted(outputs[name])}")
+                for topic in sorted(subscribed - replayed_outputs - set(recording.msgtypes)):
+                    needed.setdefault(topic, []).append(name)
+            if needed:
+                detail = "; ".join(f"{t} (input of {', '.join(n)})" for t, n in needed.items())
+                raise GraphError(f"bag {bag_path} lacks a topic the replayed nodes need: {detail}")
+
+            executor.enable_clock(clock_node)
+            executor.add_node(clock_node)
+            for name, _executable in NODE_ORDER:
+                if name == RECORDER:
+                    topics = [t for t in recording.msgtypes if t in SCAN_TOPICS]
+                    recorder_spec = spec.with_overrides({RECORDER: {"topics": topics}})
+                    built.update(build_nodes(recorder_spec, context, bag_path=str(out_path), nodes=(RECORDER,)))
+                    if quiet:  # its closing line would name a temporary folder about to go
+                        built[RECORDER].get_logger().set_level(LoggingSeverity.WARN)
+                if name in built:
+                    executor.add_node(built[name])
+                    continue
+                topics = [t for t in outputs[name] if t in recording.msgtypes]
+                if topics:
+                    player = BagPlayer(str(bag_path), topics, name=f"{name}_from_bag", context=context, cli_args=sim_time)
+                    players.append(player)
+                    # A timer no longer than the shortest clock step is due at every step: the
+                    # stand-in then publishes each step's recorded messages in its slot.
+                    player.drive_with_timer(shortest_step_ns * 1e-9)
+                    executor.add_node(player)
+            for t_ns in clock_ns.tolist():
+                executor.step(int(t_ns))
+            executor.drain()
+        finally:
+            close_nodes(built)  # the recorder closes the bag: nothing recorded is lost
+            for player in players:
+                player.close()
+                player.destroy_node()
+            executor.shutdown()
+            clock_node.destroy_node()
 
 
 __all__ = [
