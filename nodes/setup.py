@@ -25,5 +25,7 @@ setup(
     entry_points={
         # Through sim.executables: started by './scanner sim --processes' a node runs in lockstep.
         "console_scripts": [f"{exe} = {PACKAGE}.sim.executables:{exe}" for exe in EXECUTABLES],
+        # The pytest plugin, under its module's name: a conftest naming it too registers it once.
+        "pytest11": [f"{PACKAGE}.testing = {PACKAGE}.testing"],
     },
 )

@@ -33,10 +33,10 @@ import yaml
 from scan_nodes.core.nodeparams import RUN_CUSTOM_DATA_KEY
 from scan_nodes.core.params import FLOAT, STRING, STRING_LIST, Param, ParameterError, did_you_mean
 from scan_nodes.sim.graph import MAX_DURATION_S, NODE_NAMES, RUN_NODE, GraphError, GraphSpec, graph_params, parse_override
-from scan_nodes.sim.paramfile import WILDCARD, ParamFileError, dump_param_yaml, load_param_file
+from scan_nodes.sim.paramfile import WILDCARD, ParamFileError, dump_param_yaml, load_param_file, parse_param_yaml
 
 __all__ = [
-    "DEFAULT_SCENARIO", "RUN_PARAMS", "RunDescription", "layer_files", "resolve_run", "stored_run", "scenario_dir", "scenario_names", "scenario_path",
+    "DEFAULT_SCENARIO", "RUN_PARAMS", "RunDescription", "layer_files", "recorded_run", "resolve_run", "stored_run", "scenario_dir", "scenario_names", "scenario_path",
 ]
 
 DEFAULT_SCENARIO = "section7.2"
@@ -154,15 +154,16 @@ def _layer(
 
 
 def layer_files(
-    layers: Sequence[tuple[str, Path]], overrides: Sequence[str] = ()
+    layers: Sequence[tuple[str, Path | Mapping[str, Mapping[str, Any]]]], overrides: Sequence[str] = ()
 ) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
-    """``({node: {param: value}}, {run setting: value})`` of parameter files ``(label, path)`` and
-    ``-p`` texts, later ones winning; names are checked here, values when a GraphSpec is built."""
+    """``({node: {param: value}}, {run setting: value})`` of parameter files ``(label, path)`` (or
+    ``(label, blocks)`` already parsed) and ``-p`` texts, later ones winning; names are checked here,
+    values when a GraphSpec is built."""
     node_values: dict[str, dict[str, Any]] = {n: {} for n in NODE_NAMES}
     run: dict[str, Any] = {}
-    for label, path in layers:
+    for label, source in layers:
         try:
-            blocks = load_param_file(path)
+            blocks = source if isinstance(source, Mapping) else load_param_file(source)
         except ParamFileError as exc:
             raise GraphError(str(exc)) from None
         _layer(blocks, label, node_values, run)
@@ -202,8 +203,32 @@ def resolve_run(
         layers.append((str(path), Path(path)))
         sources.append(f"file {path}")
         name = name or Path(path).stem
+    return _resolve(layers, sources, name, overrides, duration_s)
+
+
+def recorded_run(bag_path: str | Path, overrides: Sequence[str] = (), duration_s: float | None = None) -> RunDescription:
+    """The run that recorded the bag at ``bag_path`` (its stored parameter file, :func:`stored_run`),
+    with ``overrides`` and ``duration_s`` layered over it as :func:`resolve_run` does."""
+    label = f"the run stored in {bag_path}"
+    try:
+        blocks = parse_param_yaml(stored_run(bag_path), label)
+    except ParamFileError as exc:
+        raise GraphError(str(exc)) from None
+    run = blocks.get(RUN_NODE, {})
+    # The stored file is already resolved: its own record of sources is replaced by this one.
+    run.pop("sources", None)
+    return _resolve([(label, blocks)], [f"bag {bag_path}"], str(run.get("name") or Path(bag_path).name), overrides, duration_s)
+
+
+def _resolve(
+    layers: Sequence[tuple[str, Path | Mapping[str, Mapping[str, Any]]]],
+    sources: list[str],
+    name: str,
+    overrides: Sequence[str],
+    duration_s: float | None,
+) -> RunDescription:
     node_values, run = layer_files(layers, overrides)
-    sources += [f"-p {text}" for text in overrides]
+    sources = [*sources, *(f"-p {text}" for text in overrides)]
     if duration_s is not None:
         try:
             run["duration_s"] = _RUN_BY_NAME["duration_s"].check(duration_s, label="duration")
