@@ -175,10 +175,12 @@ class TrackingController:
         self.reset()
 
     def reset(self) -> None:
-        """Back to the initial condition: 0 V committed, no previous plan."""
+        """Back to the initial condition: 0 V committed, no previous plan, and a solver that
+        knows nothing of earlier solves (so the next steps equal a fresh controller's)."""
         self._committed = 0.0
         self._last_sign = 0
         self._last_output = 0.0
+        self.solver.reset_warm_start()
 
     @property
     def committed_voltage(self) -> float:

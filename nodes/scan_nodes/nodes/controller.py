@@ -39,13 +39,14 @@ from scan_nodes.nodes.common import (
 STATE = codec(MirrorState)
 COMMAND = codec(MirrorCommand)
 STATUS = codec(ControllerStatus)
-assert STATE.names[3:6] == ("angle", "velocity", "current")
-assert COMMAND.names == ("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated")
-assert STATUS.names == (
+# The node reads and writes these messages as flat tuples by position (see fastcdr).
+STATE.require_fields(("angle", "velocity", "current"), start=3, user="controller")
+COMMAND.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated"), complete=True, user="controller")
+STATUS.require_fields((
     "header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "first_sign", "intervals", "total_time",
     "solved_from", "predicted", "target", "demand_angle", "u_min", "u_max", "solve_time", "terminal_error",
     "fallback", "failed", "rejected_inputs",
-)
+), complete=True, user="controller")
 MAX_VELOCITY_RAD_S = math.radians(50_000.0)
 MAX_CURRENT_A = 100.0
 

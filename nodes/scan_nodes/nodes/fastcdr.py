@@ -109,6 +109,18 @@ class CdrCodec:
         if run:
             self._ops.append(("fixed", _FixedRun(run)))
 
+    def require_fields(self, names: Sequence[str], *, start: int = 0, complete: bool = False, user: str) -> None:
+        """Raise CdrError unless the flat fields from ``start`` on begin with ``names`` (with
+        ``complete``: are exactly ``names``): a node (``user``) that reads or writes the flat
+        tuple by position states the layout it relies on (a check that, unlike ``assert``,
+        survives ``python -O``)."""
+        found = self.names[start:] if complete else self.names[start : start + len(names)]
+        if found != tuple(names):
+            raise CdrError(
+                f"{user}: {self.msg_class.__name__} fields {start}..{start + len(names) - 1} are {found}, "
+                f"the node was written for {tuple(names)}; update the node to the .msg file"
+            )
+
     def encode(self, values: Sequence[Any]) -> bytes:
         """The CDR bytes (with encapsulation header) of the flat ``values``."""
         if len(values) != len(self.names):

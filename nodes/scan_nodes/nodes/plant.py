@@ -28,9 +28,10 @@ from scan_nodes.nodes.common import (
 MAX_VOLTAGE_V = 200.0  # a command beyond this is a fault upstream, not a drive
 COMMAND = codec(MirrorCommand)
 STATE = codec(MirrorState)
-assert COMMAND.names == ("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated")
-assert STATE.names == ("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "angle", "velocity",
-                       "current", "voltage", "friction_torque", "stuck")
+# The node reads and writes these messages as flat tuples by position (see fastcdr).
+COMMAND.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated"), complete=True, user="plant")
+STATE.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "angle", "velocity",
+                      "current", "voltage", "friction_torque", "stuck"), complete=True, user="plant")
 
 
 class PlantNode(Node):

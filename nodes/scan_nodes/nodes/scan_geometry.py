@@ -28,8 +28,10 @@ from scan_nodes.nodes.common import (
 
 STATE = codec(MirrorState)
 POINT = codec(ScanPoint)
-assert STATE.names[3] == "angle"
-assert POINT.names == ("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "x", "y", "range", "large_angle", "small_angle")
+# The node reads and writes these messages as flat tuples by position (see fastcdr).
+STATE.require_fields(("angle",), start=3, user="scan_geometry")
+POINT.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "x", "y", "range", "large_angle",
+                      "small_angle"), complete=True, user="scan_geometry")
 
 
 class ScanGeometryNode(Node):

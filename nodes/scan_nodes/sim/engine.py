@@ -25,6 +25,16 @@ simulated second at 0.1 ms): the engine counts what the nodes it steps publish, 
 drains a subscription only when its topic got a message since (a subscription that may also
 hear publishers outside the engine is drained at every visit); it remembers each timer's next
 call time and sets a node's clock only in steps where the node has something to do.
+
+Nothing from outside gets in unnoticed (a run is isolated by its discovery settings, see
+:mod:`scan_nodes.sim.isolation`; this is the second line of defence). Because the engine counts
+every publication of its nodes, a message it did not publish shows: on a topic with one
+publisher the DDS publication sequence numbers taken by a subscription must increase (another
+publisher's numbers interleave with them), and no subscription may ever take more messages than
+its topic got. Every ``graph_check_every`` steps, and at :meth:`LockstepExecutor.drain`, the ROS
+graph is asked how many publishers each subscribed topic has (``count_publishers``): more than
+the engine's nodes have is a foreign publisher. Either ends the run with an
+:class:`EngineError` naming the topic and the counts.
 """
 
 from __future__ import annotations
@@ -50,12 +60,18 @@ class EngineError(RuntimeError):
     """The simulation engine cannot go on (a callback raised, or the graph is inconsistent)."""
 
 
+GRAPH_CHECK_EVERY = 256  # steps between two looks at the ROS graph (about 10 us per topic)
+
+
 @dataclass
 class _SubEntry:
     sub: Subscription
     topic: str
     seen: int = -1  # publications on the topic when last drained (-1: never)
     tracked: bool = False  # every publisher of the topic is counted by the engine
+    single: bool = False  # the topic has exactly one publisher of the engine's: sequence numbers increase
+    taken: int = 0  # messages taken so far
+    last_sequence: int = 0  # publication sequence number of the last message taken (single only)
 
 
 @dataclass
@@ -72,20 +88,41 @@ class _NodeEntry:
     next_ns: int = 0  # earliest next call of its timers
 
 
-def _deliver(sub: Subscription, limit: int = -1) -> int:
-    """Take the waiting messages of ``sub`` (at most ``limit`` if >= 0), run its callback on each."""
+def _deliver(se: _SubEntry, published: int, limit: int = -1) -> int:
+    """Take the waiting messages of ``se`` (at most ``limit`` if >= 0), run its callback on each;
+    ``published`` is how many messages the engine's nodes have published on the topic.
+
+    Raises EngineError, before the callback sees it, for a message the engine's nodes cannot
+    have published (see the module docstring)."""
+    sub = se.sub
     handle = sub.handle
+    message_only = sub._callback_type is Subscription.CallbackType.MessageOnly
     taken = 0
     with handle:
         while taken != limit:
             item = handle.take_message(sub.msg_type, sub.raw)
             if item is None:
-                return taken
+                break
             taken += 1
-            if sub._callback_type is Subscription.CallbackType.MessageOnly:
+            if se.taken + taken > published:
+                raise EngineError(
+                    f"unexpected message on {se.topic}: a subscription took {se.taken + taken} messages, "
+                    f"the engine's nodes published {published} (another publisher is on the topic)"
+                )
+            if se.single:
+                sequence = item[1].get("publication_sequence_number") or 0
+                if sequence:  # 0: this rmw does not number publications
+                    if sequence <= se.last_sequence:
+                        raise EngineError(
+                            f"unexpected message on {se.topic}: publication {sequence} after {se.last_sequence} "
+                            f"(the topic has one publisher in the engine; another publisher is on it)"
+                        )
+                    se.last_sequence = sequence
+            if message_only:
                 sub.callback(item[0])
             else:
                 sub.callback(*item)
+    se.taken += taken
     return taken
 
 
@@ -105,8 +142,19 @@ def count_publications(pub, counts: dict[str, int]) -> None:
 class LockstepExecutor(Executor):
     """Steps a fixed, ordered set of nodes through simulated time, deterministically."""
 
-    def __init__(self, *, context: rclpy.context.Context | None = None, publish_clock: bool = True) -> None:
+    def __init__(
+        self,
+        *,
+        context: rclpy.context.Context | None = None,
+        publish_clock: bool = True,
+        graph_check_every: int = GRAPH_CHECK_EVERY,
+    ) -> None:
+        """``graph_check_every``: steps between two checks of the ROS graph for foreign
+        publishers (0: only at :meth:`drain`)."""
         super().__init__(context=context)
+        if isinstance(graph_check_every, bool) or not isinstance(graph_check_every, int) or graph_check_every < 0:
+            raise ValueError(f"graph_check_every must be an integer >= 0 (steps), got {graph_check_every!r}")
+        self.graph_check_every = graph_check_every
         self._entries: list[_NodeEntry] = []
         self._clock_node: Node | None = None
         self._clock_pub = None
@@ -162,6 +210,9 @@ class LockstepExecutor(Executor):
             for se in e.subscriptions:
                 tracked = len(self._tracked_publishers.get(se.topic, ()))
                 se.tracked = tracked > 0 and se.sub.get_publisher_count() == tracked
+                if not se.single and tracked == 1:  # from now on its sequence numbers increase
+                    se.last_sequence = 0
+                se.single = tracked == 1
 
     def _next_call_ns(self, timer: Timer) -> int:
         if self.now_ns is None:
@@ -181,6 +232,22 @@ class LockstepExecutor(Executor):
         """Call after nodes created or destroyed subscriptions or timers."""
         self._refresh()
 
+    def check_graph(self) -> None:
+        """Raise EngineError if the ROS graph shows a publisher on a subscribed topic that is
+        not one of the engine's nodes' (ROS graph API: ``count_publishers``)."""
+        if not self._entries:
+            return
+        node = self._entries[0].node
+        topics = {se.topic for e in self._entries for se in e.subscriptions}
+        for topic in sorted(topics):
+            ours = len(self._tracked_publishers.get(topic, ()))
+            found = node.count_publishers(topic)
+            if found > ours:
+                raise EngineError(
+                    f"foreign publisher on {topic}: the ROS graph shows {found} publisher(s), "
+                    f"the engine's nodes have {ours}"
+                )
+
     def enable_clock(self, node: Node) -> None:
         """Publish ``/clock`` from ``node`` at every step (for bags and external tools)."""
         self._clock_node = node
@@ -193,6 +260,8 @@ class LockstepExecutor(Executor):
         if self.now_ns is not None and t_ns <= self.now_ns:
             raise EngineError(f"simulated time must increase: step to {t_ns} ns after {self.now_ns} ns")
         first = self.now_ns is None
+        if self.graph_check_every and self.steps % self.graph_check_every == 0:
+            self.check_graph()
         self.now_ns = t_ns
         now = Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
         if self._publish_clock and self._clock_pub is not None:
@@ -214,7 +283,7 @@ class LockstepExecutor(Executor):
                 count = published.get(se.topic, 0)
                 # A tracked topic got exactly count - seen messages: take no more than that
                 # (saves the empty take that would end the loop).
-                _deliver(se.sub, count - se.seen if se.tracked and se.seen >= 0 else -1)
+                _deliver(se, count, count - se.seen if se.tracked and se.seen >= 0 else -1)
                 se.seen = count
             next_ns = None
             for te in timers:
@@ -239,9 +308,11 @@ class LockstepExecutor(Executor):
         self.steps += 1
 
     def drain(self) -> None:
-        """Deliver every waiting message without running timers (at the end of a run)."""
+        """Deliver every waiting message without running timers (at the end of a run), after a
+        last check of the ROS graph; a message the engine's nodes did not publish raises."""
+        self.check_graph()
         for entry in self._entries:
             for se in entry.subscriptions:
                 se.seen = self._published.get(se.topic, 0)
-                _deliver(se.sub)
+                _deliver(se, se.seen)
 

@@ -1,9 +1,13 @@
 """Run the whole graph in one process, in simulated time, deterministically.
 
 Every node is built from the same ``--ros-args`` that ``ros2 run`` would pass it, inside a
-private rclpy context (traffic stays in the process: ``ROS_AUTOMATIC_DISCOVERY_RANGE=OFF``),
-and the :class:`~scan_nodes.sim.engine.LockstepExecutor` steps them. SIGINT and SIGTERM stop
-the run at the end of the current step; the bag is then closed completely.
+private rclpy context, and the :class:`~scan_nodes.sim.engine.LockstepExecutor` steps them.
+The context is hermetic whatever the user's ROS environment holds: discovery ``OFF``, no
+domain, peers or Fast DDS profiles of the user's (:mod:`scan_nodes.sim.isolation`), so that
+traffic stays in the process; a run meant to be seen from outside names its domain
+(``domain_id``). SIGINT, SIGTERM and SIGHUP stop the run at the end of the current step; the
+bag is then closed completely. A run that fails raises :class:`RunFailure`, which says how many
+steps completed and what the bag holds.
 """
 
 from __future__ import annotations
@@ -23,6 +27,10 @@ from rclpy.signals import SignalHandlerOptions
 
 from scan_nodes.sim.engine import LockstepExecutor
 from scan_nodes.sim.graph import NODE_ORDER, GraphSpec
+from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment
+
+# Signals that stop a run at the end of a step (SIGHUP: the terminal went away), as SIGTERM does.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 def node_class(executable: str) -> type[Node]:
@@ -57,9 +65,56 @@ class RunSummary:
     def real_time_factor(self) -> float:
         return self.simulated_s / self.wall_s if self.wall_s > 0 else float("inf")
 
+    def describe_completed(self) -> str:
+        """``N steps completed (t = T s simulated)``."""
+        return f"{self.steps} steps completed (t = {self.simulated_s:.9g} s simulated)"
+
+    def describe_bag(self) -> str:
+        """What the bag holds, per topic, as the recorder counted it."""
+        if self.bag_path is None:
+            return "no bag"
+        if not self.received:
+            return f"bag {self.bag_path}: the recorder did not report what it holds"
+        counts = ", ".join(f"{topic} {n}" for topic, n in self.received.items())
+        return f"bag {self.bag_path} holds {counts}"
+
+
+def completed_summary(steps: int, step_ns: int, **fields: object) -> RunSummary:
+    """A summary of ``steps`` completed steps (the last one at ``(steps - 1) * step_ns``)."""
+    return RunSummary(steps=steps, simulated_s=max(steps - 1, 0) * step_ns * 1e-9, **fields)
+
+
+class RunFailure(RuntimeError):
+    """A run ended early because something failed; ``summary`` is what it completed.
+
+    ``str()`` is the reason and the completed steps, one line; ``summary.describe_bag()`` says
+    what the bag holds.
+    """
+
+    def __init__(self, reason: str, summary: RunSummary | None = None) -> None:
+        self.reason = reason
+        self.summary = summary
+        super().__init__(reason if summary is None else f"{reason}; {summary.describe_completed()}")
+
+    def with_summary(self, summary: RunSummary) -> RunFailure:
+        """The same failure (same type) with what the run completed."""
+        failure = type(self)(self.reason, summary)
+        failure.__cause__ = self.__cause__
+        return failure
+
+
+def failure_reason(exc: BaseException) -> str:
+    """One line naming what went wrong (the type too when it is not one of the run's own)."""
+    if isinstance(exc, RunFailure):
+        return exc.reason
+    text = str(exc).replace("\n", " ")
+    if isinstance(exc, RuntimeError):
+        return text
+    return f"{type(exc).__name__} in a node (SCANNER_DEBUG=1 shows where): {text}"
+
 
 class _StopRequest:
-    """Turns SIGINT/SIGTERM into a flag the step loop checks."""
+    """Turns SIGINT/SIGTERM/SIGHUP into a flag the step loop checks."""
 
     def __init__(self) -> None:
         self.signal: int | None = None
@@ -73,7 +128,7 @@ def _stop_on_signals() -> Iterator[_StopRequest]:
     stop = _StopRequest()
     previous = {}
     try:
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in STOP_SIGNALS:
             previous[sig] = signal.signal(sig, stop)
     except ValueError:  # not the main thread: leave signals alone
         pass
@@ -122,24 +177,47 @@ def close_nodes(nodes: dict[str, Node]) -> None:
 
 
 @contextmanager
-def private_context() -> Iterator[Context]:
-    """An initialised rclpy context of our own, traffic kept inside the process."""
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")
-    context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+def private_context(*, domain_id: int | None = None) -> Iterator[Context]:
+    """An initialised rclpy context of our own.
+
+    Without ``domain_id``, traffic stays inside the process whatever the environment holds
+    (discovery ``OFF``, the user's discovery settings removed). With it, the context is on that
+    domain with the user's discovery settings (a run meant to be seen by other ROS tools), and
+    the domain is reserved against the other runs of this project on the machine.
+    """
+    explicit = domain_id is not None
+    env = run_environment(os.environ, domain_id=domain_id, explicit=explicit, discovery_range="OFF")
+    reservation = DomainReservation(domain_id) if explicit else None
+    if reservation is not None:
+        reservation.acquire()
     try:
-        yield context
+        # rcl reads the discovery settings at init, Fast DDS its profiles and discovery server
+        # when the first participant is made: the environment holds until the context ends.
+        with process_environment(env):
+            context = Context()
+            rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+            try:
+                yield context
+            finally:
+                rclpy.shutdown(context=context)
     finally:
-        rclpy.shutdown(context=context)
+        if reservation is not None:
+            reservation.release()
 
 
 @contextmanager
 def graph_in_process(
-    spec: GraphSpec, *, bag_path: str | None = None, nodes: tuple[str, ...] | None = None
+    spec: GraphSpec,
+    *,
+    bag_path: str | None = None,
+    nodes: tuple[str, ...] | None = None,
+    domain_id: int | None = None,
+    graph_check_every: int | None = None,
 ) -> Iterator[tuple[LockstepExecutor, dict[str, Node]]]:
     """Build the graph's nodes in a private context; yield ``(executor, nodes by name)``."""
-    with private_context() as context:
-        executor = LockstepExecutor(context=context)
+    with private_context(domain_id=domain_id) as context:
+        checks = {} if graph_check_every is None else {"graph_check_every": graph_check_every}
+        executor = LockstepExecutor(context=context, **checks)
         clock_node = Node("sim_clock", context=context, cli_args=["--ros-args", "-p", "use_sim_time:=true"])
         executor.enable_clock(clock_node)
         executor.add_node(clock_node)
@@ -160,40 +238,56 @@ def run_in_process(
     *,
     progress: Callable[[float, float, float], None] | None = None,
     progress_every_s: float = 0.5,
+    domain_id: int | None = None,
 ) -> RunSummary:
-    """Run ``spec`` to its duration; ``progress(sim_s, duration_s, rtf)`` is called now and then."""
+    """Run ``spec`` to its duration; ``progress(sim_s, duration_s, rtf)`` is called now and then.
+
+    ``domain_id``: run visibly on that ROS domain (default: hermetic, see :func:`private_context`).
+    Raises :class:`RunFailure` (what completed, what the bag holds) if a node or the engine fails.
+    """
     step_ns = spec.step_ns()
     n_steps = spec.n_steps()
-    with _stop_on_signals() as stop, graph_in_process(spec, bag_path=bag_path) as (executor, nodes):
-        start = time.perf_counter()
-        next_report = start + progress_every_s
-        k = 0
-        for k in range(n_steps):
-            if stop.signal is not None:
-                break
-            executor.step(k * step_ns)
-            if progress is not None and (k & 63) == 0:
-                now = time.perf_counter()
-                if now >= next_report:
-                    next_report = now + progress_every_s
-                    sim_s = k * step_ns * 1e-9
-                    progress(sim_s, spec.duration_s, sim_s / (now - start))
-        else:
-            k = n_steps
-        if progress is not None:
-            sim_s = max(k - 1, 0) * step_ns * 1e-9
-            progress(sim_s, spec.duration_s, sim_s / max(time.perf_counter() - start, 1e-9))
-            print(file=sys.stderr)
-        executor.drain()
-        wall = time.perf_counter() - start
-        recorder = nodes.get("recorder")
-        received = dict(recorder.counts) if recorder is not None else {}
-        steps_done = k
-        return RunSummary(
-            steps=steps_done,
-            simulated_s=max(steps_done - 1, 0) * step_ns * 1e-9,
-            wall_s=wall,
-            interrupted=stop.signal is not None,
-            received=received,
-            bag_path=bag_path,
+    k = 0
+    start = time.perf_counter()
+    recorder = None
+    stepping = False  # a failure before (a bad parameter, no domain) is raised as it is
+    try:
+        with _stop_on_signals() as stop, graph_in_process(spec, bag_path=bag_path, domain_id=domain_id) as (executor, nodes):
+            recorder = nodes.get("recorder")
+            stepping = True
+            start = time.perf_counter()
+            next_report = start + progress_every_s
+            for k in range(n_steps):
+                if stop.signal is not None:
+                    break
+                executor.step(k * step_ns)
+                if progress is not None and (k & 63) == 0:
+                    now = time.perf_counter()
+                    if now >= next_report:
+                        next_report = now + progress_every_s
+                        sim_s = k * step_ns * 1e-9
+                        progress(sim_s, spec.duration_s, sim_s / (now - start))
+            else:
+                k = n_steps
+            if progress is not None:
+                sim_s = max(k - 1, 0) * step_ns * 1e-9
+                progress(sim_s, spec.duration_s, sim_s / max(time.perf_counter() - start, 1e-9))
+                print(file=sys.stderr)
+            executor.drain()
+            interrupted = stop.signal is not None
+    except Exception as exc:
+        if not stepping:
+            raise
+        # The nodes are closed by now (the recorder closed its bag): say what was completed.
+        # Step k was under way: steps 0 .. k - 1 completed.
+        summary = completed_summary(
+            k, step_ns, wall_s=time.perf_counter() - start, bag_path=bag_path,
+            received=dict(recorder.counts) if recorder is not None else {},
         )
+        if isinstance(exc, RunFailure):
+            raise exc.with_summary(summary) from exc.__cause__
+        raise RunFailure(failure_reason(exc), summary) from exc
+    return completed_summary(
+        k, step_ns, wall_s=time.perf_counter() - start, interrupted=interrupted,
+        received=dict(recorder.counts) if recorder is not None else {}, bag_path=bag_path,
+    )

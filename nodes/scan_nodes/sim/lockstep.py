@@ -16,7 +16,10 @@ The protocol is one text line per message:
   first step), then answer ``D <topic>=<published count>,... <next due ns>`` (``-`` when the
   node has no timer), so that the coordinator steps the node again only when it has work;
 - ``Q <t_ns>``: close the node (the recorder closes its bag; messages of steps the run did not
-  complete are left untaken) and answer ``B <topic>=<received>,...``.
+  complete are left untaken) and answer ``B <topic>=<received>,...``;
+- ``A <t_ns>`` (to the nodes other than sinks): the same, but a step still waiting for its
+  messages is given up at once, and the steps sent before it are not run (a node died: its
+  messages will never come).
 
 Several ``S`` lines may come at once (a window of steps): each is handled in turn, as soon as
 its messages are in.
@@ -27,6 +30,16 @@ that a subscription whose queue dropped old messages still knows when the expect
 Delivery stops at the expected publication, so that a node that is a few steps behind (the
 recorder) never takes a later step's message early. Waiting for DDS blocks in an rcl wait
 set (a spinning worker would take the CPU from the node it waits for: two cores).
+
+The sequence numbers also show a message of another publisher: the numbers of the topic's one
+publisher only increase and never pass the count the coordinator gave, so a message numbered
+at or below the last one taken, or above the expected publication, is not the graph's: the
+step fails naming the topic, before any callback sees the message.
+
+While it waits for messages a worker also watches its socket: when the coordinator aborts
+(``A``: another node died, or the run was stopped) or goes away, it gives up the step at once
+instead of waiting for messages that will never come. A sink is sent ``Q`` instead: every step
+before it was completed by the graph, so its messages are on their way and it records them.
 
 Any failure is answered with ``E <reason>`` so the coordinator can name the node and stop.
 """
@@ -49,7 +62,8 @@ from scan_nodes.sim.engine import count_publications
 
 LOCKSTEP_ENV = "SCANNER_LOCKSTEP"
 DELIVERY_TIMEOUT_S = 5.0
-_WAIT_SLICE_NS = 100_000_000  # a wait for DDS is woken by the data; the slice only bounds it
+_WAIT_SLICE_NS = 20_000_000  # a wait for DDS is woken by the data; the slice bounds how late a
+# close request is seen
 _PR_SET_TIMERSLACK = 29
 
 
@@ -76,7 +90,13 @@ def batch_scheduling() -> None:
 
 
 class LockstepError(RuntimeError):
-    """The lockstep protocol broke (a message never arrived, the coordinator went away)."""
+    """The lockstep protocol broke (a message never arrived or was not the graph's, the
+    coordinator went away)."""
+
+
+class _AbortRequested(Exception):
+    """The coordinator aborted the run (or went away) while this node waited for a step's
+    messages: the step is given up."""
 
 
 def lockstep_channel_from_env() -> str | None:
@@ -140,6 +160,19 @@ class LineChannel:
         line, _, self._buffer = self._buffer.partition(b"\n")
         return line.decode()
 
+    def abort_requested(self) -> bool:
+        """Without blocking: an abort (``A``) has come in, or the peer went away."""
+        if self._poll is not None:
+            ready = self._poll.poll(0)
+        else:
+            ready = select.select([self.sock], [], [], 0)[0]
+        if ready:
+            try:
+                self.fill()
+            except (LockstepError, OSError):
+                return True
+        return self._buffer.startswith(b"A ") or b"\nA " in self._buffer
+
 
 class _Inbox:
     """One subscription, with what delivering its messages needs read once (rclpy's
@@ -201,8 +234,16 @@ class LockstepWorker:
                     return upto is None
                 received[topic] += 1
                 sequence = item[1].get("publication_sequence_number")
-                # Without sequence numbers (another rmw) count takes; fine for deep queues.
-                seen[topic] = sequence if sequence else seen[topic] + 1
+                if sequence:
+                    if sequence <= seen[topic] or (upto is not None and sequence > upto):
+                        expected = f"after {seen[topic]}" + ("" if upto is None else f", at most {upto}")
+                        raise LockstepError(
+                            f"unexpected message on {topic}: publication {sequence}, expected one {expected} "
+                            "from the topic's one publisher (another publisher is on the topic)"
+                        )
+                    seen[topic] = sequence
+                else:  # without sequence numbers (another rmw) count takes; fine for deep queues
+                    seen[topic] += 1
                 if box.message_only:
                     box.callback(item[0])
                 else:
@@ -221,6 +262,8 @@ class LockstepWorker:
                 wait_set.add_subscription(box.handle)
             wait_set.wait(_WAIT_SLICE_NS)
             waiting = [box for box in waiting if not self._take(box, expected[box.topic])]
+            if waiting and self.channel.abort_requested():
+                raise _AbortRequested()
             if waiting and time.monotonic() > deadline:
                 detail = ", ".join(f"{b.topic}: {self.seen[b.topic]} of {expected[b.topic]}" for b in waiting)
                 raise LockstepError(f"messages did not arrive within {DELIVERY_TIMEOUT_S:g} s ({detail})")
@@ -271,6 +314,7 @@ class LockstepWorker:
         subs = ",".join(sorted(self.received)) or "-"
         pubs = ",".join(sorted(self.published)) or "-"
         ch.send(f"H {self.node.get_name()} {subs} {pubs}")
+        abandoned = False  # a step was given up on a close request: only the Q is left to do
         while True:
             try:
                 line = ch.recv()
@@ -278,14 +322,20 @@ class LockstepWorker:
                 return  # the coordinator went away: stop like on SIGINT
             kind, _, rest = line.partition(" ")
             try:
+                if kind == "S" and abandoned:
+                    continue  # steps after the one given up: the run ends, they are not run
                 if kind == "S":
                     _k, t_text, counts = rest.split(" ")
-                    next_due = self._step(int(t_text), parse_counts(counts))
+                    try:
+                        next_due = self._step(int(t_text), parse_counts(counts))
+                    except _AbortRequested:
+                        abandoned = True  # the A is read next (after any S sent before it)
+                        continue
                     ch.send(f"D {format_counts(self.published)} {next_due}")
                 elif kind == "R":
                     self._wait_matched(parse_counts(rest))
                     ch.send("OK")
-                elif kind == "Q":
+                elif kind in ("Q", "A"):
                     # Every step the run completed has been sent (and handled) before this; what
                     # still waits was published in steps the run did not complete (a node
                     # failed): it is not part of the run, and is left untaken.

@@ -1,8 +1,10 @@
 """Run the graph as separate processes, each node its installed executable, in lockstep.
 
 Each node is started as ``ros2 run scan_nodes <exe> --ros-args ...`` would start it (the
-executable found through ``ament_index_python``), on a private ROS domain limited to this
-host. The coordinator (this process) publishes ``/clock`` and steps the nodes through the
+executable found through ``ament_index_python``), on a ROS domain reserved for this run (no
+other run on the machine holds it at the same time), discovery limited to this host, and the
+user's discovery settings removed from the nodes' environment (:mod:`scan_nodes.sim.isolation`);
+a run meant to be seen from outside names its domain (``domain_id``). The coordinator (this process) publishes ``/clock`` and steps the nodes through the
 protocol of :mod:`scan_nodes.sim.lockstep` so that the recorded values equal the in-process
 run's (:mod:`scan_nodes.sim.engine`): in a step, a node sees what the nodes before it in
 :data:`~scan_nodes.sim.graph.NODE_ORDER` published in that step, and the rest one step later.
@@ -32,9 +34,19 @@ What makes it fast, each without changing what a node sees:
   for the coordinator in ``poll`` (see :meth:`LineChannel.fill`), and the coordinator reads
   every answer that is in once it wakes.
 
-A node that dies, or does not answer within ``answer_timeout_s``, ends the run with an error
-naming it; the recorder is then asked to close its bag (or interrupted), so what was recorded
-stays readable.
+Defence in depth: the coordinator knows how many messages each topic gets in each step and
+checks every answer against it; each worker checks that the messages it takes carry the
+publication sequence numbers of the topic's one publisher (a foreign message does not); and
+every window the coordinator asks the ROS graph how many publishers each topic has
+(``count_publishers``). A foreign publisher or message ends the run naming the topic.
+
+A node that dies (the coordinator waits on a pidfd of each node, so a death wakes it at once),
+or does not answer within ``answer_timeout_s``, ends the run with an error naming it; the
+other nodes give up waiting for its messages when the coordinator tells them to close, and the
+recorder closes its bag with every step all nodes completed, so what was recorded stays
+readable. A failed run raises :class:`NodeFailure` with the steps completed and what the bag
+holds. SIGINT, SIGTERM and SIGHUP stop the run at the end of a window; every node exits
+cleanly (no Fast DDS files left in ``/dev/shm``) and the socket folder is removed.
 """
 
 from __future__ import annotations
@@ -47,12 +59,12 @@ import subprocess
 import sys
 import tempfile
 import time
-import uuid
 from collections.abc import Callable
 from pathlib import Path
 
 from scan_nodes.sim.graph import NODE_NAMES, NODE_ORDER, GraphSpec
-from scan_nodes.sim.inprocess import RunSummary, _stop_on_signals
+from scan_nodes.sim.inprocess import RunFailure, RunSummary, _stop_on_signals, completed_summary
+from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment, user_domain_id
 from scan_nodes.sim.lockstep import (
     LOCKSTEP_ENV,
     LineChannel,
@@ -67,10 +79,11 @@ from scan_nodes.sim.lockstep import (
 PIPELINE_STEPS = 32  # steps sent to the graph's nodes at once; with the recorder up to two windows
 # behind, a topic has at most 3 x 32 messages unacknowledged, well inside the history of 1000
 _SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
+_CLOSE_TIMEOUT_S = 5.0  # a node asked to close that has not exited by then is interrupted
 
 
-class NodeFailure(RuntimeError):
-    """A node process died, failed, or stopped answering."""
+class NodeFailure(RunFailure):
+    """A node process died, failed, stopped answering, or the graph got a foreign publisher."""
 
 
 def spread_over_cpus(workers: list[_Worker]) -> None:
@@ -121,6 +134,15 @@ class _Worker:
         self.replies: list[str] = []  # answers to steps not yet committed (graph nodes)
         self.batch: list[str] = []  # steps not sent yet
         self.last_heard = 0.0  # time.monotonic() of the last answer (or of the first pending step)
+        try:  # readable once the process has ended: a death wakes the coordinator's select
+            self.pidfd: int | None = os.pidfd_open(proc.pid)
+        except (AttributeError, OSError):  # not Linux >= 5.3: the wait slices find it
+            self.pidfd = None
+
+    def close_pidfd(self) -> None:
+        fd, self.pidfd = self.pidfd, None
+        if fd is not None:
+            os.close(fd)
 
     def describe_exit(self) -> str:
         try:  # a process that just died may not be reaped yet
@@ -147,8 +169,44 @@ def run_in_processes(
     answer_timeout_s: float = 5.0,
     start_timeout_s: float = 30.0,
     progress_every_s: float = 0.5,
+    domain_id: int | None = None,
 ) -> RunSummary:
-    """Run ``spec`` with every node in its own process; see the module docstring."""
+    """Run ``spec`` with every node in its own process; see the module docstring.
+
+    ``domain_id``: run visibly on that ROS domain with the user's discovery settings (default:
+    a reserved private domain, discovery limited to this host). Raises :class:`NodeFailure`
+    (with what completed and what the bag holds) if a node fails, and
+    :class:`~scan_nodes.sim.isolation.IsolationError` if no domain can be reserved.
+    """
+    # Held for the whole run: no other run of this project on the machine takes this domain.
+    reservation = DomainReservation(domain_id, avoid=user_domain_id(os.environ))
+    domain = reservation.acquire()
+    exit_codes: dict[str, int | None] = {}  # of the nodes, filled as they exit
+    try:
+        env = run_environment(os.environ, domain_id=domain, explicit=domain_id is not None, discovery_range="LOCALHOST")
+        # The coordinator's own participant is on the same domain with the same settings.
+        with process_environment(env):
+            return _run(spec, bag_path, domain, env, progress=progress, answer_timeout_s=answer_timeout_s,
+                        start_timeout_s=start_timeout_s, progress_every_s=progress_every_s,
+                        keepalive=reservation.touch, exit_codes=exit_codes)
+    finally:
+        # A node that did not exit by itself with 0 (killed) may still be announced on the domain.
+        reservation.release(clean=all(code == 0 for code in exit_codes.values()))
+
+
+def _run(
+    spec: GraphSpec,
+    bag_path: str | None,
+    domain: int,
+    env: dict[str, str],
+    *,
+    progress: Callable[[float, float, float], None] | None,
+    answer_timeout_s: float,
+    start_timeout_s: float,
+    progress_every_s: float,
+    keepalive: Callable[[], None],
+    exit_codes: dict[str, int | None],
+) -> RunSummary:
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
@@ -162,28 +220,21 @@ def run_in_processes(
 
     step_ns, n_steps = spec.step_ns(), spec.n_steps()
     reduce_timer_slack()
-    env = dict(os.environ)
-    env.setdefault("ROS_DOMAIN_ID", str(1 + uuid.uuid4().int % 200))
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env = dict(env)
     sock_dir = tempfile.mkdtemp(prefix="scanner-lockstep-")
     sock_path = os.path.join(sock_dir, "coordinator.sock")
     env[LOCKSTEP_ENV] = sock_path
-    server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    server.bind(sock_path)
-    server.listen(len(NODE_ORDER))
     workers: dict[str, _Worker] = {}
-    old_domain = os.environ.get("ROS_DOMAIN_ID")
-    old_range = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    clock_node = Node("sim_clock", context=context)
-    clock_pub = clock_node.create_publisher(Clock, "/clock", GRAPH_QOS)
+    clock_node = None
     summary = RunSummary(steps=0, simulated_s=0.0, wall_s=0.0, bag_path=bag_path)
     sinks: list[_Worker] = []
     totals: dict[str, int] = {"/clock": 0}
+    publishers: dict[str, int] = {}  # topic -> publishers in the graph (one each, checked)
     current_ns = 0
+    completed = 0  # steps every node answered (committed)
+    start = time.perf_counter()
     commit: Callable[[], None] | None = None  # counts the answered steps (set once stepping starts)
 
     def fail(worker: _Worker, what: str) -> NodeFailure:
@@ -226,6 +277,16 @@ def run_in_processes(
             if w.proc.poll() is not None:
                 raise fail(w, "died")
 
+    def check_graph() -> None:
+        """A publisher on a topic of the graph that is not the graph's own: fail, naming it."""
+        for topic, ours in publishers.items():
+            found = clock_node.count_publishers(topic)
+            if found > ours:
+                raise NodeFailure(
+                    f"foreign publisher on {topic}: the ROS graph of domain {domain} shows {found} "
+                    f"publisher(s), the run has {ours}"
+                )
+
     def handle(worker: _Worker, reply: str) -> None:
         if reply.startswith("E "):
             raise fail(worker, f"failed: {reply[2:]}")
@@ -241,6 +302,8 @@ def run_in_processes(
         except (LockstepError, OSError):
             raise fail(worker, "died") from None
 
+    pidfds: list[int] = []  # of every node: readable when it has ended
+
     def pump(waiting: list[_Worker], timeout: float, *, sink_lag: int | None = None) -> None:
         """Read answers until every worker of ``waiting`` has answered (and, with ``sink_lag``,
         until no sink is more than that many steps behind); answers of sinks are taken as
@@ -248,9 +311,9 @@ def run_in_processes(
 
         It sleeps on the socket of the node expected to answer last (the last in graph order:
         the earlier ones have answered by then), so that a step costs this process one
-        wake-up, not one per node. Every slice it also hears the others (a node that failed
-        says so) and checks that every node still lives: a node that dies while another one
-        waits for its messages is named at once, not after a timeout."""
+        wake-up, not one per node, and on every node's pidfd, so that a node that dies while
+        another one waits for its messages is named at once. Every slice it also hears the
+        others (a node that failed says so)."""
         started = time.monotonic()
         while True:
             for w in (*waiting, *sinks):  # complete lines already read
@@ -261,12 +324,14 @@ def run_in_processes(
             if not waiting and not lagging:
                 return
             target = (waiting or lagging)[-1]
-            ready, _, _ = select.select([target.channel.sock], [], [], _SLICE_S)
+            ready, _, _ = select.select([target.channel.sock, *pidfds], [], [], _SLICE_S)
+            if len(ready) > (target.channel.sock in ready):  # a node ended
+                check_alive()
             others = {w.channel.sock: w for w in (*waiting, *sinks) if w.outstanding > 0 and w is not target}
             if others:  # the earlier nodes have mostly answered by now: read them all at once
                 for sock in select.select(list(others), [], [], 0)[0]:
                     fill(others[sock])
-            if ready:
+            if target.channel.sock in ready:
                 fill(target)
                 continue
             check_alive()
@@ -275,28 +340,18 @@ def run_in_processes(
                 if w.outstanding > 0 and now - max(started, w.last_heard) > timeout:
                     raise fail(w, f"did not answer within {timeout:g} s") from None
 
-    def settle(sent: list[_Worker], k: int, t_ns: int, predicted: dict[str, int], relied: set[str]) -> None:
-        """Wait for the answers of the nodes ``sent`` their step; check what they published."""
-        pump(sent, answer_timeout_s)
-        for w in sent:
-            _, counts, due = w.reply.split(" ")
-            published = parse_counts(counts)
-            for t in w.publishes:
-                if t in relied and published.get(t) != predicted[t]:
-                    raise NodeFailure(
-                        f"node {w.name} published {published.get(t, 0) - totals[t]} message(s) on {t} "
-                        f"at step {k} (t = {t_ns * 1e-9:.9g} s); the lockstep counts on one per topic "
-                        "from a node whose output a later node uses in the same step"
-                    )
-            totals.update(published)
-            w.next_due_ns = None if due == "-" else int(due)
-
     def answer(worker: _Worker, timeout: float) -> str:
         worker.outstanding += 1
         pump([worker], timeout)
         return worker.reply
 
+    failure: BaseException | None = None
     try:
+        server.bind(sock_path)
+        server.listen(len(NODE_ORDER))
+        rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        clock_node = Node("sim_clock", context=context)
+        clock_pub = clock_node.create_publisher(Clock, "/clock", GRAPH_QOS)
         with _stop_on_signals() as stop:
             for name, exe in NODE_ORDER:
                 if exe == "recorder" and bag_path is None:
@@ -306,6 +361,7 @@ def run_in_processes(
                 proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                         stderr=subprocess.PIPE, start_new_session=True)
                 workers[name] = _Worker(name, proc)
+            pidfds[:] = [w.pidfd for w in workers.values() if w.pidfd is not None]
             # Each worker connects and says who it is.
             server.settimeout(0.2)
             deadline = time.monotonic() + start_timeout_s
@@ -330,13 +386,16 @@ def run_in_processes(
                 worker.publishes = [] if pubs == "-" else pubs.split(",")
                 pending.discard(name)
             # Wait for discovery: every subscription matched by every publisher of its topic.
-            publishers = {"/clock": 1}
+            publishers["/clock"] = 1
             subscribers: dict[str, int] = {}
             for w in workers.values():
                 for t in w.publishes:
                     publishers[t] = publishers.get(t, 0) + 1
                 for t in w.subscribes:
                     subscribers[t] = subscribers.get(t, 0) + 1
+            crowded = sorted(t for t, n in publishers.items() if n > 1)
+            if crowded:
+                raise NodeFailure(f"lockstep counts one publisher per topic; {', '.join(crowded)} have more")
             for w in workers.values():
                 need = {t: publishers[t] for t in w.subscribes if t in publishers}
                 need.update({t: subscribers[t] for t in w.publishes if t in subscribers})
@@ -348,6 +407,7 @@ def run_in_processes(
                 w.channel.sock.settimeout(None)
             while clock_pub.get_subscription_count() < subscribers.get("/clock", 0):
                 time.sleep(0.005)
+            check_graph()
             for w in workers.values():
                 for t in w.publishes:
                     totals.setdefault(t, 0)
@@ -355,9 +415,6 @@ def run_in_processes(
             for w in order:
                 # Nobody waits for a sink's output, so nothing need wait for it.
                 w.sink = not any(t in subscribers for t in w.publishes)
-            crowded = sorted(t for t, n in publishers.items() if n > 1)
-            if crowded:
-                raise NodeFailure(f"lockstep counts one publisher per topic; {', '.join(crowded)} have more")
             sinks[:] = [w for w in order if w.sink]
             for w in order:
                 w.replies.clear()  # the discovery answers
@@ -379,7 +436,7 @@ def run_in_processes(
             def commit() -> None:
                 """Check and count the answers of every step all of whose nodes answered, in
                 order; give the sinks those steps with their exact counts."""
-                nonlocal current_ns
+                nonlocal current_ns, completed
                 while scheduled:
                     k_done, t_done, due_nodes = scheduled[0]
                     if any(not w.replies for w in due_nodes):
@@ -403,10 +460,12 @@ def run_in_processes(
                         expected = {t: totals[t] for t in w.subscribes if t in totals}
                         w.batch.append(f"S {k_done} {t_done} {format_counts(expected)}\n")
                     current_ns = t_done
+                    completed = k_done + 1
                     scheduled.pop(0)
 
             start = time.perf_counter()
             next_report = start + progress_every_s
+            next_keepalive = time.monotonic()
             k = 0
             while k < n_steps:
                 if stop.signal is not None:
@@ -431,10 +490,14 @@ def run_in_processes(
                     send_batch(w)
                 pump(graph, answer_timeout_s)
                 commit()
+                check_graph()  # every window, off the nodes' critical path (they run the next one)
                 for w in sinks:
                     send_batch(w)
                 pump([], answer_timeout_s, sink_lag=2 * PIPELINE_STEPS)
                 k = window_end
+                if time.monotonic() >= next_keepalive:
+                    keepalive()  # the domain is in use (for the case this process is killed)
+                    next_keepalive = time.monotonic() + 1.0
                 if progress is not None:
                     now = time.perf_counter()
                     if now >= next_report:
@@ -445,74 +508,111 @@ def run_in_processes(
             for w in sinks:
                 send_batch(w)
             pump([], answer_timeout_s, sink_lag=0)
-            summary.steps = k
-            summary.simulated_s = max(k - 1, 0) * step_ns * 1e-9
-            summary.wall_s = time.perf_counter() - start
+            check_graph()  # never "done" over a graph that had a stranger in it
             if progress is not None:
-                progress(summary.simulated_s, spec.duration_s, summary.real_time_factor)
+                done = max(completed - 1, 0) * step_ns * 1e-9
+                progress(done, spec.duration_s, done / max(time.perf_counter() - start, 1e-9))
                 print(file=sys.stderr)
+    except BaseException as exc:
+        failure = exc
     finally:
-        if commit is not None:
-            try:  # the steps every node answered before a failure still go to the sinks
-                commit()
-            except NodeFailure:
-                pass
-        recorder = workers.get("recorder")
-        # Every node is asked to close at once (the sinks have been sent every completed
-        # step); answers to steps still open come first and are skipped.
-        closing = []
-        unclosed = None
-        for w in workers.values():
-            if w.channel is None or w.proc.poll() is not None:
-                continue
-            try:
-                send_batch(w)
-                ask(w, f"Q {current_ns}")
-                closing.append(w)
-            except NodeFailure:
-                pass
-        for w in closing:
-            reply = None
-            try:
-                deadline = time.monotonic() + answer_timeout_s
-                w.channel.sock.settimeout(_SLICE_S)
-                while reply is None or reply.startswith("D "):  # answers to open steps first
-                    try:
-                        reply = w.channel.recv()
-                    except socket.timeout:
-                        if time.monotonic() > deadline or w.proc.poll() is not None:
-                            reply = None
-                            break
-            except (LockstepError, OSError):
-                reply = None
-            if w is recorder:
-                if reply is not None and reply.startswith("B "):
-                    summary.received = parse_counts(reply[2:])
-                else:
-                    got = f"it answered {reply!r}" if reply else w.describe_exit()
-                    unclosed = f"node recorder did not confirm closing its bag ({got})"
-        for w in workers.values():
-            try:
-                w.proc.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                w.proc.send_signal(signal.SIGINT)
-                try:
-                    w.proc.wait(timeout=5.0)
-                except subprocess.TimeoutExpired:
-                    w.proc.kill()
+        unclosed = _close(workers, sinks, commit, send_batch, ask, summary, current_ns, exit_codes)
         server.close()
         try:
             os.unlink(sock_path)
+        except OSError:
+            pass
+        try:
             os.rmdir(sock_dir)
         except OSError:
             pass
-        clock_node.destroy_node()
-        rclpy.shutdown(context=context)
-        for key, old in (("ROS_DOMAIN_ID", old_domain), ("ROS_AUTOMATIC_DISCOVERY_RANGE", old_range)):
-            if old is None:
-                os.environ.pop(key, None)
+        if clock_node is not None:
+            clock_node.destroy_node()
+        if context.ok():
+            rclpy.shutdown(context=context)
+    done = completed_summary(completed, step_ns, wall_s=time.perf_counter() - start, interrupted=summary.interrupted,
+                             received=summary.received, bag_path=bag_path)
+    if failure is None and unclosed is not None:
+        failure = NodeFailure(unclosed)
+    if isinstance(failure, Exception):  # a KeyboardInterrupt or SystemExit goes on as it is
+        if isinstance(failure, RunFailure):
+            raise failure.with_summary(done) from failure.__cause__
+        raise NodeFailure(f"{type(failure).__name__}: {failure}", done) from failure
+    if failure is not None:
+        raise failure
+    return done
+
+
+def _close(
+    workers: dict[str, _Worker],
+    sinks: list[_Worker],
+    commit: Callable[[], None] | None,
+    send_batch: Callable[[_Worker], None],
+    ask: Callable[[_Worker, str], None],
+    summary: RunSummary,
+    current_ns: int,
+    exit_codes: dict[str, int | None],
+) -> str | None:
+    """Close every node (the recorder its bag, with every step all nodes completed) and wait
+    for each to exit; put the recorder's counts in ``summary.received`` and each node's exit
+    code in ``exit_codes``. Returns why the bag may not be complete (the recorder did not
+    confirm), else None."""
+    if commit is not None:
+        try:  # the steps every node answered before a failure still go to the sinks
+            commit()
+        except NodeFailure:
+            pass
+    recorder = workers.get("recorder")
+    # Every node is asked to close at once (the sinks have been sent every completed step); a
+    # node waiting for the messages of a node that died gives up its step when it sees the
+    # abort. Answers to steps still open come first and are skipped.
+    closing = []
+    unclosed = None
+    for w in workers.values():
+        if w.channel is None or w.proc.poll() is not None:
+            continue
+        try:
+            if w.sink:  # it records every completed step, then closes
+                send_batch(w)
+                ask(w, f"Q {current_ns}")
+            else:  # a step it still waits for (a node died) is given up
+                w.batch.clear()
+                ask(w, f"A {current_ns}")
+            closing.append(w)
+        except NodeFailure:
+            pass
+    for w in closing:
+        reply = None
+        try:
+            deadline = time.monotonic() + _CLOSE_TIMEOUT_S
+            w.channel.sock.settimeout(_SLICE_S)
+            while reply is None or reply.startswith("D "):  # answers to open steps first
+                try:
+                    reply = w.channel.recv()
+                except socket.timeout:
+                    if time.monotonic() > deadline or w.proc.poll() is not None:
+                        reply = None
+                        break
+        except (LockstepError, OSError):
+            reply = None
+        if w is recorder:
+            if reply is not None and reply.startswith("B "):
+                summary.received = parse_counts(reply[2:])
             else:
-                os.environ[key] = old
-        if unclosed is not None and sys.exc_info()[0] is None:  # else the failure in flight says more
-            raise NodeFailure(unclosed)
-    return summary
+                got = f"it answered {reply!r}" if reply else w.describe_exit()
+                unclosed = f"node recorder did not confirm closing its bag ({got})"
+    for w in workers.values():
+        try:
+            w.proc.wait(timeout=_CLOSE_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            w.proc.send_signal(signal.SIGINT)
+            try:
+                w.proc.wait(timeout=_CLOSE_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                w.proc.kill()
+                w.proc.wait()
+        exit_codes[w.name] = w.proc.returncode
+        w.close_pidfd()
+        if w.proc.stderr is not None:
+            w.proc.stderr.close()
+    return unclosed
