@@ -33,6 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default: the scenario's)")
     parser.add_argument("--bag", metavar="DIR", help="bag directory to create (default bags/<scenario>-<time>)")
     parser.add_argument("--processes", action="store_true", help="run every node as its own process (installed executables, lockstep)")
+    parser.add_argument("--domain-id", type=int, metavar="N",
+                        help="run visibly on ROS domain N with your ROS discovery settings, for other ROS tools or hosts "
+                             "(default: hermetic; no discovery in one process, a private domain on this host with --processes)")
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
                         help="override a node parameter, e.g. -p large_controller.u0_v=10 (repeatable)")
     parser.add_argument("--no-analysis", action="store_true", help="skip the analysis and plots at the end")
@@ -62,6 +65,14 @@ def main(argv: list[str] | None = None) -> int:
     except GraphError as exc:
         print(f"scanner sim: {exc}", file=sys.stderr)
         return 2
+    if args.domain_id is not None:
+        from scan_nodes.sim.isolation import check_domain_id
+
+        try:
+            check_domain_id(args.domain_id, name="--domain-id")
+        except ValueError as exc:
+            print(f"scanner sim: {exc}", file=sys.stderr)
+            return 2
     bag = Path(args.bag) if args.bag else default_bag_dir(sc.name)
     if bag.exists():
         print(f"scanner sim: --bag {bag} exists already; give a new directory", file=sys.stderr)
@@ -70,26 +81,32 @@ def main(argv: list[str] | None = None) -> int:
     print(f"scenario {sc.name}: {sc.description}", file=sys.stderr)
     print(f"  {spec.duration_s:g} s simulated in steps of {spec.step_ns() * 1e-6:g} ms, recording to {bag}", file=sys.stderr)
     from scan_nodes.nodes.common import ParameterError
+    from scan_nodes.sim.inprocess import RunFailure, failure_reason
+    from scan_nodes.sim.isolation import IsolationError
 
     try:
         if args.processes:
             from scan_nodes.sim.multiprocess import run_in_processes
 
-            summary = run_in_processes(spec, str(bag), progress=_progress)
+            summary = run_in_processes(spec, str(bag), progress=_progress, domain_id=args.domain_id)
         else:
             from scan_nodes.sim.inprocess import run_in_process
 
-            summary = run_in_process(spec, str(bag), progress=_progress)
+            summary = run_in_process(spec, str(bag), progress=_progress, domain_id=args.domain_id)
     except ParameterError as exc:
         print(f"\nscanner sim: {exc}", file=sys.stderr)
         return 2
-    except Exception as exc:  # NodeFailure, EngineError, or a node's callback raised
+    except IsolationError as exc:
+        print(f"\nscanner sim: {exc}", file=sys.stderr)
+        return 2 if args.domain_id is not None else 1
+    except Exception as exc:  # RunFailure (a node failed or died, a foreign publisher), or before stepping
         import os
 
         if os.environ.get("SCANNER_DEBUG"):
             raise
-        kind = "" if isinstance(exc, RuntimeError) else f"{type(exc).__name__} in a node (SCANNER_DEBUG=1 shows where): "
-        print(f"\nscanner sim: {kind}{exc}", file=sys.stderr)
+        print(f"\nscanner sim: {failure_reason(exc)}", file=sys.stderr)
+        if isinstance(exc, RunFailure) and exc.summary is not None:
+            print(f"{exc.summary.describe_completed(spec.n_steps())}; {exc.summary.describe_bag()}", file=sys.stderr)
         print(f"bag so far: {bag} ('./scanner bag info {bag}' reads it)", file=sys.stderr)
         return 1
     state = "interrupted" if summary.interrupted else "done"

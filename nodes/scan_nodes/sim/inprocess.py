@@ -65,9 +65,11 @@ class RunSummary:
     def real_time_factor(self) -> float:
         return self.simulated_s / self.wall_s if self.wall_s > 0 else float("inf")
 
-    def describe_completed(self) -> str:
-        """``N steps completed (t = T s simulated)``."""
-        return f"{self.steps} steps completed (t = {self.simulated_s:.9g} s simulated)"
+    def describe_completed(self, of_steps: int | None = None) -> str:
+        """``N [of M] steps completed (up to t = T s simulated)``."""
+        of = "" if of_steps is None else f" of {of_steps}"
+        until = f" (up to t = {self.simulated_s:.9g} s simulated)" if self.steps else ""
+        return f"{self.steps}{of} steps completed{until}"
 
     def describe_bag(self) -> str:
         """What the bag holds, per topic, as the recorder counted it."""

@@ -70,11 +70,12 @@ class IsolationError(RuntimeError):
     """No ROS domain can be reserved, or an explicit one is held by another run."""
 
 
-def check_domain_id(domain_id: object) -> int:
-    """``domain_id`` as an int in [0, DOMAIN_ID_MAX], else ValueError naming what is allowed."""
+def check_domain_id(domain_id: object, *, name: str = "domain id") -> int:
+    """``domain_id`` as an int in [0, DOMAIN_ID_MAX], else ValueError naming ``name`` and what
+    is allowed."""
     if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not 0 <= domain_id <= DOMAIN_ID_MAX:
         raise ValueError(
-            f"domain id must be an integer in [0, {DOMAIN_ID_MAX}] "
+            f"{name} must be an integer in [0, {DOMAIN_ID_MAX}] "
             f"({SAFE_DOMAIN_IDS.start - 1}-{SAFE_DOMAIN_IDS.stop - 1} are safe on Linux), got {domain_id!r}"
         )
     return domain_id

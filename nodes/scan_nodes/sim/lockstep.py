@@ -50,8 +50,10 @@ import ctypes
 import os
 import select
 import socket
+import sys
 import time
 
+import rclpy
 from rclpy.clock import ClockType
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -309,7 +311,14 @@ class LockstepWorker:
                 next_due = due_ns if next_due is None else min(next_due, due_ns)
         return "-" if next_due is None else str(next_due)
 
-    def run(self) -> None:
+    def run(self, *, exit_when_closed: bool = True) -> None:
+        """Serve the coordinator's requests until it closes the node (or goes away).
+
+        On a close request the node is closed (the recorder closes its bag), destroyed and its
+        context shut down (its participant leaves the domain, its shared-memory files go), and
+        only then is ``B`` answered; with ``exit_when_closed`` the process then ends at once
+        (``os._exit(0)``): the interpreter's own teardown (hundreds of ms with numba and scipy
+        loaded on a busy machine) would only delay the end of the run."""
         ch = self.channel
         subs = ",".join(sorted(self.received)) or "-"
         pubs = ",".join(sorted(self.published)) or "-"
@@ -342,7 +351,15 @@ class LockstepWorker:
                     close = getattr(self.node, "close", None)
                     if close is not None:
                         close()
-                    ch.send(f"B {format_counts(self.received)}")
+                    received = format_counts(self.received)
+                    context = self.node.context
+                    self.node.destroy_node()
+                    rclpy.try_shutdown(context=context)
+                    ch.send(f"B {received}")
+                    if exit_when_closed:
+                        sys.stdout.flush()
+                        sys.stderr.flush()
+                        os._exit(0)
                     return
                 else:
                     raise LockstepError(f"unknown request {line!r}")
