@@ -1,19 +1,42 @@
-"""Shared fixtures: an isolated ROS environment for every test session."""
+"""Shared fixtures: an isolated ROS environment for every test session.
+
+The runs the tests make isolate themselves (``scan_nodes.sim.isolation``: no discovery in one
+process, a reserved domain over processes). What the tests start on their own (single node
+executables, foreign publishers, probes) runs in this session's environment: the user's
+discovery settings removed (``ROS_LOCALHOST_ONLY``, profile files, peers, ...), discovery
+limited to this host, and a ROS domain reserved for the session, so that test sessions running
+side by side on one machine never see each other's nodes.
+"""
 
 from __future__ import annotations
 
+import atexit
 import os
-import uuid
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
-# Keep in-process traffic inside the process and multi-process runs on this host; a domain id of
-# our own keeps parallel sessions apart.
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")
-os.environ.setdefault("ROS_DOMAIN_ID", str(100 + uuid.uuid4().int % 100))
+
+def _isolate_session() -> int | None:
+    """Put this session on a reserved domain with host-only discovery; its id (None without
+    the workspace, whose tests are skipped then)."""
+    try:
+        from scan_nodes.sim.isolation import DomainReservation, hermetic_environment, user_domain_id
+    except ImportError:
+        return None
+    reservation = DomainReservation(avoid=user_domain_id(os.environ))
+    domain_id = reservation.acquire()
+    # Held until the session ends; its nodes may have been killed, so the domain then cools.
+    atexit.register(reservation.release, clean=False)
+    env = hermetic_environment(os.environ, domain_id=domain_id, discovery_range="LOCALHOST")
+    os.environ.clear()
+    os.environ.update(env)
+    return domain_id
+
+
+SESSION_DOMAIN_ID = _isolate_session()
 
 
 @pytest.fixture(scope="session")

@@ -1,12 +1,15 @@
 """Interrupted runs leave readable bags; a dead node ends a multi-process run with its name.
 
-- SIGINT or SIGTERM to ``./scanner sim`` (the installed command, as a user runs it) stops the
-  run at the end of a step: exit 130, a complete bag with ``metadata.yaml``, counts that
-  agree with the number of steps done.
+- SIGINT, SIGTERM or SIGHUP (the terminal went away) to ``./scanner sim`` (the installed
+  command, as a user runs it) stops the run at the end of a step: exit 130, a complete bag
+  with ``metadata.yaml``, counts that agree with the number of steps done; with
+  ``--processes`` every node exits cleanly too: no ``scanner-lockstep-*`` folder and no Fast
+  DDS file in ``/dev/shm`` of the run is left (SIGHUP used to kill the coordinator at once).
 - SIGKILL to the recorder of a multi-process run: the run fails naming the recorder; the bag
   lost at most its unflushed last chunk, and ``./scanner bag info`` repairs and reads the rest.
-- SIGKILL to ``large_controller`` of a multi-process run: the run fails naming it (no hang),
-  and the recorder closes the bag written so far.
+- SIGKILL to ``large_controller`` of a multi-process run: the run fails naming it within 1 s
+  (it used to take 5.4 s: the plant waited 5 s for the dead node's commands), says how many
+  steps completed and what the bag holds, and the recorder closes the bag written so far.
 """
 
 from __future__ import annotations
@@ -52,10 +55,28 @@ def assert_consecutive_prefixes(data) -> int:
     return data.count("/clock")
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_signal_during_scanner_sim_leaves_a_complete_bag(repo: Path, tmp_path: Path, signum: int) -> None:
+def assert_complete_bag_of_whole_steps(bag: Path, out: str) -> None:
+    """A closed bag (no repair needed) whose every topic holds whole steps, as printed."""
     from scan_nodes.bag import load_bag, load_bag_mcap
 
+    assert (bag / "metadata.yaml").is_file()
+    data = load_bag(bag)  # complete: no repair needed
+    n = assert_consecutive_prefixes(data)
+    assert n > 10
+    # The run stopped at the end of a step: every topic has exactly that step's count.
+    for topic in data.topics:
+        assert data.count(topic) == (n - 1) * STEP_NS // period_of(topic) + 1, topic
+    printed = {line.split()[0]: int(line.split()[1]) for line in out.splitlines() if line.startswith("  /")}
+    assert printed == {t: data.count(t) for t in data.topics}
+    assert f"{n} steps" in out
+    assert {t: load_bag_mcap(bag).count(t) for t in data.topics} == printed
+
+
+SIGNALS = [signal.SIGINT, signal.SIGTERM, signal.SIGHUP]
+
+
+@pytest.mark.parametrize("signum", SIGNALS, ids=[s.name for s in SIGNALS])
+def test_signal_during_scanner_sim_leaves_a_complete_bag(repo: Path, tmp_path: Path, signum: int) -> None:
     bag = tmp_path / "bag"
     # 30 s simulated: far longer than the test waits, so the signal always lands mid-run.
     proc = subprocess.Popen([str(repo / "scanner"), "sim", "--scenario", "section7.2", "--duration", "30",
@@ -73,17 +94,7 @@ def test_signal_during_scanner_sim_leaves_a_complete_bag(repo: Path, tmp_path: P
             proc.wait()
     assert proc.returncode == 130, (out, err)
     assert "interrupted:" in out and "Traceback" not in err, (out, err)
-    assert (bag / "metadata.yaml").is_file()
-    data = load_bag(bag)  # complete: no repair needed
-    n = assert_consecutive_prefixes(data)
-    assert n > 10
-    # The run stopped at the end of a step: every topic has exactly that step's count.
-    for topic in data.topics:
-        assert data.count(topic) == (n - 1) * STEP_NS // period_of(topic) + 1, topic
-    printed = {line.split()[0]: int(line.split()[1]) for line in out.splitlines() if line.startswith("  /")}
-    assert printed == {t: data.count(t) for t in data.topics}
-    assert f"{n} steps" in out
-    assert {t: load_bag_mcap(bag).count(t) for t in data.topics} == printed
+    assert_complete_bag_of_whole_steps(bag, out)
 
 
 # --- multi-process runs with a node killed -------------------------------------------------
@@ -210,28 +221,140 @@ def test_after_a_killed_controller_log_times_still_equal_the_stamps(controller_k
         np.testing.assert_array_equal(data[topic]["log_time_ns"], data[topic]["stamp_ns"], err_msg=topic)
 
 
-def test_scanner_sim_processes_reports_a_killed_node_in_one_line(repo: Path, tmp_path: Path) -> None:
-    from scan_nodes.bag import load_bag
-
-    bag = tmp_path / "bag"
+def start_scanner_sim_processes(repo: Path, bag: Path) -> subprocess.Popen:
+    """``./scanner sim --processes`` for 30 s, returned once it is stepping (a chunk flushed)."""
     proc = subprocess.Popen([str(repo / "scanner"), "sim", "--processes", "--scenario", "section7.2", "--duration", "30",
                              "--bag", str(bag), "--no-analysis"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for(lambda: bag.exists() or proc.poll() is not None, 120, "the recorder to create the bag")
+    # stepping (a chunk flushed), not still in discovery
+    wait_for(lambda: any(f.stat().st_size > 4096 for f in bag.glob("*.mcap")) or proc.poll() is not None,
+             60, "a flushed chunk")
+    assert proc.poll() is None, proc.communicate()
+    return proc
+
+
+def test_scanner_sim_processes_reports_a_killed_node_within_a_second(repo: Path, tmp_path: Path) -> None:
+    from scan_nodes.bag import load_bag
+
+    bag = tmp_path / "bag"
+    proc = start_scanner_sim_processes(repo, bag)
     try:
-        wait_for(lambda: bag.exists() or proc.poll() is not None, 120, "the recorder to create the bag")
-        # stepping (a chunk flushed), not still in discovery, when the node is killed
-        wait_for(lambda: any(f.stat().st_size > 4096 for f in bag.glob("*.mcap")) or proc.poll() is not None,
-                 60, "a flushed chunk")
         time.sleep(1.0)
         pids = children_named("large_controller", parent=proc.pid)  # only this run's child
         assert len(pids) == 1, pids
         os.kill(pids[0], signal.SIGKILL)
+        killed = time.monotonic()
         out, err = proc.communicate(timeout=30)
+        took_s = time.monotonic() - killed
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    load_bag(bag)  # readable in any case
-    assert proc.returncode != 0
-    assert "large_controller" in err
+    assert took_s < 1.0, f"the run ended {took_s:.2f} s after the controller was killed"
+    assert proc.returncode == 1
     assert "Traceback" not in err, err
+    assert "node large_controller died (exited with code -9)" in err, err
+    data = load_bag(bag)  # closed by the recorder: no repair needed
+    # "<k> of <n> steps completed (up to t = ... s simulated); bag <path> holds /clock <k>, ..."
+    completed = next(line for line in err.splitlines() if "steps completed" in line)
+    steps = int(completed.split()[0])
+    assert completed.startswith(f"{steps} of 300001 steps completed (up to t = {(steps - 1) * STEP_NS * 1e-9:.9g} s")
+    assert steps == data.count("/clock") > 10
+    for topic in data.topics:
+        assert f"{topic} {data.count(topic)}" in completed, (topic, completed)
+
+
+# --- what a signalled --processes run leaves behind ------------------------------------------
+
+def run_tree(root: int) -> set[int]:
+    """``root`` and every process below it."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(entry.name))
+    tree, todo = set(), [root]
+    while todo:
+        pid = todo.pop()
+        tree.add(pid)
+        todo += children.get(pid, [])
+    return tree
+
+
+def shm_files_locked_by(pids: set[int]) -> set[str]:
+    """The /dev/shm files (Fast DDS's ``*_el`` lock files) on which one of ``pids`` holds a flock:
+    Fast DDS holds one on each of its segments' and ports' lock files while the owner lives."""
+    inodes = set()
+    for line in Path("/proc/locks").read_text().splitlines():
+        fields = line.split()
+        if len(fields) >= 6 and fields[1] == "FLOCK" and fields[4].isdigit() and int(fields[4]) in pids:
+            inodes.add(int(fields[5].rsplit(":", 1)[1]))
+    found = set()
+    for entry in Path("/dev/shm").iterdir():
+        try:
+            if entry.stat().st_ino in inodes:
+                found.add(entry.name)
+        except OSError:
+            pass
+    return found
+
+
+def lockstep_folder_of(pids: set[int]) -> Path | None:
+    for pid in pids:
+        try:
+            environ = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        for item in environ:
+            if item.startswith(b"SCANNER_LOCKSTEP="):
+                return Path(item.split(b"=", 1)[1].decode()).parent
+    return None
+
+
+def held_by_a_live_process(name: str) -> bool:
+    """A lock file that someone still holds (another run's share of a port file) is not left over."""
+    import fcntl
+
+    try:
+        fd = os.open(f"/dev/shm/{name}", os.O_RDWR)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    else:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
+
+
+@pytest.mark.parametrize("signum", SIGNALS, ids=[s.name for s in SIGNALS])
+def test_signal_during_scanner_sim_processes_leaves_nothing_behind(repo: Path, tmp_path: Path, signum: int) -> None:
+    bag = tmp_path / "bag"
+    proc = start_scanner_sim_processes(repo, bag)
+    try:
+        tree = run_tree(proc.pid)
+        assert len(tree) >= 8, tree  # the coordinator and its seven nodes
+        folder = lockstep_folder_of(tree)
+        assert folder is not None and folder.name.startswith("scanner-lockstep-") and folder.is_dir(), folder
+        shm = shm_files_locked_by(tree)
+        assert any(name.endswith("_el") for name in shm), shm
+        proc.send_signal(signum)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, (out, err)
+    assert "interrupted:" in out and "Traceback" not in err, (out, err)
+    assert_complete_bag_of_whole_steps(bag, out)
+    assert all(not Path(f"/proc/{pid}").exists() for pid in tree), "a process of the run is still running"
+    assert not folder.exists(), f"{folder} left behind"
+    left = sorted(name for name in shm if Path("/dev/shm", name).exists() and not held_by_a_live_process(name))
+    assert left == [], f"Fast DDS files of the run left in /dev/shm: {left}"
