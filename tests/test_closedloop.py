@@ -94,11 +94,62 @@ def test_scan_points_from_latest_states(result) -> None:
     np.testing.assert_array_equal(s.y, y)
 
 
-def test_deterministic(result) -> None:
-    again = simulate(scenario(), keep_decisions=False)
-    for name in result.mirrors:
-        np.testing.assert_array_equal(again.mirrors[name].angle, result.mirrors[name].angle)
-        np.testing.assert_array_equal(again.mirrors[name].command_voltage, result.mirrors[name].command_voltage)
+ANOTHER_PROCESS = """
+import sys
+import numpy as np
+from scan_nodes.core.closedloop import MirrorScenario, ScenarioConfig, simulate
+from scan_nodes.core.controller import ControllerConfig
+from scan_nodes.core.demand import default_demand
+
+def mirror(name, ts):
+    return MirrorScenario(default_demand(name), ControllerConfig(name, control_period_s=ts), plant_period_s=0.0005)
+
+res = simulate(ScenarioConfig(mirrors={"large": mirror("large", 0.004), "small": mirror("small", 0.001)}, duration_s=0.2),
+               keep_decisions=True)
+arrays = {}
+for m, tr in res.mirrors.items():
+    for f in ("angle", "velocity", "current", "command_voltage"):
+        arrays[f"{m}_{f}"] = getattr(tr, f)
+    arrays[f"{m}_total_time"] = np.array([d.total_time_s for d in tr.decisions])
+np.savez(sys.argv[1], **arrays)
+"""
+
+
+def plan_times(trace) -> np.ndarray:
+    """The total time of every plan the controller solved: continuous in the state and demand."""
+    return np.array([d.total_time_s for d in trace.decisions])
+
+
+def test_deterministic_across_processes(result, tmp_path) -> None:
+    """The same scenario computed by a fresh interpreter (another hash seed, nothing cached)
+    equals this process's result bit for bit: states, commands and every plan's total time."""
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "other.npz"
+    env = dict(os.environ, PYTHONHASHSEED="12345")
+    proc = subprocess.run([sys.executable, "-c", ANOTHER_PROCESS, str(out)], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    other = np.load(out)
+    for name, tr in result.mirrors.items():
+        for field in ("angle", "velocity", "current", "command_voltage"):
+            np.testing.assert_array_equal(other[f"{name}_{field}"], getattr(tr, field), err_msg=f"{name} {field}")
+        np.testing.assert_array_equal(other[f"{name}_total_time"], plan_times(tr), err_msg=name)
+
+
+def test_the_determinism_check_sees_a_tiny_change(result) -> None:
+    """The comparison above can fail: a demand 1e-9 deg larger in amplitude gives other plans
+    (the +/- u0 commands, hence the angles, may well stay the same: the sliding mode only
+    depends on the plans' signs)."""
+    from dataclasses import replace
+
+    changed = scenario()
+    large = changed.mirrors["large"]
+    demand = replace(large.demand, amplitude_deg=large.demand.amplitude_deg + 1e-9)
+    changed = replace(changed, mirrors={**changed.mirrors, "large": replace(large, demand=demand)})
+    other = simulate(changed, keep_decisions=True)
+    assert not np.array_equal(plan_times(other.mirrors["large"]), plan_times(result.mirrors["large"]))
 
 
 def test_starts_stuck_and_breaks_away(result) -> None:

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from scan_nodes.core import controller as controller_module
 from scan_nodes.core.actuator import linear_model
 from scan_nodes.core.controller import ControlDecision, ControllerConfig, TrackingController
 from scan_nodes.core.demand import default_demand
@@ -304,7 +303,7 @@ def test_step_validation():
         TrackingController("large")  # type: ignore[arg-type]
 
 
-def test_deterministic_and_reset():
+def test_deterministic():
     config = ControllerConfig("small", control_period_s=1e-4)
     demand = default_demand("small")
     runs = []
@@ -312,9 +311,59 @@ def test_deterministic_and_reset():
         _, states, volts, _ = closed_loop(config, lambda k: demand.sample(k // 40), 500, tc=TC)
         runs.append((states, volts))
     assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
-    ctrl = TrackingController(config)
-    ctrl.step([0.0, 0.0, 0.0], 0.05)
-    assert ctrl.committed_voltage == 20.0
-    ctrl.reset()
-    assert ctrl.committed_voltage == 0.0
-    assert controller_module.DEFAULT_TIE_S == 0.5e-6
+
+
+def warm_slots(ctrl: TrackingController) -> np.ndarray:
+    """What the solver keeps from earlier solves (warm-start corrections, last solutions, last sign)."""
+    from scan_nodes.core import _timeoptimal_kernel as k
+
+    ws = ctrl.solver.fast_path()[1]
+    return np.concatenate([ws[k.WS_CORR : k.WS_CORR + 6], ws[k.WS_CORR_OK : k.WS_CORR_OK + 2],
+                           ws[k.WS_PREV : k.WS_PREV + 6], ws[k.WS_PREV_OK : k.WS_PREV_OK + 2], ws[k.WS_LAST_SIGN : k.WS_LAST_SIGN + 1]])
+
+
+def test_reset_makes_a_used_controller_behave_like_a_fresh_one():
+    """After reset, a controller that tracked for 300 periods (warm-start state filled) takes
+    the same decisions with the same solver work (Newton iterations) as a new controller, step
+    for step, from 0 V committed; before the fix reset kept the warm start."""
+    config = ControllerConfig("small", control_period_s=1e-4)
+    demand = default_demand("small")
+    _, states, _, _ = closed_loop(config, lambda k: demand.sample(k // 40), 600, tc=TC)
+    used = TrackingController(config)
+    for k in range(300):
+        used.step(states[k], demand.sample(k // 40))
+    assert used.committed_voltage != 0.0 and np.any(warm_slots(used) != 0.0)  # it has something to forget
+    used.reset()
+    fresh = TrackingController(config)
+    assert used.committed_voltage == 0.0
+    np.testing.assert_array_equal(warm_slots(used), warm_slots(fresh))
+    for k in range(300, 600):  # a later stretch: its first solves would profit from a kept warm start
+        a = used.step(states[k], demand.sample(k // 40))
+        b = fresh.step(states[k], demand.sample(k // 40))
+        assert (a.voltage, a.next_voltage, a.intervals_s) == (b.voltage, b.next_voltage, b.intervals_s), k
+        assert used.solver.last_newton_iterations == fresh.solver.last_newton_iterations, k
+
+
+def state_before_the_first_switch(model, u0: float, target_deg: float, remaining_s: float) -> tuple[np.ndarray, float]:
+    """A state ``remaining_s`` before the first switch of the time-optimal plan from rest to
+    ``target_deg`` (propagated exactly along its first arc), and that plan's first voltage."""
+    plan = TimeOptimalSolver(model, -u0, u0).solve(np.zeros(model.order), [math.radians(target_deg), 0.0, 0.0])
+    first = plan.intervals_s[0] - remaining_s
+    x = simulate_plan(model, np.zeros(model.order), Plan(plan.first_sign, (first,), first, 0.0, (plan.u_values[0],)))
+    return x, plan.u_values[0]
+
+
+@pytest.mark.parametrize("remaining_us, switched", [(0.3, True), (0.8, False)])
+def test_a_first_interval_under_about_half_a_microsecond_is_a_tie(remaining_us: float, switched: bool):
+    """Model facts: a plan whose first interval is shorter than about 0.5 us is a numerical tie
+    and counts as already switched. Hand-made case: the exact state 0.3 us (0.8 us) before the
+    first switch of the 8.35 deg transfer; the default tie gives the second interval's voltage
+    (the first's); without a tie both give the first's, so the tie is what decides."""
+    model = linear_model("large", "c0", 3)
+    x, first_voltage = state_before_the_first_switch(model, 20.0, 8.35, remaining_us * 1e-6)
+    direct = dict(prediction=False, computation_delay=False)  # the output for this very state
+    decision = TrackingController(ControllerConfig("large", **direct)).step(x, math.radians(8.35))
+    np.testing.assert_allclose(decision.intervals_s[0], remaining_us * 1e-6, rtol=0, atol=1e-9)
+    assert decision.voltage == (-first_voltage if switched else first_voltage)
+    untied = TrackingController(ControllerConfig("large", tie_s=0.0, **direct)).step(x, math.radians(8.35))
+    assert untied.voltage == first_voltage

@@ -112,18 +112,83 @@ def test_recorder_refuses_an_existing_bag_path(context, tmp_path: Path) -> None:
         construct(context, "recorder", ["-p", f"bag_path:={tmp_path}"])
 
 
-@pytest.mark.parametrize("executable, args", [
-    ("controller", ["-p", "u0_v:=100", "-p", "control_period_s:=1e-5", "-p", "order:=2", "-p", "mirror:=small"]),
-    ("controller", ["-p", "u0_v:=20", "-p", "control_period_s:=0.1"]),  # an integer for a float is fine
-    ("plant", ["-p", "friction_tc_nm:=0", "-p", "period_s:=0.1", "-p", "initial_angle_deg:=-30.0"]),
-    ("plant", ["-p", "friction_tc_nm:=10.0", "-p", "initial_angle_deg:=30", "-p", "design:=nominal"]),
+def timer_period_ns(node) -> int:
+    (timer,) = node.timers
+    return timer.timer_period_ns
+
+
+def in_use_controller_at_the_upper_ends(node) -> None:
+    # u0_v:=100, control_period_s:=1e-5, order:=2, mirror:=small
+    config = node.config
+    assert (config.u0_v, config.control_period_s, config.order, config.mirror) == (100.0, 1e-5, 2, "small")
+    solver = node.controller.solver
+    assert (solver.u_min, solver.u_max) == (-100.0, 100.0)  # the bound the plans are solved within
+    assert (solver.model.mirror, solver.model.order) == ("small", 2)
+    assert timer_period_ns(node) == 10_000
+    topics = {s.topic_name for s in node.subscriptions} | {p.topic_name for p in node.publishers}
+    assert {"/small/state", "/small/demand", "/small/command", "/small/controller_status"} <= topics
+
+
+def in_use_controller_with_an_integer_bound(node) -> None:
+    # u0_v:=20 (an integer), control_period_s:=0.1
+    assert node.config.u0_v == 20.0 and isinstance(node.config.u0_v, float)
+    assert node.controller.solver.u_max == 20.0
+    assert timer_period_ns(node) == 100_000_000
+
+
+def in_use_plant_frictionless_slow_at_the_lower_angle(node) -> None:
+    # friction_tc_nm:=0, period_s:=0.1, initial_angle_deg:=-30.0
+    assert node.plant.friction_tc_nm == 0.0
+    assert node.plant.angle == math.radians(-30.0) and node.plant.velocity == 0.0
+    assert node.period_s == 0.1 and timer_period_ns(node) == 100_000_000
+
+
+def in_use_plant_at_the_upper_ends(node) -> None:
+    # friction_tc_nm:=10.0, initial_angle_deg:=30 (an integer), design:=nominal
+    assert node.plant.friction_tc_nm == 10.0
+    assert node.plant.angle == math.radians(30.0)
+    assert node.plant.model.design == "nominal" and node.plant.model.mirror == "large"
+
+
+def in_use_demand_at_the_ends(node) -> None:
+    # sample_period_s:=1.0, large.amplitude_deg:=-30.0, small.frequency_hz:=500.0,
+    # large.phase_shift_deg:=-360.0, small.waveform:=square
+    large, small = node.demands["large"], node.demands["small"]
+    assert (large.amplitude_deg, large.phase_shift_deg, large.sample_period_s) == (-30.0, -360.0, 1.0)
+    assert (small.waveform, small.frequency_hz, small.sample_period_s) == ("square", 500.0, 1.0)
+    assert timer_period_ns(node) == 1_000_000_000
+    # and the samples come from them: the large mirror's cosine at t = 0 is its amplitude
+    assert large.sample(0) == math.radians(-30.0)
+
+
+def in_use_geometry_at_the_ends(node) -> None:
+    # range_m:=100000.0, mirror_distance_m:=0.0, period_s:=1e-5, every_state:=true
+    assert (node.range_m, node.mirror_distance_m, node.period_s, node.every_state) == (100_000.0, 0.0, 1e-5, True)
+    assert timer_period_ns(node) == 10_000
+
+
+@pytest.mark.parametrize("executable, args, in_use", [
+    ("controller", ["-p", "u0_v:=100", "-p", "control_period_s:=1e-5", "-p", "order:=2", "-p", "mirror:=small"],
+     in_use_controller_at_the_upper_ends),
+    ("controller", ["-p", "u0_v:=20", "-p", "control_period_s:=0.1"], in_use_controller_with_an_integer_bound),
+    ("plant", ["-p", "friction_tc_nm:=0", "-p", "period_s:=0.1", "-p", "initial_angle_deg:=-30.0"],
+     in_use_plant_frictionless_slow_at_the_lower_angle),
+    ("plant", ["-p", "friction_tc_nm:=10.0", "-p", "initial_angle_deg:=30", "-p", "design:=nominal"],
+     in_use_plant_at_the_upper_ends),
     ("demand_generator", ["-p", "sample_period_s:=1.0", "-p", "large.amplitude_deg:=-30.0", "-p", "small.frequency_hz:=500.0",
-                          "-p", "large.phase_shift_deg:=-360.0", "-p", "small.waveform:=square"]),
-    ("scan_geometry", ["-p", "range_m:=100000.0", "-p", "mirror_distance_m:=0.0", "-p", "period_s:=1e-5", "-p", "every_state:=true"]),
-])
-def test_values_at_the_closed_ends_of_the_ranges_are_accepted(context, executable: str, args: list[str]) -> None:
+                          "-p", "large.phase_shift_deg:=-360.0", "-p", "small.waveform:=square"], in_use_demand_at_the_ends),
+    ("scan_geometry", ["-p", "range_m:=100000.0", "-p", "mirror_distance_m:=0.0", "-p", "period_s:=1e-5", "-p", "every_state:=true"],
+     in_use_geometry_at_the_ends),
+], ids=lambda v: v.__name__.removeprefix("in_use_") if callable(v) else None)
+def test_values_at_the_closed_ends_of_the_ranges_are_accepted_and_in_use(context, executable: str, args: list[str],
+                                                                         in_use: Callable) -> None:
+    """Each value is the one the node then works with (compared with the literals given), not
+    only accepted; a node that clamped a value or kept its default would fail here."""
     node = construct(context, executable, args)
-    node.destroy_node()
+    try:
+        in_use(node)
+    finally:
+        node.destroy_node()
 
 
 # --- messages ----------------------------------------------------------------------------

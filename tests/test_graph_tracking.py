@@ -99,24 +99,52 @@ def demand_deg(mirror: str, t: np.ndarray) -> np.ndarray:
     return DEMAND_AMPLITUDE_DEG[mirror] * (np.cos(w) if mirror == "large" else np.sin(w))
 
 
-@pytest.mark.parametrize("mirror", ["large", "small"])
-def test_sine_tracking_error_is_bounded_after_the_transient(sine_bag: Path, mirror: str) -> None:
+def test_large_mirror_sine_tracking_error_is_bounded_after_the_transient(sine_bag: Path) -> None:
+    """The large mirror is not yet steady in 0.3 s (its slow mode): its error against the demand
+    is bounded by the lag of section 7.1's 4 ms control (1 ms control can only lag less):
+    |A cos(wt) - A cos(wt - phi)| <= 2|A| sin(phi/2) = 1.72 deg on 8.35 deg."""
     from scan_nodes.bag import load_bag
 
+    mirror = "large"
     data = load_bag(sine_bag, [f"/{mirror}/state", f"/{mirror}/demand"])
     state, demand = data[f"/{mirror}/state"], data[f"/{mirror}/demand"]
     np.testing.assert_array_equal(state["stamp_ns"], demand["stamp_ns"])
+    after = state["stamp_s"] >= TRANSIENT_S[mirror]
+    error = np.degrees(state["angle"] - demand["angle"])[after]
+    bound = 2 * abs(DEMAND_AMPLITUDE_DEG[mirror]) * math.sin(math.radians(LAG_4MS_DEG[mirror]) / 2)
+    assert np.abs(error).max() <= bound, (np.abs(error).max(), bound)
+
+
+def test_small_mirror_sine_tracking_is_the_independently_predicted_sinusoid(sine_bag: Path) -> None:
+    """After the transient the small mirror's angle is the steady sinusoid predicted by a second,
+    independent computation: the pure-core closed loop of this mirror alone over 2 s, its steady
+    output fitted by least squares (phase lag ~36.5 deg and amplitude error against the ideal,
+    analysis.phase.steady_lag_deg). What is left is the chattering band plus what the 1 ms
+    sample-and-hold demand moves in one sample (the fit absorbs the mean delay): 0.52 deg on
+    3.57 deg, where the error against the demand itself includes the whole lag (~2.4 deg)."""
+    from scan_nodes.analysis.phase import steady_lag_deg
+    from scan_nodes.bag import load_bag
+    from scan_nodes.core.closedloop import MirrorScenario
+    from scan_nodes.core.controller import ControllerConfig
+    from scan_nodes.core.demand import DemandConfig
+
+    mirror = "small"
+    amplitude, frequency = DEMAND_AMPLITUDE_DEG[mirror], DEMAND_FREQUENCY_HZ[mirror]
+    alone = MirrorScenario(DemandConfig("sine", amplitude, frequency, 0.0, TS_S),
+                           ControllerConfig(mirror, u0_v=20.0, control_period_s=TS_S), plant_design="c0", friction_tc_nm=0.1)
+    steady = steady_lag_deg(alone, 0.0)
+    assert 360 * frequency * TS_S <= steady.lag_deg <= LAG_4MS_DEG[mirror]  # at least the computation delay
+    state = load_bag(sine_bag, [f"/{mirror}/state"])[f"/{mirror}/state"]
     t = state["stamp_s"]
     after = t >= TRANSIENT_S[mirror]
-    error = np.degrees(state["angle"] - demand["angle"])[after]
-    # A lag of at most the 4 ms-control lag phi gives |A sin(wt) - A sin(wt - phi)| <= 2|A| sin(phi/2).
-    amplitude = abs(DEMAND_AMPLITUDE_DEG[mirror])
-    bound = 2 * amplitude * math.sin(math.radians(LAG_4MS_DEG[mirror]) / 2)  # large 1.72, small 3.08 deg
-    assert np.abs(error).max() <= bound, (mirror, np.abs(error).max(), bound)
+    fitted_amplitude = amplitude + math.copysign(steady.amplitude_error_deg, amplitude)
+    predicted = fitted_amplitude * np.sin(2 * math.pi * frequency * t[after] - math.radians(steady.lag_deg))
+    max_slope_deg_s = abs(amplitude) * 2 * math.pi * frequency
+    bound = chattering_band_deg(mirror) + max_slope_deg_s * TS_S
+    deviation = np.abs(np.degrees(state["angle"][after]) - predicted).max()
+    assert deviation <= bound, (deviation, bound)
     # And it does move with the demand: the swing after the transient is most of the demand's.
-    angle_deg = np.degrees(state["angle"][after])
-    if mirror == "small":  # the large mirror's 0.15 s window is less than half of its period
-        assert np.ptp(angle_deg) >= 0.9 * 2 * amplitude
+    assert np.ptp(np.degrees(state["angle"][after])) >= 0.9 * 2 * abs(amplitude)
 
 
 @pytest.mark.parametrize("mirror", ["large", "small"])

@@ -30,7 +30,6 @@ from scan_nodes.core.timeoptimal import (
     simulate_plan,
     simulate_plans,
     time_optimal_plan,
-    warm_up,
 )
 
 TERMINAL_TOLERANCE = np.array([1e-9, 1e-6, 1e-6])  # rad, rad/s, A
@@ -364,8 +363,46 @@ def test_jit_falls_back_when_no_cache_directory(monkeypatch: pytest.MonkeyPatch)
     assert compiled(1.0) == 2.0
 
 
-def test_warm_up_runs() -> None:
-    warm_up()
+WARM_UP_PROBE = """
+import json
+from scan_nodes.core import _timeoptimal_kernel as k
+from scan_nodes.core.actuator import linear_model
+from scan_nodes.core.controller import ControllerConfig, TrackingController
+from scan_nodes.core.timeoptimal import TimeOptimalSolver, warm_up
+
+def signatures():
+    return {name: [str(s) for s in getattr(k, name).signatures] for name in ("solve_kernel", "solve_batch")}
+
+before = signatures()
+warm_up()
+after_warm_up = signatures()
+# What production runs: the controller's hot path (a node's control tick) and the checked solve.
+for mirror in ("large", "small"):
+    for order in (2, 3):
+        controller = TrackingController(ControllerConfig(mirror, order=order, control_period_s=1e-4))
+        controller.step([0.0] * order, 0.01)
+        controller.step([0.001] + [0.0] * (order - 1), 0.01)
+        target = [0.01] + [0.0] * (order - 1)
+        TimeOptimalSolver(linear_model(mirror, "c0", order), -20.0, 20.0).solve([0.0] * order, target)
+print(json.dumps({"before": before, "after_warm_up": after_warm_up, "after_use": signatures()}))
+"""
+
+
+def test_warm_up_compiles_exactly_what_the_nodes_then_run() -> None:
+    """In a fresh interpreter: nothing is compiled before ``warm_up``; after it, the controller's
+    and the checked solver's calls (for both mirrors and orders) need no compilation of their
+    own, i.e. warm_up compiled the argument types production uses (an int where production
+    passes a float would compile a second signature on the first control tick)."""
+    import json
+    import subprocess
+    import sys
+
+    probe = subprocess.run([sys.executable, "-c", WARM_UP_PROBE], capture_output=True, text=True, timeout=300)
+    assert probe.returncode == 0, probe.stderr
+    found = json.loads(probe.stdout.strip().splitlines()[-1])
+    assert found["before"] == {"solve_kernel": [], "solve_batch": []}
+    assert all(found["after_warm_up"][name] for name in ("solve_kernel", "solve_batch")), found
+    assert found["after_use"] == found["after_warm_up"], found
 
 
 def test_plan_is_frozen() -> None:
