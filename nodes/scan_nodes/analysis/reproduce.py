@@ -372,7 +372,8 @@ def large_tracking_rows(quick: bool) -> list[Row]:
         one = _run("large", _scenario("large", u0, 1e-3, 1e-3, FRICTION_TC_NM), duration)
         dual = _run("large", _scenario("large", u0, 1e-3, 4e-3, FRICTION_TC_NM), duration)
         four = _run("large", _scenario("large", u0, 4e-3, 4e-3, FRICTION_TC_NM), duration)
-        assert np.array_equal(one.t, dual.t) and np.array_equal(dual.t, four.t)
+        if not (np.array_equal(one.t, dual.t) and np.array_equal(dual.t, four.t)):  # not an assert: python -O
+            raise RuntimeError("the 1 ms, dual-rate and 4 ms runs must share their sample instants to be compared")
         steady = one.t >= steady_from
         d1 = np.degrees(np.abs(dual.angle - one.angle))
         d4 = np.degrees(np.abs(dual.angle - four.angle))

@@ -203,7 +203,8 @@ class BagWriter:
         except OSError as err:
             raise BagError(f"cannot create bag {self.path}: {err.strerror}") from err
         storage = writer.storage
-        assert isinstance(storage, _FlushingMcapWriter)
+        if not isinstance(storage, _FlushingMcapWriter):  # an explicit check: python -O drops asserts
+            raise BagError(f"bag writer for {self.path}: rosbags gave a {type(storage).__name__}, not the flushing MCAP storage")
         storage.chunk_size = self.chunk_size
         storage.flush_interval_s = self.flush_interval_s
         storage.fsync = self.fsync
@@ -361,7 +362,8 @@ class BagWriter:
     def flush(self) -> None:
         """Write and flush the pending chunk now (e.g. from a timer when traffic stops)."""
         self._require_open()
-        assert self._storage is not None
+        if self._storage is None:
+            raise BagError(f"bag writer for {self.path} has no storage open")
         self._storage.flush_pending()
 
     # -- counts ----------------------------------------------------------------------------
