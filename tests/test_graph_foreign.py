@@ -242,3 +242,22 @@ def test_a_foreign_process_that_finds_a_private_domain_fails_the_run_naming_the_
     assert error.summary is not None and 0 < error.summary.steps < spec(30.0).n_steps()
     data = load_bag(bag)
     assert data.count("/clock") == error.summary.steps == error.summary.received["/clock"]
+
+
+def test_scanner_sim_refuses_a_domain_id_out_of_range_in_one_line(repo: Path, tmp_path: Path) -> None:
+    proc = subprocess.run([str(repo / "scanner"), "sim", "--duration", "0.01", "--domain-id", "233", "--bag",
+                           str(tmp_path / "bag")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc
+    assert proc.stderr.strip().splitlines()[-1] == (
+        "scanner sim: --domain-id must be an integer in [0, 232] (0-101 are safe on Linux), got 233")
+    assert not (tmp_path / "bag").exists()
+
+
+def test_scanner_sim_refuses_a_domain_another_run_holds(repo: Path, tmp_path: Path) -> None:
+    from scan_nodes.sim.isolation import DomainReservation
+
+    with DomainReservation() as held:  # as another run of this machine holds it
+        proc = subprocess.run([str(repo / "scanner"), "sim", "--duration", "0.01", "--domain-id", str(held), "--bag",
+                               str(tmp_path / "bag"), "--no-analysis"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc
+    assert f"ROS domain {held} is in use by another scanner run" in proc.stderr and "Traceback" not in proc.stderr
