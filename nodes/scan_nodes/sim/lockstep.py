@@ -16,7 +16,10 @@ The protocol is one text line per message:
   first step), then answer ``D <topic>=<published count>,... <next due ns>`` (``-`` when the
   node has no timer), so that the coordinator steps the node again only when it has work;
 - ``Q <t_ns>``: close the node (the recorder closes its bag; messages of steps the run did not
-  complete are left untaken) and answer ``B <topic>=<received>,...``.
+  complete are left untaken) and answer ``B <topic>=<received>,...``;
+- ``A <t_ns>`` (to the nodes other than sinks): the same, but a step still waiting for its
+  messages is given up at once, and the steps sent before it are not run (a node died: its
+  messages will never come).
 
 Several ``S`` lines may come at once (a window of steps): each is handled in turn, as soon as
 its messages are in.
@@ -28,6 +31,16 @@ Delivery stops at the expected publication, so that a node that is a few steps b
 recorder) never takes a later step's message early. Waiting for DDS blocks in an rcl wait
 set (a spinning worker would take the CPU from the node it waits for: two cores).
 
+The sequence numbers also show a message of another publisher: the numbers of the topic's one
+publisher only increase and never pass the count the coordinator gave, so a message numbered
+at or below the last one taken, or above the expected publication, is not the graph's: the
+step fails naming the topic, before any callback sees the message.
+
+While it waits for messages a worker also watches its socket: when the coordinator aborts
+(``A``: another node died, or the run was stopped) or goes away, it gives up the step at once
+instead of waiting for messages that will never come. A sink is sent ``Q`` instead: every step
+before it was completed by the graph, so its messages are on their way and it records them.
+
 Any failure is answered with ``E <reason>`` so the coordinator can name the node and stop.
 """
 
@@ -37,8 +50,10 @@ import ctypes
 import os
 import select
 import socket
+import sys
 import time
 
+import rclpy
 from rclpy.clock import ClockType
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -49,7 +64,8 @@ from scan_nodes.sim.engine import count_publications
 
 LOCKSTEP_ENV = "SCANNER_LOCKSTEP"
 DELIVERY_TIMEOUT_S = 5.0
-_WAIT_SLICE_NS = 100_000_000  # a wait for DDS is woken by the data; the slice only bounds it
+_WAIT_SLICE_NS = 20_000_000  # a wait for DDS is woken by the data; the slice bounds how late a
+# close request is seen
 _PR_SET_TIMERSLACK = 29
 
 
@@ -76,7 +92,13 @@ def batch_scheduling() -> None:
 
 
 class LockstepError(RuntimeError):
-    """The lockstep protocol broke (a message never arrived, the coordinator went away)."""
+    """The lockstep protocol broke (a message never arrived or was not the graph's, the
+    coordinator went away)."""
+
+
+class _AbortRequested(Exception):
+    """The coordinator aborted the run (or went away) while this node waited for a step's
+    messages: the step is given up."""
 
 
 def lockstep_channel_from_env() -> str | None:
@@ -140,6 +162,19 @@ class LineChannel:
         line, _, self._buffer = self._buffer.partition(b"\n")
         return line.decode()
 
+    def abort_requested(self) -> bool:
+        """Without blocking: an abort (``A``) has come in, or the peer went away."""
+        if self._poll is not None:
+            ready = self._poll.poll(0)
+        else:
+            ready = select.select([self.sock], [], [], 0)[0]
+        if ready:
+            try:
+                self.fill()
+            except (LockstepError, OSError):
+                return True
+        return self._buffer.startswith(b"A ") or b"\nA " in self._buffer
+
 
 class _Inbox:
     """One subscription, with what delivering its messages needs read once (rclpy's
@@ -201,8 +236,16 @@ class LockstepWorker:
                     return upto is None
                 received[topic] += 1
                 sequence = item[1].get("publication_sequence_number")
-                # Without sequence numbers (another rmw) count takes; fine for deep queues.
-                seen[topic] = sequence if sequence else seen[topic] + 1
+                if sequence:
+                    if sequence <= seen[topic] or (upto is not None and sequence > upto):
+                        expected = f"after {seen[topic]}" + ("" if upto is None else f", at most {upto}")
+                        raise LockstepError(
+                            f"unexpected message on {topic}: publication {sequence}, expected one {expected} "
+                            "from the topic's one publisher (another publisher is on the topic)"
+                        )
+                    seen[topic] = sequence
+                else:  # without sequence numbers (another rmw) count takes; fine for deep queues
+                    seen[topic] += 1
                 if box.message_only:
                     box.callback(item[0])
                 else:
@@ -221,6 +264,8 @@ class LockstepWorker:
                 wait_set.add_subscription(box.handle)
             wait_set.wait(_WAIT_SLICE_NS)
             waiting = [box for box in waiting if not self._take(box, expected[box.topic])]
+            if waiting and self.channel.abort_requested():
+                raise _AbortRequested()
             if waiting and time.monotonic() > deadline:
                 detail = ", ".join(f"{b.topic}: {self.seen[b.topic]} of {expected[b.topic]}" for b in waiting)
                 raise LockstepError(f"messages did not arrive within {DELIVERY_TIMEOUT_S:g} s ({detail})")
@@ -266,11 +311,19 @@ class LockstepWorker:
                 next_due = due_ns if next_due is None else min(next_due, due_ns)
         return "-" if next_due is None else str(next_due)
 
-    def run(self) -> None:
+    def run(self, *, exit_when_closed: bool = True) -> None:
+        """Serve the coordinator's requests until it closes the node (or goes away).
+
+        On a close request the node is closed (the recorder closes its bag), destroyed and its
+        context shut down (its participant leaves the domain, its shared-memory files go), and
+        only then is ``B`` answered; with ``exit_when_closed`` the process then ends at once
+        (``os._exit(0)``): the interpreter's own teardown (hundreds of ms with numba and scipy
+        loaded on a busy machine) would only delay the end of the run."""
         ch = self.channel
         subs = ",".join(sorted(self.received)) or "-"
         pubs = ",".join(sorted(self.published)) or "-"
         ch.send(f"H {self.node.get_name()} {subs} {pubs}")
+        abandoned = False  # a step was given up on a close request: only the Q is left to do
         while True:
             try:
                 line = ch.recv()
@@ -278,21 +331,35 @@ class LockstepWorker:
                 return  # the coordinator went away: stop like on SIGINT
             kind, _, rest = line.partition(" ")
             try:
+                if kind == "S" and abandoned:
+                    continue  # steps after the one given up: the run ends, they are not run
                 if kind == "S":
                     _k, t_text, counts = rest.split(" ")
-                    next_due = self._step(int(t_text), parse_counts(counts))
+                    try:
+                        next_due = self._step(int(t_text), parse_counts(counts))
+                    except _AbortRequested:
+                        abandoned = True  # the A is read next (after any S sent before it)
+                        continue
                     ch.send(f"D {format_counts(self.published)} {next_due}")
                 elif kind == "R":
                     self._wait_matched(parse_counts(rest))
                     ch.send("OK")
-                elif kind == "Q":
+                elif kind in ("Q", "A"):
                     # Every step the run completed has been sent (and handled) before this; what
                     # still waits was published in steps the run did not complete (a node
                     # failed): it is not part of the run, and is left untaken.
                     close = getattr(self.node, "close", None)
                     if close is not None:
                         close()
-                    ch.send(f"B {format_counts(self.received)}")
+                    received = format_counts(self.received)
+                    context = self.node.context
+                    self.node.destroy_node()
+                    rclpy.try_shutdown(context=context)
+                    ch.send(f"B {received}")
+                    if exit_when_closed:
+                        sys.stdout.flush()
+                        sys.stderr.flush()
+                        os._exit(0)
                     return
                 else:
                     raise LockstepError(f"unknown request {line!r}")
