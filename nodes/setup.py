@@ -1,5 +1,7 @@
 """ament_python package scan_nodes: the scanner's nodes and their ROS-free core."""
 
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "scan_nodes"
@@ -12,6 +14,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/studies", sorted(glob("studies/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

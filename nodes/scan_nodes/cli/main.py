@@ -19,6 +19,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bag": ("bag", "bag tools: 'bag info BAG' (topics, types, counts, like ros2 bag info)"),
     "analyze": ("analyze", "tracking and scan metrics and plots from a recorded bag"),
     "reproduce": ("reproduce", "run the report's experiments and compare claim by claim"),
+    "study": ("study", "design studies: a parameter grid and/or Monte Carlo over the graph, on Dask"),
+    "dask": ("dask_command", "'dask scheduler' / 'dask worker ADDRESS' in the project's environment (study clusters)"),
 }
 
 

@@ -1,0 +1,116 @@
+"""``./scanner study STUDY``: a parameter grid and/or Monte Carlo over the graph, run on Dask.
+
+STUDY is a study file (YAML) or the name of a shipped one (``--list``). The whole file is
+checked before any point runs; each finished point is written at once to
+``DIR/results.parquet``; ``DIR/summary.md`` and ``DIR/plots/`` summarise the table. Points run on
+a local Dask cluster (one worker process per core) or, with ``--scheduler``, on an existing
+cluster whose workers were started with ``./scanner dask worker ADDRESS``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+
+
+def default_out_dir(name: str) -> Path:
+    root = Path(os.environ.get("SCANNER_ROOT", "."))
+    return root / "out" / "studies" / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="./scanner study", description=__doc__.split("\n\n")[0])
+    parser.add_argument("study", nargs="?", help="study file (YAML) or the name of a shipped study")
+    parser.add_argument("--list", action="store_true", help="list the shipped studies and exit")
+    parser.add_argument("--out", metavar="DIR", help="results directory (default out/studies/<study>-<time>)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://HOST:8786")
+    parser.add_argument("--workers", type=int, metavar="N", help="worker processes of the local cluster (default: one per core)")
+    parser.add_argument("--engine", default="core", help="core (the pure closed loop, default) or graph (the node graph, bags kept)")
+    parser.add_argument("--resume", action="store_true", help="continue the study in --out DIR: run only the points not in its table")
+    parser.add_argument("--yes", action="store_true", help="run a study larger than the point limit")
+    return parser
+
+
+def _list() -> int:
+    from scan_nodes.study.errors import StudyError
+    from scan_nodes.study.spec import load_study, shipped_studies
+
+    try:
+        shipped = shipped_studies()
+        studies = [load_study(str(path)) for path in shipped.values()]
+    except StudyError as exc:
+        print(f"scanner study: {exc}", file=sys.stderr)
+        return 2
+    width = max((len(s.name) for s in studies), default=0)
+    for s in studies:
+        print(f"{s.name:<{width}}  {s.n_points:>5} points  {s.description}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.list:
+        return _list()
+    from scan_nodes.study.check import ENGINES, check_study
+    from scan_nodes.study.errors import StudyError
+    from scan_nodes.study.spec import load_study
+
+    def fail(message: str, code: int = 2) -> int:
+        print(f"scanner study: {message}", file=sys.stderr)
+        return code
+
+    if not args.study:
+        return fail("give a STUDY (a study file or a shipped study's name; --list lists them)")
+    if args.engine not in ENGINES:
+        return fail(f"--engine must be one of {', '.join(ENGINES)}, got {args.engine!r}")
+    if args.workers is not None and args.scheduler:
+        return fail("--workers sizes the local cluster; with --scheduler the cluster has the workers you started")
+    if args.workers is not None and args.workers < 1:
+        return fail(f"--workers must be >= 1, got {args.workers}")
+    if args.resume and not args.out:
+        return fail("--resume needs --out DIR, the directory of the study to continue")
+    try:
+        study = load_study(args.study)
+        print(f"study {study.name}: checking {study.n_points} points ...", file=sys.stderr, flush=True)
+        plan = check_study(study, args.engine, allow_large=args.yes)
+    except StudyError as exc:
+        return fail(str(exc))
+    out = Path(args.out) if args.out else default_out_dir(study.name)
+    if not args.resume and (out / "results.parquet").exists():
+        return fail(f"{out / 'results.parquet'} exists: --resume continues that study, or give another --out")
+    where = args.scheduler or f"a local cluster of {args.workers or 'one worker per core'}"
+    where = where if args.scheduler else where + (" workers" if args.workers else "")
+    print(f"study {study.name}: {len(plan.points)} points, engine {plan.engine}, on {where}; results in {out}",
+          file=sys.stderr, flush=True)
+
+    from scan_nodes.study.distribute import results_table, run_plan
+    from scan_nodes.study.summary import write_summary
+
+    try:
+        outcome = run_plan(plan, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume)
+    except StudyError as exc:
+        return fail(str(exc), 1)
+    except KeyboardInterrupt:  # during the cluster's start or shutdown
+        outcome = None
+    rows = results_table(plan, out, resume=True).rows() if (out / "results.parquet").exists() else []
+    summary = write_summary(plan, rows, out, wall_s=outcome.wall_s if outcome else None) if rows else None
+    again = f"./scanner study {shlex.quote(args.study)} --out {shlex.quote(str(out))} --resume" + (
+        f" --engine {plan.engine}" if plan.engine != "core" else "")
+    failed = sum(1 for r in rows if r.get("status") != "ok")
+    recorded = f"{len(rows)} of {len(plan.points)} points recorded ({failed} failed) in {out / 'results.parquet'}"
+    if outcome is None or outcome.interrupted:
+        print(f"interrupted: {recorded}; continue with: {again}", file=sys.stderr)
+        return 130
+    if outcome.lost:
+        print(f"stopped: {outcome.lost}; {recorded}; continue with: {again}", file=sys.stderr)
+        return 1
+    print(f"done: {recorded} in {outcome.wall_s:.1f} s" + (f"; summary {summary}" if summary else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

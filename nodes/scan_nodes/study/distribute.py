@@ -1,0 +1,261 @@
+"""Running a checked study's points as Dask tasks, each result written the moment it arrives.
+
+Where the points run:
+
+- by default on a ``distributed.LocalCluster`` of this machine: one worker process per core,
+  one thread each (a point is one CPU-bound Python loop), no dashboard;
+- with ``scheduler="tcp://HOST:PORT"`` on an existing Dask cluster, started with the
+  ``dask scheduler`` / ``dask worker`` commands of the ``distributed`` package. Its workers need
+  this project's environment (``scan_nodes`` importable, ``AMENT_PREFIX_PATH`` etc.):
+  ``./scanner dask worker tcp://HOST:PORT`` starts one in it. Before submitting, every worker
+  is probed for ``scan_nodes``, so a worker without it is one clear error, not a column of
+  failed points.
+
+Each point is one task (:func:`scan_nodes.study.run.run_point`); finished points are taken in
+batches as they complete and written to the results table at once (see
+:mod:`scan_nodes.study.results`). Exactly once: the table keeps one row per id, and
+``--resume`` submits only ids not in it. What can go wrong and what happens:
+
+- a point fails: its row says so (``status: failed``), the others go on;
+- a worker dies: Dask re-runs its tasks on the other workers (its ``allowed-failures``); a
+  point that kills its worker every time ends as a failed row (``KilledWorker``);
+- SIGINT (Ctrl-C): the points running are cancelled and not recorded; the table holds every
+  finished point; ``--resume`` runs the rest;
+- the scheduler is lost: the client cancels every future; the study stops with what it has,
+  and ``--resume`` (with a scheduler again) runs the rest.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from scan_nodes.study.check import Plan
+from scan_nodes.study.errors import StudyError
+from scan_nodes.study.results import ResultsTable
+from scan_nodes.study.run import PointTask, run_point
+
+CONNECT_TIMEOUT_S = 10.0
+POLL_S = 0.1
+
+
+def default_workers() -> int:
+    """One worker per core this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _probe_worker() -> str:
+    # Sent by value (cloudpickle): runs on a worker even where scan_nodes is missing, to say so.
+    import importlib
+
+    importlib.import_module("scan_nodes.study.run")
+    return "ok"
+
+
+@contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None) -> Iterator[Any]:
+    """A ``distributed.Client``: of a new LocalCluster, or of the cluster at ``scheduler``."""
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        if "://" not in scheduler:
+            raise StudyError(f"--scheduler takes an address like tcp://HOST:8786, got {scheduler!r}")
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise StudyError(f"--scheduler {scheduler}: cannot connect ({' '.join(str(exc).split())})") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n = default_workers() if workers is None else workers
+    if n < 1:
+        raise StudyError(f"--workers must be >= 1, got {n}")
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+
+
+def _check_workers(client: Any, scheduler: str | None, stream: TextIO) -> None:
+    if scheduler is not None and not client.scheduler_info().get("workers"):
+        print(f"waiting for a worker to join {scheduler} (start one with: ./scanner dask worker {scheduler})",
+              file=stream, flush=True)
+        client.wait_for_workers(1)
+    answers = client.run(_probe_worker, on_error="return")
+    bad = {w: a for w, a in answers.items() if a != "ok"}
+    if bad:
+        worker, error = next(iter(bad.items()))
+        raise StudyError(f"worker {worker} cannot run study points ({type(error).__name__}: {error}); "
+                         "start workers in the project's environment: ./scanner dask worker ADDRESS")
+
+
+class Progress:
+    """Points done, failed and the estimated time left, on one line of ``stream``."""
+
+    WIDTH = 24
+
+    def __init__(self, total: int, before: int, stream: TextIO, every_s: float = 10.0) -> None:
+        self.total, self.before, self.stream = total, before, stream
+        self.start = time.monotonic()
+        self.tty = getattr(stream, "isatty", lambda: False)()
+        self.every_s = every_s
+        self._last = -float("inf")
+        self._shown: tuple[int, int] | None = None
+        self.done = before
+        self.failed = 0
+
+    def update(self, done: int, failed: int, force: bool = False) -> None:
+        self.done, self.failed = done, failed
+        now = time.monotonic()
+        if not (self.tty or force or now - self._last >= self.every_s) or (not self.tty and self._shown == (done, failed)):
+            return
+        self._last, self._shown = now, (done, failed)
+        elapsed = now - self.start
+        ran = done - self.before
+        left = self.total - done
+        eta = f"about {_clock(elapsed / ran * left)} left" if ran and left else ("done" if not left else "estimating")
+        filled = int(self.WIDTH * done / max(self.total, 1))
+        bar = "#" * filled + "." * (self.WIDTH - filled)
+        line = (f"[{bar}] {done}/{self.total} points ({failed} failed"
+                + (f", {self.before} from before" if self.before else "") + f"), {_clock(elapsed)} elapsed, {eta}")
+        print(("\r" + line + "\033[K") if self.tty else line, end="" if self.tty else "\n", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        self.update(self.done, self.failed, force=True)
+        if self.tty:
+            print(file=self.stream, flush=True)
+
+
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+
+@dataclass
+class Outcome:
+    """How a call of :func:`run_plan` ended."""
+
+    total: int
+    before: int  # points already in the table (resume)
+    ran: int  # points recorded by this call
+    failed: int  # failed rows in the table
+    wall_s: float
+    interrupted: bool = False
+    lost: str | None = None  # why the cluster was lost, when it was
+
+    @property
+    def complete(self) -> bool:
+        return self.before + self.ran == self.total
+
+
+def results_table(plan: Plan, out_dir: Path, resume: bool) -> ResultsTable:
+    """The study's results table in ``out_dir`` (existing rows loaded when resuming)."""
+    study = plan.study
+    labels = [a.name for a in study.grid if a.named]
+    meta = {"name": study.name, "source": study.source, "base": study.base, "duration_s": plan.base_duration_s,
+            "engine": plan.engine, "points": len(plan.points), "fingerprint": plan.fingerprint}
+    return ResultsTable(out_dir / "results.parquet", leading=labels + list(study.parameters),
+                        order={p.id: p.index for p in plan.points}, metadata=meta, resume=resume)
+
+
+def _leading_values(plan: Plan) -> dict[str, dict[str, Any]]:
+    return {p.id: {**p.labels, **p.values} for p in plan.points}
+
+
+def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, workers: int | None = None,
+             resume: bool = False, stream: TextIO | None = None,
+             on_row: Callable[[dict[str, Any]], None] | None = None) -> Outcome:
+    """Run every point of ``plan`` not yet in ``out_dir/results.parquet``; see the module docstring."""
+    stream = sys.stderr if stream is None else stream
+    out = Path(out_dir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.monotonic()
+    with results_table(plan, out, resume) as table:
+        done = table.done_ids
+        todo = [p for p in plan.points if p.id not in done]
+        failed = sum(1 for r in table.rows() if r.get("status") != "ok")
+        outcome = Outcome(len(plan.points), len(done), 0, failed, 0.0)
+        if not todo:
+            outcome.wall_s = time.monotonic() - start
+            return outcome
+        leading = _leading_values(plan)
+        bags = str(out / "bags") if plan.engine == "graph" else None
+        tag = hashlib.sha256(f"{plan.fingerprint}{out}".encode()).hexdigest()[:10]
+        progress = Progress(len(plan.points), len(done), stream)
+        progress.update(len(done), failed, force=True)
+        with dask_client(scheduler, workers) as client:
+            from distributed import as_completed
+
+            _check_workers(client, scheduler, stream)
+            futures = {}
+            for p in todo:
+                task = PointTask(p.id, plan.study.base, p.overrides(plan.study.fixed), plan.study.duration_s, plan.engine, bags)
+                futures[client.submit(run_point, task, key=f"scanner-study-{tag}-{p.id}")] = p
+            pending = as_completed(list(futures))
+            try:
+                while not pending.is_empty():
+                    batch = pending.next_batch(block=False)
+                    if not batch:
+                        time.sleep(POLL_S)
+                        continue
+                    rows = []
+                    for future in batch:
+                        point = futures.pop(future)
+                        row = _row_of(future, point)
+                        if row is None:  # the cluster is gone: stop with what is recorded
+                            outcome.lost = "the scheduler connection was lost"
+                            break
+                        rows.append({**row, **leading[point.id]})
+                    added = table.add(rows)
+                    outcome.ran += added
+                    outcome.failed += sum(1 for r in rows if r["status"] != "ok")
+                    for r in rows:
+                        if on_row is not None:
+                            on_row(r)
+                    progress.update(outcome.before + outcome.ran, outcome.failed)
+                    if outcome.lost:
+                        break
+            except KeyboardInterrupt:
+                outcome.interrupted = True
+            finally:
+                progress.close()
+                if futures:
+                    client.cancel(list(futures))
+    outcome.wall_s = time.monotonic() - start
+    return outcome
+
+
+def _row_of(future: Any, point: Any) -> dict[str, Any] | None:
+    """The row a finished future stands for; ``None`` when its result was lost with the cluster."""
+    from distributed import KilledWorker
+
+    if future.cancelled():
+        return None
+    try:
+        return future.result()
+    except KilledWorker as exc:
+        return {"id": point.id, "status": "failed", "wall_s": None,
+                "error": f"KilledWorker: the point's worker died every time it ran it ({' '.join(str(exc).split())})"}
+    except Exception as exc:
+        # run_point never raises: this is a worker that could not even take the task.
+        raise StudyError(f"point {point.id} could not run on its worker ({type(exc).__name__}: {exc}); "
+                         "check the workers' environment (./scanner dask worker ADDRESS)") from None

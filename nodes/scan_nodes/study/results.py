@@ -1,0 +1,172 @@
+"""The results table of a study: ``DIR/results.parquet``, one row per point, never lost.
+
+Columns: ``id``; one per named grid axis (the value's name); one per study parameter, named
+``node.param``; ``status`` (``ok`` or ``failed``), ``error`` (one line, or null), ``wall_s`` (the
+point's wall-clock time in its worker); then every metric of ``./scanner analyze --json``
+flattened with dots (``mirrors.large.phase_lag_deg``, ``scan.steady.rms_m``; see
+:func:`scan_nodes.study.run.flatten_metrics`), in name order. Rows are in plan order, whatever
+order the points finished in, so an interrupted and resumed study gives the same table as one
+run straight through. The schema metadata ``scanner.study`` (JSON) names the study, its base,
+engine and the fingerprint that ``--resume`` checks.
+
+How rows are appended: the whole table is rewritten after each batch of finished points, to a
+temporary file in the same directory which is then renamed over ``results.parquet``
+(``os.replace``, atomic on POSIX) after an ``fsync``. So the file is at every instant a complete
+table of every point finished so far: an interruption (SIGINT, a killed client, a full disk
+during the write) loses at most the points still running, never a recorded one, and any tool
+reads it at any time (pyarrow, pandas, polars, DuckDB). A Parquet dataset directory (one file
+per point) would append without rewriting, but leaves thousands of small files whose schemas
+differ (a failed point has no metric columns) and that readers must unify; rewriting costs a
+few milliseconds per point at a thousand rows (``./scanner bench study`` shows the whole
+overhead), small against a point's run. Rows are keyed by ``id``: a point that arrives twice
+(a task re-run after its worker died) is kept once.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from scan_nodes.study.errors import StudyError
+
+METADATA_KEY = b"scanner.study"
+FIXED_BEFORE = ("id",)
+FIXED_AFTER = ("status", "error", "wall_s")
+
+
+def _column_type(values: Sequence[Any]) -> Any:
+    import pyarrow as pa
+
+    present = [v for v in values if v is not None]
+    if present and all(isinstance(v, bool) for v in present):
+        return pa.bool_()
+    if present and all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+        return pa.int64()
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
+        return pa.float64()  # also a column of nulls only: metrics are numbers
+    return pa.string()
+
+
+def _as_type(values: Sequence[Any], kind: Any) -> list[Any]:
+    import pyarrow as pa
+
+    if kind == pa.string():
+        from scan_nodes.sim.graph import format_value
+
+        return [v if v is None or isinstance(v, str) else format_value(v) for v in values]
+    if kind == pa.float64():
+        return [None if v is None else float(v) for v in values]
+    return list(values)
+
+
+class ResultsTable:
+    """``DIR/results.parquet`` of one study (a context manager; see the module docstring).
+
+    ``leading`` are the label and parameter columns in order; ``order`` gives each point id's
+    place in the plan; ``metadata`` is stored in the file and ``metadata['fingerprint']`` must
+    match an existing file's for ``resume``.
+    """
+
+    def __init__(self, path: str | Path, *, leading: Sequence[str], order: Mapping[str, int],
+                 metadata: Mapping[str, Any], resume: bool) -> None:
+        self.path = Path(path)
+        self._leading = tuple(leading)
+        self._order = dict(order)
+        self._metadata = dict(metadata)
+        self._rows: dict[str, dict[str, Any]] = {}
+        if self.path.exists():
+            if not resume:
+                raise StudyError(f"{self.path} exists: --resume continues that study, or give another --out")
+            self._load()
+
+    def _load(self) -> None:
+        import pyarrow.parquet as pq
+
+        try:
+            table = pq.read_table(self.path)
+        except (OSError, ValueError) as exc:
+            raise StudyError(f"{self.path} is not a readable results table: {exc}") from None
+        meta = json.loads((table.schema.metadata or {}).get(METADATA_KEY, b"{}"))
+        if meta.get("fingerprint") != self._metadata.get("fingerprint"):
+            raise StudyError(f"{self.path} holds the results of another study, engine or parameters "
+                             f"({meta.get('source', 'unknown')}, engine {meta.get('engine', '?')}); "
+                             "--resume needs the same study file and engine, or give another --out")
+        for row in table.to_pylist():
+            self._rows[row["id"]] = row
+
+    def __enter__(self) -> ResultsTable:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        # Every add() already wrote the file; nothing is pending.
+        return None
+
+    @property
+    def done_ids(self) -> set[str]:
+        return set(self._rows)
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Every row, in plan order."""
+        return [self._rows[i] for i in sorted(self._rows, key=lambda i: (self._order.get(i, len(self._order)), i))]
+
+    def add(self, rows: Iterable[Mapping[str, Any]]) -> int:
+        """Add finished points (a point already present is kept as it is) and rewrite the file; the number added."""
+        added = 0
+        for row in rows:
+            if row["id"] not in self._rows:
+                self._rows[row["id"]] = dict(row)
+                added += 1
+        if added:
+            self._write()
+        return added
+
+    def columns(self) -> list[str]:
+        names: set[str] = set()
+        for row in self._rows.values():
+            names.update(row)
+        fixed = set(FIXED_BEFORE) | set(FIXED_AFTER) | set(self._leading)
+        return [*FIXED_BEFORE, *self._leading, *FIXED_AFTER, *sorted(names - fixed)]
+
+    def to_arrow(self) -> Any:
+        import pyarrow as pa
+
+        rows = self.rows()
+        arrays, fields = [], []
+        for name in self.columns():
+            values = [row.get(name) for row in rows]
+            kind = pa.string() if name in ("id", "status", "error") else _column_type(values)
+            arrays.append(pa.array(_as_type(values, kind), type=kind))
+            fields.append(pa.field(name, kind))
+        meta = {METADATA_KEY: json.dumps(self._metadata, sort_keys=True).encode()}
+        return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
+
+    def _write(self) -> None:
+        import pyarrow.parquet as pq
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        try:
+            with open(tmp, "wb") as handle:
+                pq.write_table(self.to_arrow(), handle)
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.replace(tmp, self.path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+        dir_fd = os.open(self.path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)  # the rename itself survives a crash
+        finally:
+            os.close(dir_fd)
+
+
+def read_results(path: str | Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The rows and the ``scanner.study`` metadata of a results table."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    return table.to_pylist(), json.loads((table.schema.metadata or {}).get(METADATA_KEY, b"{}"))
