@@ -75,7 +75,6 @@ def main(argv: list[str] | None = None) -> int:
         return fail("--resume needs --out DIR, the directory of the study to continue")
     try:
         study = load_study(args.study)
-        print(f"study {study.name}: checking {study.n_points} points ...", file=sys.stderr, flush=True)
         plan = check_study(study, args.engine, allow_large=args.yes)
     except StudyError as exc:
         return fail(str(exc))

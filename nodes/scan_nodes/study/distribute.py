@@ -55,11 +55,15 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _probe_worker() -> str:
-    # Sent by value (cloudpickle): runs on a worker even where scan_nodes is missing, to say so.
+def _prepare_worker() -> str:
+    """Run on every worker before the points: fails where ``scan_nodes`` is missing, and loads
+    what every point needs (the solver's compiled kernels, the analysis), so a worker's first
+    point does not pay for it (its ``wall_s`` would be inflated by seconds)."""
     import importlib
 
     importlib.import_module("scan_nodes.study.run")
+    importlib.import_module("scan_nodes.analysis.report")
+    importlib.import_module("scan_nodes.core.timeoptimal").warm_up()
     return "ok"
 
 
@@ -83,16 +87,41 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     n = default_workers() if workers is None else workers
     if n < 1:
         raise StudyError(f"--workers must be >= 1, got {n}")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+    # No dashboard; the scheduler's small HTTP server (health, metrics) on a free local port, so
+    # that several studies (or another Dask cluster on 8787) never collide.
+    cluster = None
     try:
+        with _sigint_deferred():  # a half-started cluster cannot be closed cleanly
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
         client = Client(cluster)
         try:
             yield client
         finally:
             client.close()
     finally:
-        cluster.close()
+        if cluster is not None:
+            with _sigint_deferred():
+                cluster.close()
+
+
+@contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Hold a SIGINT that arrives inside the block and raise it (KeyboardInterrupt) after it."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt
 
 
 def _check_workers(client: Any, scheduler: str | None, stream: TextIO) -> None:
@@ -100,7 +129,7 @@ def _check_workers(client: Any, scheduler: str | None, stream: TextIO) -> None:
         print(f"waiting for a worker to join {scheduler} (start one with: ./scanner dask worker {scheduler})",
               file=stream, flush=True)
         client.wait_for_workers(1)
-    answers = client.run(_probe_worker, on_error="return")
+    answers = client.run(_prepare_worker, on_error="return")
     bad = {w: a for w, a in answers.items() if a != "ok"}
     if bad:
         worker, error = next(iter(bad.items()))

@@ -1,0 +1,253 @@
+"""Studies on real Dask clusters: every point exactly once, whatever happens to the run.
+
+One small study (30 points of 0.1 s at 0.1 ms control) is run straight through on a
+``LocalCluster`` of two worker processes; that table is the reference. The same study then
+runs on a scheduler and a worker started as separate processes over TCP (``./scanner dask``),
+with a worker SIGKILLed mid-study, and as ``./scanner study`` interrupted by SIGINT and resumed:
+each must give the reference table (wall-clock columns aside), with every point once. Each
+point's values are also held to the same point run in this process (runs are deterministic
+across processes).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from conftest import requires_ros
+
+pytestmark = requires_ros
+
+STUDY = """\
+description: a small study for the tests
+base: sine-0.1ms-u20
+duration_s: 0.1
+grid:
+  large_controller.u0_v: [10, 12.5, 15, 17.5, 20]
+  small_controller.u0_v: [15, 20, 25]
+  friction:
+    "with": {large_plant.friction_tc_nm: 0.1, small_plant.friction_tc_nm: 0.1}
+    "without": {large_plant.friction_tc_nm: 0.0, small_plant.friction_tc_nm: 0.0}
+"""
+POINTS = 5 * 3 * 2
+CLI = [sys.executable, "-m", "scan_nodes.cli.main"]
+
+
+def wait_for(predicate, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def deterministic(path: Path) -> tuple[object, list[dict]]:
+    """The table's schema (with metadata) and rows without the wall-clock columns; NaN as a text,
+    so that equal tables compare equal (NaN != NaN)."""
+    import math
+
+    import pyarrow.parquet as pq
+
+    from scan_nodes.study.run import is_wall_clock
+
+    table = pq.read_table(path)
+    table = table.select([c for c in table.column_names if not is_wall_clock(c)])
+    nan = lambda v: "NaN" if isinstance(v, float) and math.isnan(v) else v  # noqa: E731
+    return table.schema, [{k: nan(v) for k, v in row.items()} for row in table.to_pylist()]
+
+
+def same_table(a: Path, b: Path) -> bool:
+    (schema_a, rows_a), (schema_b, rows_b) = deterministic(a), deterministic(b)
+    return schema_a.equals(schema_b, check_metadata=True) and rows_a == rows_b
+
+
+def rows_done(path: Path) -> int:
+    import pyarrow.parquet as pq
+
+    return pq.read_metadata(path).num_rows if path.exists() else 0
+
+
+@pytest.fixture(scope="module")
+def study_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("study") / "small.yaml"
+    path.write_text(STUDY)
+    return path
+
+
+@pytest.fixture(scope="module")
+def plan(study_file: Path):
+    from scan_nodes.study.check import check_study
+    from scan_nodes.study.spec import load_study
+
+    return check_study(load_study(str(study_file)), "core")
+
+
+@pytest.fixture(scope="module")
+def reference(plan, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The study straight through on a LocalCluster of 2 worker processes."""
+    from scan_nodes.study.distribute import run_plan
+
+    out = tmp_path_factory.mktemp("reference")
+    outcome = run_plan(plan, out, workers=2)
+    assert outcome.complete and outcome.ran == POINTS and outcome.failed == 0
+    return out / "results.parquet"
+
+
+def test_local_cluster_of_two_workers_runs_every_point_once(plan, reference: Path) -> None:
+    import pyarrow.parquet as pq
+
+    from scan_nodes.study.run import PointTask, is_wall_clock, run_point
+
+    rows = pq.read_table(reference).to_pylist()
+    assert [r["id"] for r in rows] == [p.id for p in plan.points]
+    assert {r["status"] for r in rows} == {"ok"}
+    # Two points again in this process: the workers' values are the values of the point.
+    for row, point in ((rows[0], plan.points[0]), (rows[-1], plan.points[-1])):
+        mine = run_point(PointTask(point.id, plan.study.base, point.overrides(plan.study.fixed), plan.study.duration_s, "core"))
+        for key, value in mine.items():
+            if not is_wall_clock(key):
+                assert row[key] == value or (value != value and row[key] != row[key]), key
+
+
+def test_local_cluster_has_the_workers_asked_for() -> None:
+    from scan_nodes.study.distribute import dask_client
+
+    with dask_client(workers=2) as client:
+        workers = client.scheduler_info()["workers"].values()
+        assert len(workers) == 2 and all(w["nthreads"] == 1 for w in workers)
+        assert len({w["host"] + str(w.get("pid", w["id"])) for w in workers}) == 2
+
+
+class Cluster:
+    """A ``dask scheduler`` and workers, each its own process, started with ``./scanner dask``."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self.processes: list[subprocess.Popen] = []
+        self.workers: list[subprocess.Popen] = []
+        file = folder / "scheduler.json"
+        self.scheduler = self._start(["dask", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                      "--scheduler-file", str(file)], "scheduler")
+        wait_for(lambda: file.exists() and file.stat().st_size > 0, 60, "the scheduler's address")
+        time.sleep(0.2)  # the file is written in one go, but let it be complete
+        self.address = json.loads(file.read_text())["address"]
+
+    def _start(self, args: list[str], name: str) -> subprocess.Popen:
+        log = open(self.folder / f"{name}.log", "w")
+        process = subprocess.Popen(CLI + args, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        self.processes.append(process)
+        return process
+
+    def add_worker(self) -> subprocess.Popen:
+        n = len(self.workers)
+        worker = self._start(["dask", "worker", self.address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                              "--name", f"w{n}"], f"worker{n}")
+        self.workers.append(worker)
+        return worker
+
+    def wait_for_workers(self, n: int) -> None:
+        from distributed import Client
+
+        with Client(self.address, timeout=30) as client:
+            client.wait_for_workers(n, timeout=120)
+
+    def stop(self) -> None:
+        for process in reversed(self.processes):
+            if process.poll() is None:
+                process.terminate()
+        for process in reversed(self.processes):
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+@pytest.fixture
+def cluster(tmp_path: Path) -> Iterator[Cluster]:
+    c = Cluster(tmp_path)
+    try:
+        yield c
+    finally:
+        c.stop()
+
+
+def test_scheduler_and_worker_as_separate_processes_over_tcp(plan, reference: Path, cluster: Cluster, tmp_path: Path) -> None:
+    from scan_nodes.study.distribute import run_plan
+
+    assert cluster.address.startswith("tcp://127.0.0.1:")
+    cluster.add_worker()
+    cluster.wait_for_workers(1)
+    outcome = run_plan(plan, tmp_path / "out", scheduler=cluster.address)
+    assert outcome.complete and outcome.failed == 0
+    assert same_table(tmp_path / "out" / "results.parquet", reference)
+
+
+def test_a_worker_killed_mid_study_and_every_point_once(plan, reference: Path, cluster: Cluster, tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    from scan_nodes.study.distribute import run_plan
+
+    victim = cluster.add_worker()
+    cluster.add_worker()
+    cluster.wait_for_workers(2)
+    seen: list[str] = []
+    killed_after: list[int] = []
+
+    def on_row(row: dict) -> None:
+        seen.append(row["id"])
+        if not killed_after:
+            victim.send_signal(signal.SIGKILL)  # a worker with points queued and one running
+            victim.wait(timeout=30)
+            killed_after.append(len(seen))
+
+    outcome = run_plan(plan, tmp_path / "out", scheduler=cluster.address, on_row=on_row)
+    assert killed_after and killed_after[0] < POINTS  # the kill was mid-study
+    assert outcome.complete and outcome.failed == 0
+    ids = [r["id"] for r in pq.read_table(tmp_path / "out" / "results.parquet").to_pylist()]
+    assert ids == [p.id for p in plan.points]  # every point, once
+    assert sorted(seen) == sorted(ids)
+    assert same_table(tmp_path / "out" / "results.parquet", reference)
+
+
+def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study_file: Path, reference: Path,
+                                                                          tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    table = out / "results.parquet"
+    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: rows_done(table) >= 2 or run.poll() is not None, 180, "the first points")
+        run.send_signal(signal.SIGINT)
+        stdout, stderr = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert run.returncode == 130, stderr
+    interrupted_rows = rows_done(table)
+    assert 2 <= interrupted_rows < POINTS, "the study must be interrupted mid-way"
+    assert "--resume" in stderr.strip().splitlines()[-1]
+    assert (out / "summary.md").read_text().count("INCOMPLETE") == 1
+
+    again = subprocess.run(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--resume"],
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert f"from before" in again.stderr or interrupted_rows == POINTS
+    assert same_table(table, reference)
+    assert "complete" in (out / "summary.md").read_text()
+
+    # Resuming a complete study runs nothing and changes nothing.
+    before = table.read_bytes()
+    third = subprocess.run(CLI + ["study", str(study_file), "--out", str(out), "--resume"], capture_output=True, text=True,
+                           timeout=300)
+    assert third.returncode == 0, third.stderr
+    assert table.read_bytes() == before

@@ -1,0 +1,118 @@
+"""The results table: every finished point is in the file at once, once, in plan order; never lost.
+
+Rows here are hand-made (no run needed): what is checked is the table, not the metrics.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ORDER = {f"g{i:03d}": i for i in range(4)}
+META = {"name": "t", "fingerprint": "abc", "engine": "core"}
+
+
+def _row(i: int, **metrics: object) -> dict:
+    return {"id": f"g{i:03d}", "large_controller.u0_v": 10 + i, "status": "ok", "error": None, "wall_s": 0.5, **metrics}
+
+
+def _table(path: Path, resume: bool = False, meta: dict | None = None):
+    from scan_nodes.study.results import ResultsTable
+
+    return ResultsTable(path, leading=["large_controller.u0_v"], order=ORDER, metadata=meta or META, resume=resume)
+
+
+def test_each_add_is_in_the_file_at_once(tmp_path: Path) -> None:
+    from scan_nodes.study.results import read_results
+
+    path = tmp_path / "results.parquet"
+    with _table(path) as table:
+        table.add([_row(2, **{"scan.steady.rms_m": 1.5})])
+        rows, meta = read_results(path)
+        assert [r["id"] for r in rows] == ["g002"] and rows[0]["scan.steady.rms_m"] == 1.5
+        assert meta == META
+        table.add([_row(0, **{"scan.steady.rms_m": 2.5})])
+        assert [r["id"] for r in read_results(path)[0]] == ["g000", "g002"]  # plan order, not arrival order
+
+
+def test_a_point_added_twice_is_kept_once(tmp_path: Path) -> None:
+    from scan_nodes.study.results import read_results
+
+    path = tmp_path / "results.parquet"
+    with _table(path) as table:
+        assert table.add([_row(1, **{"x": 1.0})]) == 1
+        assert table.add([_row(1, **{"x": 2.0}), _row(3)]) == 1
+    rows = read_results(path)[0]
+    assert [r["id"] for r in rows] == ["g001", "g003"] and rows[0]["x"] == 1.0
+
+
+def test_columns_order_and_types(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = tmp_path / "results.parquet"
+    with _table(path) as table:
+        table.add([_row(0, **{"b.metric": 1, "a.metric": 0.5, "c.flag": True}),
+                   {"id": "g001", "large_controller.u0_v": 11, "status": "failed", "error": "ValueError: x", "wall_s": 0.1}])
+    schema = pq.read_schema(path)
+    assert schema.names == ["id", "large_controller.u0_v", "status", "error", "wall_s", "a.metric", "b.metric", "c.flag"]
+    assert schema.field("b.metric").type == pa.int64() and schema.field("a.metric").type == pa.float64()
+    assert schema.field("c.flag").type == pa.bool_() and schema.field("error").type == pa.string()
+    failed = pq.read_table(path).to_pylist()[1]
+    assert failed["status"] == "failed" and failed["a.metric"] is None and failed["error"] == "ValueError: x"
+
+
+def test_an_existing_table_needs_resume(tmp_path: Path) -> None:
+    from scan_nodes.study.errors import StudyError
+
+    path = tmp_path / "results.parquet"
+    with _table(path) as table:
+        table.add([_row(0)])
+    with pytest.raises(StudyError, match="exists: --resume continues that study"):
+        _table(path)
+    with _table(path, resume=True) as table:
+        assert table.done_ids == {"g000"}
+
+
+def test_resume_refuses_the_table_of_another_study(tmp_path: Path) -> None:
+    from scan_nodes.study.errors import StudyError
+
+    path = tmp_path / "results.parquet"
+    with _table(path) as table:
+        table.add([_row(0)])
+    with pytest.raises(StudyError, match="holds the results of another study"):
+        _table(path, resume=True, meta={**META, "fingerprint": "other"})
+
+
+def test_resumed_table_equals_the_one_written_straight_through(tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    rows = [_row(i, **{"m.x": float(i), "m.none": None, "m.text": "cosine"}) for i in range(4)]
+    with _table(tmp_path / "straight.parquet") as table:
+        table.add(rows)
+    with _table(tmp_path / "resumed.parquet") as table:
+        table.add([rows[3], rows[1]])
+    with _table(tmp_path / "resumed.parquet", resume=True) as table:
+        table.add([rows[0], rows[2]])
+    assert pq.read_table(tmp_path / "resumed.parquet").equals(pq.read_table(tmp_path / "straight.parquet"), check_metadata=True)
+
+
+def test_a_write_that_fails_leaves_the_previous_table(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import pyarrow.parquet as pq
+
+    from scan_nodes.study.results import read_results
+
+    path = tmp_path / "results.parquet"
+    with _table(path) as table:
+        table.add([_row(0)])
+
+        def half_write(table_: object, where: object, **kwargs: object) -> None:
+            where.write(b"PAR1 half a file")  # type: ignore[attr-defined]
+            raise OSError(28, "No space left on device")
+
+        monkeypatch.setattr(pq, "write_table", half_write)
+        with pytest.raises(OSError):
+            table.add([_row(1)])
+    assert [r["id"] for r in read_results(path)[0]] == ["g000"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.parquet"]  # no temporary file left
