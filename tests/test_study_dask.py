@@ -130,6 +130,7 @@ class Cluster:
     """A ``dask scheduler`` and workers, each its own process, started with ``./scanner dask``."""
 
     def __init__(self, folder: Path) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
         self.folder = folder
         self.processes: list[subprocess.Popen] = []
         self.workers: list[subprocess.Popen] = []
@@ -216,6 +217,37 @@ def test_a_worker_killed_mid_study_and_every_point_once(plan, reference: Path, c
     assert ids == [p.id for p in plan.points]  # every point, once
     assert sorted(seen) == sorted(ids)
     assert same_table(tmp_path / "out" / "results.parquet", reference)
+
+
+def test_a_lost_scheduler_stops_the_study_and_resume_completes_it(plan, reference: Path, cluster: Cluster,
+                                                                  tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    from scan_nodes.study.distribute import run_plan
+
+    cluster.add_worker()
+    cluster.wait_for_workers(1)
+
+    def on_row(row: dict) -> None:
+        if cluster.scheduler.poll() is None:
+            cluster.scheduler.send_signal(signal.SIGKILL)
+            cluster.scheduler.wait(timeout=30)
+
+    out = tmp_path / "out"
+    outcome = run_plan(plan, out, scheduler=cluster.address, on_row=on_row)
+    assert outcome.lost and not outcome.complete
+    recorded = [r["id"] for r in pq.read_table(out / "results.parquet").to_pylist()]
+    assert 1 <= len(recorded) < POINTS and len(set(recorded)) == len(recorded)
+
+    second = Cluster(tmp_path / "second")
+    try:
+        second.add_worker()
+        second.wait_for_workers(1)
+        resumed = run_plan(plan, out, scheduler=second.address, resume=True)
+    finally:
+        second.stop()
+    assert resumed.complete and resumed.before == len(recorded) and resumed.ran == POINTS - len(recorded)
+    assert same_table(out / "results.parquet", reference)
 
 
 def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study_file: Path, reference: Path,

@@ -2,7 +2,8 @@
 
 - ``solver``: time-optimal solve times per design, cold and inside the closed loop;
 - ``graph``: real-time factors of the node graph, the project's engine beside rclpy's stock
-  executor.
+  executor;
+- ``study``: points per second of a design study on the local Dask cluster, 1 and 2 workers.
 """
 
 from __future__ import annotations
@@ -10,7 +11,8 @@ from __future__ import annotations
 import importlib
 import sys
 
-BENCHMARKS = {"solver": "scan_nodes.cli.bench_solver", "graph": "scan_nodes.cli.bench_graph"}
+BENCHMARKS = {"solver": "scan_nodes.cli.bench_solver", "graph": "scan_nodes.cli.bench_graph",
+              "study": "scan_nodes.cli.bench_study"}
 
 
 def main(argv: list[str] | None = None) -> int:

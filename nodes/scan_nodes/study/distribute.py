@@ -72,6 +72,10 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     """A ``distributed.Client``: of a new LocalCluster, or of the cluster at ``scheduler``."""
     from distributed import Client, LocalCluster
 
+    # The client's own log lines (reconnection attempts with tracebacks when a scheduler goes
+    # away) would bury the study's one-line report of the same event.
+    for name in ("distributed.client", "distributed.comm", "distributed.core"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     if scheduler is not None:
         if "://" not in scheduler:
             raise StudyError(f"--scheduler takes an address like tcp://HOST:8786, got {scheduler!r}")
@@ -187,7 +191,8 @@ class Outcome:
     before: int  # points already in the table (resume)
     ran: int  # points recorded by this call
     failed: int  # failed rows in the table
-    wall_s: float
+    wall_s: float  # the whole call: cluster start, worker preparation, points
+    points_wall_s: float = 0.0  # from the points' submission to the last one recorded
     interrupted: bool = False
     lost: str | None = None  # why the cluster was lost, when it was
 
@@ -239,6 +244,7 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
             for p in todo:
                 task = PointTask(p.id, plan.study.base, p.overrides(plan.study.fixed), plan.study.duration_s, plan.engine, bags)
                 futures[client.submit(run_point, task, key=f"scanner-study-{tag}-{p.id}")] = p
+            submitted = time.monotonic()
             pending = as_completed(list(futures))
             try:
                 while not pending.is_empty():
@@ -261,21 +267,29 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
                         if on_row is not None:
                             on_row(r)
                     progress.update(outcome.before + outcome.ran, outcome.failed)
+                    outcome.points_wall_s = time.monotonic() - submitted
                     if outcome.lost:
                         break
             except KeyboardInterrupt:
                 outcome.interrupted = True
             finally:
                 progress.close()
-                if futures:
-                    client.cancel(list(futures))
+                if futures and client.status == "running":
+                    try:
+                        client.cancel(list(futures))
+                    except (OSError, TimeoutError):
+                        pass  # the scheduler went away meanwhile: nothing left to cancel
     outcome.wall_s = time.monotonic() - start
     return outcome
 
 
 def _row_of(future: Any, point: Any) -> dict[str, Any] | None:
     """The row a finished future stands for; ``None`` when its result was lost with the cluster."""
+    import asyncio
+    import concurrent.futures
+
     from distributed import KilledWorker
+    from distributed.comm.core import CommClosedError
 
     if future.cancelled():
         return None
@@ -284,6 +298,8 @@ def _row_of(future: Any, point: Any) -> dict[str, Any] | None:
     except KilledWorker as exc:
         return {"id": point.id, "status": "failed", "wall_s": None,
                 "error": f"KilledWorker: the point's worker died every time it ran it ({' '.join(str(exc).split())})"}
+    except (CommClosedError, OSError, TimeoutError, asyncio.CancelledError, concurrent.futures.CancelledError):
+        return None  # the connection to the scheduler broke while fetching the result
     except Exception as exc:
         # run_point never raises: this is a worker that could not even take the task.
         raise StudyError(f"point {point.id} could not run on its worker ({type(exc).__name__}: {exc}); "

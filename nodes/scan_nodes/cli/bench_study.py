@@ -1,0 +1,72 @@
+"""``./scanner bench study``: throughput of a study on the local Dask cluster, on 1 and on 2 workers.
+
+The same study (default: ``report-design`` shortened to 0.5 s a point, 16 points whose costs
+range from the 4 ms loops to the 0.1 ms ones) runs once per worker count into a temporary
+directory. ``wall_s`` is the time from the points' submission to the last one written (the
+results table rewritten after every point included); ``startup_s`` is what comes before it
+(the local cluster's start and every worker loading the solver's compiled kernels and the
+analysis). ``--json`` prints the rows with the keys ``engine``, ``workers``, ``points``,
+``wall_s``, ``points_per_s`` (and ``startup_s``, ``study``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="./scanner bench study", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--json", action="store_true", help="print the rows as JSON")
+    parser.add_argument("--study", default="report-design", help="study file or shipped study (default report-design)")
+    parser.add_argument("--duration", type=float, default=0.5, metavar="S", help="simulated seconds a point (default 0.5)")
+    parser.add_argument("--engine", default="core", choices=("core", "graph"), help="engine (default core)")
+    parser.add_argument("--workers", type=int, action="append", metavar="N", help="worker counts to run (default 1 and 2)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    import dataclasses
+
+    from scan_nodes.study.check import check_study
+    from scan_nodes.study.distribute import run_plan
+    from scan_nodes.study.errors import StudyError
+    from scan_nodes.study.spec import load_study
+
+    args = build_parser().parse_args(argv)
+    try:
+        study = dataclasses.replace(load_study(args.study), duration_s=args.duration)
+        plan = check_study(study, args.engine)
+    except StudyError as exc:
+        print(f"scanner bench study: {exc}", file=sys.stderr)
+        return 2
+    rows = []
+    for workers in args.workers or [1, 2]:
+        with tempfile.TemporaryDirectory(prefix="scanner-bench-study-") as tmp:
+            outcome = run_plan(plan, Path(tmp), workers=workers, stream=io.StringIO())
+        if not outcome.complete or outcome.failed:
+            print(f"scanner bench study: the run on {workers} workers did not complete ({outcome.failed} failed)", file=sys.stderr)
+            return 1
+        rows.append({"study": study.name, "engine": plan.engine, "workers": workers, "points": outcome.ran,
+                     "wall_s": round(outcome.points_wall_s, 3), "points_per_s": round(outcome.ran / outcome.points_wall_s, 3),
+                     "startup_s": round(outcome.wall_s - outcome.points_wall_s, 3)})
+        if not args.json:
+            print(f"  {workers} worker(s) done", file=sys.stderr)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(f"study {study.name} ({len(plan.points)} points, {args.duration:g} s simulated each), engine {plan.engine}")
+    print(f"{'workers':>7} {'points':>7} {'wall_s':>8} {'points/s':>9} {'x 1 worker':>11} {'startup_s':>10}")
+    for row in rows:
+        speedup = row["points_per_s"] / rows[0]["points_per_s"]
+        print(f"{row['workers']:>7} {row['points']:>7} {row['wall_s']:>8.2f} {row['points_per_s']:>9.2f} {speedup:>10.2f}x "
+              f"{row['startup_s']:>10.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
