@@ -99,15 +99,25 @@ def _isolate_ros_traffic() -> None:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
 
 
+def _quiet_recorder() -> None:
+    # The recorder logs one INFO line per bag: a study's bags are listed in its table instead.
+    import rclpy.logging
+
+    rclpy.logging.set_logger_level("recorder", rclpy.logging.LoggingSeverity.WARN)
+
+
 def graph_metrics(spec: Any, bags_dir: str, point_id: str) -> dict[str, Any]:
     """Run ``spec`` as the node graph, bag in ``bags_dir/point_id``; ``analyze``'s metrics of the bag."""
     from scan_nodes.analysis.report import analyze_bag
     from scan_nodes.sim.inprocess import run_in_process
 
     _isolate_ros_traffic()
+    _quiet_recorder()
     final = Path(bags_dir) / point_id
-    partial = Path(bags_dir) / f".{point_id}.partial-{uuid.uuid4().hex[:8]}"
-    partial.parent.mkdir(parents=True, exist_ok=True)
+    # Recorded as <partial>/<id> (the bag's files are named after its directory), moved when done.
+    partial_dir = Path(bags_dir) / f".partial-{point_id}-{uuid.uuid4().hex[:8]}"
+    partial = partial_dir / point_id
+    partial_dir.mkdir(parents=True)
     try:
         summary = run_in_process(spec, str(partial))
         if summary.interrupted:
@@ -120,6 +130,7 @@ def graph_metrics(spec: Any, bags_dir: str, point_id: str) -> dict[str, Any]:
             if final.exists():
                 shutil.rmtree(final)
             os.replace(partial, final)
+        shutil.rmtree(partial_dir, ignore_errors=True)
     return metrics
 
 

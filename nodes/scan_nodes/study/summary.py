@@ -112,6 +112,11 @@ def _short(label: str) -> str:
 # ---------------------------------------------------------------------------------------- plots
 
 
+def _plot_axes(study: Study) -> list[Axis]:
+    """Grid axes by number of values, largest first (file order on ties): x axis, lines, panels."""
+    return sorted(study.grid, key=lambda a: (-len(a.labels), study.grid.index(a)))
+
+
 def _panels(study: Study, fixed_axes: Sequence[Axis]) -> list[dict[str, str]]:
     rest = [a for a in study.grid if a not in fixed_axes]
     return [dict(zip((a.name for a in rest), combo)) for combo in itertools.product(*(a.labels for a in rest))] or [{}]
@@ -134,8 +139,9 @@ def plot_metric_vs_axis(study: Study, rows: Sequence[Mapping[str, Any]], metric:
 
     if not study.grid:
         return None
-    x_axis = study.grid[0]
-    line_axis = study.grid[1] if len(study.grid) > 1 else None
+    ordered = _plot_axes(study)
+    x_axis = ordered[0]
+    line_axis = ordered[1] if len(ordered) > 1 else None
     panels = _panels(study, [x_axis] + ([line_axis] if line_axis else []))
     cells = _grid_cells(study, rows)
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels) + 1, 3.6), squeeze=False, sharey=True)
@@ -168,17 +174,21 @@ def plot_heatmap(study: Study, rows: Sequence[Mapping[str, Any]], metric: str, p
 
     if len(study.grid) < 2:
         return None
-    ya, xa = study.grid[0], study.grid[1]
+    xa, ya = _plot_axes(study)[:2]
     panels = _panels(study, [ya, xa])
     cells = _grid_cells(study, rows)
+    grids = [np.array([[_cell_value(cells, study, {**panel, ya.name: y, xa.name: x}, metric) for x in xa.labels]
+                       for y in ya.labels]) for panel in panels]
+    finite = np.concatenate([g[np.isfinite(g)] for g in grids])
+    low, high = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     fig, axes = plt.subplots(1, len(panels), figsize=(1.3 * len(xa.labels) * len(panels) + 2.5, 0.7 * len(ya.labels) + 2.2),
                              squeeze=False)
-    for ax, panel in zip(axes[0], panels):
-        grid = np.array([[_cell_value(cells, study, {**panel, ya.name: y, xa.name: x}, metric) for x in xa.labels]
-                         for y in ya.labels])
-        image = ax.imshow(grid, cmap="viridis", aspect="auto")
+    for ax, panel, grid in zip(axes[0], panels, grids):
+        # One colour scale for every panel, so that panels compare by colour too.
+        image = ax.imshow(grid, cmap="viridis", aspect="auto", vmin=low, vmax=high)
         for (i, j), v in np.ndenumerate(grid):
-            ax.text(j, i, _fmt(v), ha="center", va="center", fontsize=7, color="white" if np.isfinite(v) else "black")
+            bright = np.isfinite(v) and high > low and (v - low) / (high - low) > 0.6
+            ax.text(j, i, _fmt(v), ha="center", va="center", fontsize=7, color="black" if bright or not np.isfinite(v) else "white")
         ax.set_xticks(range(len(xa.labels)), [_short(x) for x in xa.labels], rotation=20, fontsize=8)
         ax.set_yticks(range(len(ya.labels)), [_short(y) for y in ya.labels], fontsize=8)
         ax.set_xlabel(_short(xa.name))
@@ -337,10 +347,11 @@ def write_summary(plan: Plan, rows: Sequence[Mapping[str, Any]], out_dir: str | 
             continue
         stem = m.replace(".", "_")
         if study.grid and (study.monte_carlo is None or study.grid_size > 1):
-            if (p := plot_metric_vs_axis(study, rows, m, plots / f"{stem}_vs_{study.grid[0].name}.png")) is not None:
-                figures.append((f"{m} against {study.grid[0].name}", p))
+            axes = _plot_axes(study)
+            if (p := plot_metric_vs_axis(study, rows, m, plots / f"{stem}_vs_{axes[0].name}.png")) is not None:
+                figures.append((f"{m} against {axes[0].name}", p))
             if (p := plot_heatmap(study, rows, m, plots / f"{stem}_heatmap.png")) is not None:
-                figures.append((f"{m} over {study.grid[0].name} x {study.grid[1].name}", p))
+                figures.append((f"{m} over {axes[0].name} x {axes[1].name}", p))
         if study.monte_carlo is not None:
             if (p := plot_histogram(study, rows, m, plots / f"{stem}_histogram.png")) is not None:
                 figures.append((f"histogram of {m}", p))
