@@ -227,3 +227,19 @@ def test_point_overrides_are_what_sim_p_takes() -> None:
     point = study.points()[0]
     parsed = {f"{n}.{p}": v for n, p, v in map(parse_override, point.overrides(study.fixed))}
     assert parsed == {"demand_generator.large.phase_shift_deg": 9.58, **point.values}
+
+
+@requires_ros
+def test_the_readmes_example_study_is_valid(repo: Path) -> None:
+    import yaml
+
+    from scan_nodes.study.check import check_study
+    from scan_nodes.study.spec import parse_study
+
+    readme = (repo / "README.md").read_text()
+    block = readme.split("**The study file**", 1)[1].split("```yaml\n", 1)[1].split("```", 1)[0]
+    study = parse_study(yaml.safe_load(block), "README.md", "example")
+    plan = check_study(study, "core")
+    assert len(plan.points) == 2 * 2 * 100
+    amplitudes = {p.values["demand_generator.small.amplitude_deg"] for p in plan.points}
+    assert all(-3.57 * 1.01 <= a <= -3.57 * 0.99 for a in amplitudes)  # relative to the report's -3.57 deg
