@@ -243,3 +243,16 @@ def test_the_readmes_example_study_is_valid(repo: Path) -> None:
     assert len(plan.points) == 2 * 2 * 100
     amplitudes = {p.values["demand_generator.small.amplitude_deg"] for p in plan.points}
     assert all(-3.57 * 1.01 <= a <= -3.57 * 0.99 for a in amplitudes)  # relative to the report's -3.57 deg
+
+
+@requires_ros
+@pytest.mark.parametrize("address, expected", [
+    ("localhost:8786", "--scheduler takes an address like tcp://HOST:8786, got 'localhost:8786'"),
+    ("tcp://127.0.0.1:9", "--scheduler tcp://127.0.0.1:9: cannot connect"),  # the discard port: nothing listens
+], ids=["no-protocol", "nothing-listening"])
+def test_a_scheduler_that_cannot_be_used_is_one_line(address: str, expected: str, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    code, err = _run_cli(tmp_path, GOOD_HEAD + GRID, capsys, "--scheduler", address)
+    assert code == 2
+    err = [line for line in err if not line.startswith("study ")]  # the line saying what runs where
+    assert len(err) == 1 and err[0].startswith("scanner study: ") and expected in err[0], err

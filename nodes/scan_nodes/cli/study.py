@@ -71,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail("--workers sizes the local cluster; with --scheduler the cluster has the workers you started")
     if args.workers is not None and args.workers < 1:
         return fail(f"--workers must be >= 1, got {args.workers}")
+    if args.scheduler is not None and "://" not in args.scheduler:
+        return fail(f"--scheduler takes an address like tcp://HOST:8786, got {args.scheduler!r}")
     if args.resume and not args.out:
         return fail("--resume needs --out DIR, the directory of the study to continue")
     try:
@@ -89,13 +91,18 @@ def main(argv: list[str] | None = None) -> int:
     from scan_nodes.study.distribute import results_table, run_plan
     from scan_nodes.study.summary import write_summary
 
+    def recorded_rows() -> list[dict]:
+        return results_table(plan, out, resume=True).rows() if (out / "results.parquet").exists() else []
+
+    before = len(recorded_rows()) if args.resume else 0
     try:
         outcome = run_plan(plan, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume)
     except StudyError as exc:
-        return fail(str(exc), 1)
+        # Before any point ran (no scheduler there, workers without the project): a set-up error.
+        return fail(str(exc), 2 if len(recorded_rows()) == before else 1)
     except KeyboardInterrupt:  # during the cluster's start or shutdown
         outcome = None
-    rows = results_table(plan, out, resume=True).rows() if (out / "results.parquet").exists() else []
+    rows = recorded_rows()
     summary = write_summary(plan, rows, out, wall_s=outcome.wall_s if outcome else None) if rows else None
     again = f"./scanner study {shlex.quote(args.study)} --out {shlex.quote(str(out))} --resume" + (
         f" --engine {plan.engine}" if plan.engine != "core" else "")

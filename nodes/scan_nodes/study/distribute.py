@@ -55,12 +55,22 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _prepare_worker() -> str:
+def _prepare_worker(local: bool) -> str:
     """Run on every worker before the points: fails where ``scan_nodes`` is missing, and loads
     what every point needs (the solver's compiled kernels, the analysis), so a worker's first
-    point does not pay for it (its ``wall_s`` would be inflated by seconds)."""
-    import importlib
+    point does not pay for it (its ``wall_s`` would be inflated by seconds).
 
+    A worker of our own local cluster ignores SIGINT: Ctrl-C in a terminal reaches the whole
+    process group, and the study (which stops the cluster itself) is the one to answer it.
+    """
+    import importlib
+    import signal
+
+    if local:
+        try:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        except ValueError:  # not the worker process's main thread: leave it
+            pass
     importlib.import_module("scan_nodes.study.run")
     importlib.import_module("scan_nodes.analysis.report")
     importlib.import_module("scan_nodes.core.timeoptimal").warm_up()
@@ -133,7 +143,7 @@ def _check_workers(client: Any, scheduler: str | None, stream: TextIO) -> None:
         print(f"waiting for a worker to join {scheduler} (start one with: ./scanner dask worker {scheduler})",
               file=stream, flush=True)
         client.wait_for_workers(1)
-    answers = client.run(_prepare_worker, on_error="return")
+    answers = client.run(_prepare_worker, scheduler is None, on_error="return")
     bad = {w: a for w, a in answers.items() if a != "ok"}
     if bad:
         worker, error = next(iter(bad.items()))
@@ -234,12 +244,12 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
         leading = _leading_values(plan)
         bags = str(out / "bags") if plan.engine == "graph" else None
         tag = hashlib.sha256(f"{plan.fingerprint}{out}".encode()).hexdigest()[:10]
-        progress = Progress(len(plan.points), len(done), stream)
-        progress.update(len(done), failed, force=True)
         with dask_client(scheduler, workers) as client:
             from distributed import as_completed
 
             _check_workers(client, scheduler, stream)
+            progress = Progress(len(plan.points), len(done), stream)
+            progress.update(len(done), failed, force=True)
             futures = {}
             for p in todo:
                 task = PointTask(p.id, plan.study.base, p.overrides(plan.study.fixed), plan.study.duration_s, plan.engine, bags)
