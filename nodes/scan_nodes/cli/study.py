@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # during the cluster's start or shutdown
         outcome = None
     rows = recorded_rows()
-    summary = write_summary(plan, rows, out, wall_s=outcome.wall_s if outcome else None) if rows else None
+    summary = write_summary(plan, rows, out, wall_s=outcome.wall_s if outcome and outcome.ran else None) if rows else None
     again = f"./scanner study {shlex.quote(args.study)} --out {shlex.quote(str(out))} --resume" + (
         f" --engine {plan.engine}" if plan.engine != "core" else "")
     failed = sum(1 for r in rows if r.get("status") != "ok")
@@ -114,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     if outcome.lost:
         print(f"stopped: {outcome.lost}; {recorded}; continue with: {again}", file=sys.stderr)
         return 1
-    print(f"done: {recorded} in {outcome.wall_s:.1f} s" + (f"; summary {summary}" if summary else ""))
+    took = f" in {outcome.wall_s:.1f} s" if outcome.ran else " (nothing left to run)"
+    print(f"done: {recorded}{took}" + (f"; summary {summary}" if summary else ""))
     return 0
 
 

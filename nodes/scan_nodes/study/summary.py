@@ -112,6 +112,16 @@ def _short(label: str) -> str:
 # ---------------------------------------------------------------------------------------- plots
 
 
+def _save(fig: Any, title: str, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _plot_axes(study: Study) -> list[Axis]:
     """Grid axes by number of values, largest first (file order on ties): x axis, lines, panels."""
     return sorted(study.grid, key=lambda a: (-len(a.labels), study.grid.index(a)))
@@ -161,11 +171,7 @@ def plot_metric_vs_axis(study: Study, rows: Sequence[Mapping[str, Any]], metric:
         if line_axis is not None:
             ax.legend(fontsize=8)
     axes[0][0].set_ylabel(metric, fontsize=8)
-    fig.suptitle(f"{study.name}: {metric}", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, f"{study.name}: {metric}", path)
 
 
 def plot_heatmap(study: Study, rows: Sequence[Mapping[str, Any]], metric: str, path: Path) -> Path | None:
@@ -195,11 +201,7 @@ def plot_heatmap(study: Study, rows: Sequence[Mapping[str, Any]], metric: str, p
         ax.set_ylabel(_short(ya.name))
         ax.set_title(_panel_title(panel), fontsize=9)
         fig.colorbar(image, ax=ax, shrink=0.8)
-    fig.suptitle(f"{study.name}: {metric}", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, f"{study.name}: {metric}", path)
 
 
 def plot_histogram(study: Study, rows: Sequence[Mapping[str, Any]], metric: str, path: Path) -> Path | None:
@@ -225,11 +227,7 @@ def plot_histogram(study: Study, rows: Sequence[Mapping[str, Any]], metric: str,
         ax.legend(fontsize=7)
     ax.set_xlabel(metric, fontsize=8)
     ax.set_ylabel("samples")
-    ax.set_title(f"{study.name}: {metric}", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, f"{study.name}: {metric}", path)
 
 
 # --------------------------------------------------------------------------------------- markdown
@@ -366,7 +364,8 @@ def write_summary(plan: Plan, rows: Sequence[Mapping[str, Any]], out_dir: str | 
     lines += [f"- {line}" for line in describe(study)]
     lines.append("")
     lines += _claim_section(plan, rows)
-    lines += _metrics_section([m for m in metrics if m not in missing])
+    claimed = [c.metric for c in study.claims if c.metric not in metrics]
+    lines += _metrics_section(list(dict.fromkeys(m for m in metrics + claimed if m in available or not rows)))
     if missing:
         lines += [f"Metrics named by the study but not in the results: {', '.join(missing)}.", ""]
     lines += _grid_table(study, rows, [m for m in metrics if m not in missing])
