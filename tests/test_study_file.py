@@ -81,6 +81,9 @@ BAD_FOR_THE_NODES = [
      "large_controller: parameter u0_v must be a number in (0, 100] V"),
     ("periods-do-not-fit", GOOD_HEAD + "grid:\n  large_controller.control_period_s: [0.001, 0.0015]\n",
      "every period must be a multiple of the smallest one"),
+    ("relative-non-numeric",
+     GOOD_HEAD + "monte_carlo:\n  samples: 2\n  seed: 1\n  params:\n    large_controller.aim: {uniform: [0.9, 1.1], relative: true}\n",
+     "relative needs a numeric nominal value, the node holds 'latest'"),
     ("not-modelled-by-core", GOOD_HEAD + "grid:\n  large_plant.initial_angle_deg: [0.0, 1.0]\n",
      "the pure loop (--engine core) does not model it: use --engine graph"),
 ]

@@ -27,7 +27,7 @@ from typing import Any
 
 from scan_nodes.sim.graph import GraphError, GraphSpec
 from scan_nodes.study.errors import StudyError
-from scan_nodes.study.seam import resolve_run
+from scan_nodes.study.seam import nominal_value, resolve_run
 from scan_nodes.study.spec import Point, Scalar, Study
 
 ENGINES = ("core", "graph")
@@ -128,10 +128,11 @@ def check_study(study: Study, engine: str = "core", *, allow_large: bool = False
     nominal = {}
     for name in study.relative_parameters:
         node, param = _split(name)
-        value = declared[node][param]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise StudyError(f"{study.source}: monte_carlo.params.{name}: relative needs a numeric parameter, its value is {value!r}")
-        nominal[name] = float(value)
+        value = nominal_value(node, param, declared[node][param])
+        if value is None:
+            raise StudyError(f"{study.source}: monte_carlo.params.{name}: relative needs a numeric nominal value, "
+                             f"the node holds {declared[node][param]!r}")
+        nominal[name] = value
     points = study.points(nominal)
     first = dict(points[0].values)
     variants = _variants(study, first, points)

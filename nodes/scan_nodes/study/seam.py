@@ -53,3 +53,19 @@ def resolve_run(base: str, overrides: Sequence[str] = (), duration_s: float | No
     except ImportError:
         resolve = _resolve_run
     return resolve(scenario=base, overrides=tuple(overrides), duration_s=duration_s)
+
+
+def nominal_value(node: str, param: str, declared: Any) -> float | None:
+    """The nominal value of ``node.param`` for a relative distribution: the value the node holds
+    (the base's, or its default), or, for a plant's physical constant left at its default, the
+    report's section-3 value for that mirror (issue 10, item 5: declared as 'unset' there)."""
+    if isinstance(declared, (int, float)) and not isinstance(declared, bool):
+        return float(declared)
+    if declared is None and node.endswith("_plant"):
+        try:  # issue 10, item 5's table of the plant's physical constants, once it exists
+            from scan_nodes.core.plant import PlantConfig
+        except ImportError:
+            return None
+        value = PlantConfig.report_defaults(node.split("_", 1)[0]).get(param)
+        return None if value is None else float(value)
+    return None
