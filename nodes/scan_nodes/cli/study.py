@@ -83,8 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out) if args.out else default_out_dir(study.name)
     if not args.resume and (out / "results.parquet").exists():
         return fail(f"{out / 'results.parquet'} exists: --resume continues that study, or give another --out")
-    where = args.scheduler or f"a local cluster of {args.workers or 'one worker per core'}"
-    where = where if args.scheduler else where + (" workers" if args.workers else "")
+    where = args.scheduler or ("a local cluster of " + (f"{args.workers} workers" if args.workers else "one worker per core"))
     print(f"study {study.name}: {len(plan.points)} points, engine {plan.engine}, on {where}; results in {out}",
           file=sys.stderr, flush=True)
 

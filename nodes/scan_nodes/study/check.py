@@ -43,9 +43,6 @@ class Plan:
     fingerprint: str
     base_duration_s: float
 
-    def spec_of(self, point: Point) -> GraphSpec:
-        return resolve_run(self.study.base, point.overrides(self.study.fixed), self.study.duration_s).spec
-
 
 def _nodes_of(spec: GraphSpec) -> dict[str, dict[str, Any]]:
     """Declared parameters (name -> value) of every node ``spec`` builds; raises ParameterError."""

@@ -263,16 +263,17 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
                         time.sleep(POLL_S)
                         continue
                     rows = []
-                    for future in batch:
-                        point = futures.pop(future)
-                        row = _row_of(future, point)
-                        if row is None:  # the cluster is gone: stop with what is recorded
-                            outcome.lost = "the scheduler connection was lost"
-                            break
-                        rows.append({**row, **leading[point.id]})
-                    added = table.add(rows)
-                    outcome.ran += added
-                    outcome.failed += sum(1 for r in rows if r["status"] != "ok")
+                    try:
+                        for future in batch:
+                            point = futures.pop(future)
+                            row = _row_of(future, point)
+                            if row is None:  # the cluster is gone: stop with what is recorded
+                                outcome.lost = "the scheduler connection was lost"
+                                break
+                            rows.append({**row, **leading[point.id]})
+                    finally:  # the batch's finished points are kept whatever comes next
+                        outcome.ran += table.add(rows)
+                    outcome.failed = sum(1 for r in table.rows() if r.get("status") != "ok")
                     for r in rows:
                         if on_row is not None:
                             on_row(r)
