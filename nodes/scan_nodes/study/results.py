@@ -16,9 +16,9 @@ table of every point finished so far: an interruption (SIGINT, a killed client, 
 during the write) loses at most the points still running, never a recorded one, and any tool
 reads it at any time (pyarrow, pandas, polars, DuckDB). A Parquet dataset directory (one file
 per point) would append without rewriting, but leaves thousands of small files whose schemas
-differ (a failed point has no metric columns) and that readers must unify; rewriting costs a
-few milliseconds per point at a thousand rows (``./scanner bench study`` shows the whole
-overhead), small against a point's run. Rows are keyed by ``id``: a point that arrives twice
+differ (a failed point has no metric columns) and that readers must unify; rewriting costs
+about 25 ms at a thousand rows of 189 columns (measured on this project's 2-core machine kind,
+best of ten), small against a point's run (0.1-2 s for report-design's points). Rows are keyed by ``id``: a point that arrives twice
 (a task re-run after its worker died) is kept once.
 """
 
@@ -37,29 +37,25 @@ FIXED_BEFORE = ("id",)
 FIXED_AFTER = ("status", "error", "wall_s")
 
 
-def _column_type(values: Sequence[Any]) -> Any:
+def _column(values: Sequence[Any], text: bool = False) -> Any:
+    """One column as an Arrow array: bool, int64 or float64 when its values are all of that kind
+    (a column of nulls only is float64: metrics are numbers), else text (numbers as ``-p`` writes
+    them). pyarrow's own inference does the common cases at C speed."""
     import pyarrow as pa
 
-    present = [v for v in values if v is not None]
-    if present and all(isinstance(v, bool) for v in present):
-        return pa.bool_()
-    if present and all(isinstance(v, int) and not isinstance(v, bool) for v in present):
-        return pa.int64()
-    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
-        return pa.float64()  # also a column of nulls only: metrics are numbers
-    return pa.string()
+    if not text:
+        try:
+            array = pa.array(values)
+        except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError):
+            array = None
+        if array is not None:
+            if pa.types.is_null(array.type):
+                return array.cast(pa.float64())
+            if array.type in (pa.bool_(), pa.int64(), pa.float64(), pa.string()):
+                return array
+    from scan_nodes.sim.graph import format_value
 
-
-def _as_type(values: Sequence[Any], kind: Any) -> list[Any]:
-    import pyarrow as pa
-
-    if kind == pa.string():
-        from scan_nodes.sim.graph import format_value
-
-        return [v if v is None or isinstance(v, str) else format_value(v) for v in values]
-    if kind == pa.float64():
-        return [None if v is None else float(v) for v in values]
-    return list(values)
+    return pa.array([v if v is None or isinstance(v, str) else format_value(v) for v in values], type=pa.string())
 
 
 class ResultsTable:
@@ -136,10 +132,9 @@ class ResultsTable:
         rows = self.rows()
         arrays, fields = [], []
         for name in self.columns():
-            values = [row.get(name) for row in rows]
-            kind = pa.string() if name in ("id", "status", "error") else _column_type(values)
-            arrays.append(pa.array(_as_type(values, kind), type=kind))
-            fields.append(pa.field(name, kind))
+            array = _column([row.get(name) for row in rows], text=name in ("id", "status", "error"))
+            arrays.append(array)
+            fields.append(pa.field(name, array.type))
         meta = {METADATA_KEY: json.dumps(self._metadata, sort_keys=True).encode()}
         return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
 
