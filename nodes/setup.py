@@ -15,6 +15,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/scenarios", sorted(glob("scenarios/*.yaml"))),
+        (f"share/{PACKAGE}/studies", sorted(glob("studies/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
