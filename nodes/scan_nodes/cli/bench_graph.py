@@ -1,4 +1,4 @@
-"""``./scanner bench graph``: real-time factors of the node graph, project engine vs stock.
+"""``./scanner bench graph``: real-time factors of the node graph, project engine vs stock, and the core loop.
 
 For each scenario (``section7.2``: 0.1 ms steps; ``section6``: 1 ms steps) it runs, with full
 recording to a temporary bag:
@@ -6,10 +6,13 @@ recording to a temporary bag:
 - the project's lockstep engine in one process (``engine=project, processes=false``);
 - the same nodes on rclpy's stock ``SingleThreadedExecutor`` driven by ``/clock``
   (``engine=stock``), over a shorter stretch because it is slow;
-- the project's lockstep over separate processes (``processes=true``), unless ``--no-processes``.
+- the project's lockstep over separate processes (``processes=true``), unless ``--no-processes``;
+- the pure core closed loop that the graph equals value for value
+  (:func:`scan_nodes.core.closedloop.simulate`, ``engine=core``), without ROS and without a bag.
 
 It prints a table with each figure's ratio to the stock one; ``--json`` prints a list of rows
-with the keys ``scenario``, ``engine``, ``processes`` and ``real_time_factor``.
+with the keys ``scenario``, ``engine``, ``processes``, ``real_time_factor``, ``wall_s`` and
+``steps_per_s`` (engine steps per wall-clock second).
 """
 
 from __future__ import annotations
@@ -18,11 +21,14 @@ import argparse
 import json
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from scan_nodes.sim.scenarios import scenario
 
 SCENARIOS = ("section7.2", "section6")
+ENGINES = ("project", "stock", "core")
+WARM_UP_S = 0.01  # a short core run first: numba's cache is loaded before the timed run
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,38 +37,74 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=1.0, metavar="S", help="simulated seconds per project run (default 1)")
     parser.add_argument("--stock-steps", type=int, default=400, metavar="N", help="steps of each stock run (default 400)")
     parser.add_argument("--process-duration", type=float, default=0.2, metavar="S", help="simulated seconds per multi-process run (default 0.2)")
+    parser.add_argument("--core-duration", type=float, default=2.0, metavar="S", help="simulated seconds per core run (default 2)")
     parser.add_argument("--no-processes", action="store_true", help="skip the multi-process runs")
     parser.add_argument("--scenario", action="append", choices=SCENARIOS, help="only this scenario (repeatable)")
+    parser.add_argument("--engine", action="append", choices=ENGINES, help="only this engine (repeatable)")
     return parser
+
+
+def _row(name: str, engine: str, processes: bool, steps: int, simulated_s: float, wall_s: float) -> dict[str, object]:
+    return {
+        "scenario": name,
+        "engine": engine,
+        "processes": processes,
+        "real_time_factor": simulated_s / wall_s if wall_s > 0 else float("inf"),
+        "wall_s": wall_s,
+        "steps_per_s": steps / wall_s if wall_s > 0 else float("inf"),
+    }
+
+
+def _run_core(name: str, duration_s: float) -> dict[str, object]:
+    from scan_nodes.core.closedloop import simulate
+    from scan_nodes.sim.reference import closedloop_config
+
+    base = scenario(name).spec
+    simulate(closedloop_config(base.with_overrides({}, WARM_UP_S)))
+    config = closedloop_config(base.with_overrides({}, duration_s))
+    start = time.perf_counter()
+    result = simulate(config)
+    wall = time.perf_counter() - start
+    steps = round(result.duration_s / result.dt_s) + 1  # instants 0, dt, ..., duration
+    return _row(name, "core", False, steps, result.duration_s, wall)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from scan_nodes.sim.inprocess import run_in_process
-    from scan_nodes.sim.multiprocess import run_in_processes
-    from scan_nodes.sim.stock import run_stock
-
+    engines = args.engine or ENGINES
     rows = []
     with tempfile.TemporaryDirectory(prefix="scanner-bench-") as tmp:
         for name in args.scenario or SCENARIOS:
             base = scenario(name).spec
-            project = run_in_process(base.with_overrides({}, args.duration), str(Path(tmp) / f"{name}-project"))
-            stock = run_stock(base, str(Path(tmp) / f"{name}-stock"), max_steps=args.stock_steps)
-            rows.append({"scenario": name, "engine": "project", "processes": False, "real_time_factor": project.real_time_factor})
-            rows.append({"scenario": name, "engine": "stock", "processes": False, "real_time_factor": stock.real_time_factor})
-            if not args.no_processes:
-                multi = run_in_processes(base.with_overrides({}, args.process_duration), str(Path(tmp) / f"{name}-processes"))
-                rows.append({"scenario": name, "engine": "project", "processes": True, "real_time_factor": multi.real_time_factor})
+            if "project" in engines:
+                from scan_nodes.sim.inprocess import run_in_process
+
+                run = run_in_process(base.with_overrides({}, args.duration), str(Path(tmp) / f"{name}-project"))
+                rows.append(_row(name, "project", False, run.steps, run.simulated_s, run.wall_s))
+            if "stock" in engines:
+                from scan_nodes.sim.stock import run_stock
+
+                run = run_stock(base, str(Path(tmp) / f"{name}-stock"), max_steps=args.stock_steps)
+                rows.append(_row(name, "stock", False, run.steps, run.simulated_s, run.wall_s))
+            if "project" in engines and not args.no_processes:
+                from scan_nodes.sim.multiprocess import run_in_processes
+
+                run = run_in_processes(base.with_overrides({}, args.process_duration), str(Path(tmp) / f"{name}-processes"))
+                rows.append(_row(name, "project", True, run.steps, run.simulated_s, run.wall_s))
+            if "core" in engines:
+                rows.append(_run_core(name, args.core_duration))
             if not args.json:
                 print(f"  {name} done", file=sys.stderr)
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
     stock_rtf = {r["scenario"]: r["real_time_factor"] for r in rows if r["engine"] == "stock"}
-    print(f"{'scenario':<12} {'engine':<8} {'processes':<10} {'real-time factor':>17} {'x stock':>8}")
+    print(f"{'scenario':<12} {'engine':<8} {'processes':<10} {'real-time factor':>17} {'wall s':>8} {'steps/s':>10} {'x stock':>8}")
     for r in rows:
-        ratio = r["real_time_factor"] / stock_rtf[r["scenario"]]
-        print(f"{r['scenario']:<12} {r['engine']:<8} {str(r['processes']).lower():<10} {r['real_time_factor']:>16.3f}x {ratio:>7.1f}x")
+        stock = stock_rtf.get(r["scenario"])
+        ratio = f"{r['real_time_factor'] / stock:>7.1f}x" if stock else f"{'-':>8}"
+        print(f"{r['scenario']:<12} {r['engine']:<8} {str(r['processes']).lower():<10} {r['real_time_factor']:>16.3f}x "
+              f"{r['wall_s']:>8.2f} {r['steps_per_s']:>10.0f} {ratio}")
     return 0
 
 
