@@ -32,8 +32,9 @@ details that reproduces the report's runs (model-facts, "Closed-loop tracking"):
   the nominal design has complex eigenvalues and is rejected (the method needs real ones).
 
 Solver failures never raise: the output keeps the previous command (``fallback`` and
-``failed`` set).  The hot path avoids numpy: the prediction is scalar arithmetic and the solver is
-called through its numba fast path.
+``failed`` set).  The control law itself is compiled (:mod:`scan_nodes.core._controller_kernel`:
+the prediction and the output rule, around the solver's numba fast path) and shared with the
+closed loop's kernel; this module checks the inputs and builds the :class:`ControlDecision`.
 """
 
 from __future__ import annotations
@@ -43,6 +44,11 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
+from . import _controller_kernel as _ck
+from . import _timeoptimal_kernel as _solver_kernel
+from . import timeoptimal
 from .actuator import MIRRORS, ORDERS, check_choice, linear_model
 from .timeoptimal import TimeOptimalSolver
 
@@ -55,10 +61,11 @@ __all__ = [
     "ControlDecision",
     "TrackingController",
     "benchmark",
+    "warm_up",
 ]
 
 AIMS = ("latest", "next")
-OUTPUT_RULES = ("bang", "average", "rounded")
+OUTPUT_RULES = ("bang", "average", "rounded")  # index = the kernel's RULE_* code
 TARGET_MODES = ("auto", "static", "equilibrium")
 CONTROLLER_DESIGNS = ("c0", "damped")  # real eigenvalues: the time-optimal method applies
 DEFAULT_TIE_S = 0.5e-6  # model-facts: a first interval shorter than ~0.5 us is a numerical tie
@@ -164,14 +171,26 @@ class TrackingController:
         self._static_hold = 0.0  # a static [phi_d, 0, 0] target is held by 0 V only for c = 0
         self.solver = TimeOptimalSolver(self.model, -self._u0, self._u0, warm_start=config.warm_start)
         self._kernel, self._ws = self.solver.fast_path()
-        from . import _timeoptimal_kernel as kernel_layout
-
-        self._out_d = kernel_layout.WS_OUT_D
-        self._out_nint = kernel_layout.WS_OUT_NINT
-        self._out_err = kernel_layout.WS_OUT_ERR
+        self._out_d = _solver_kernel.WS_OUT_D
+        self._out_nint = _solver_kernel.WS_OUT_NINT
+        self._out_err = _solver_kernel.WS_OUT_ERR
         phi, gamma = self.model.zoh(self._ts)
-        self._phi = tuple(float(v) for v in phi.ravel())
-        self._gamma = tuple(float(v) for v in gamma)
+        # The control law's constants, for the compiled steps shared with the closed loop.
+        cws = _ck.new_workspace()
+        cws[_ck.N] = self._n
+        cws[_ck.U0] = self._u0
+        cws[_ck.TS] = self._ts
+        cws[_ck.TIE] = self._tie
+        cws[_ck.PREDICTION] = 1.0 if config.prediction else 0.0
+        cws[_ck.DELAY] = 1.0 if config.computation_delay else 0.0
+        cws[_ck.RULE] = OUTPUT_RULES.index(config.output_rule)
+        cws[_ck.EQUILIBRIUM] = 1.0 if self._equilibrium else 0.0
+        cws[_ck.K_CURRENT] = self._k_current
+        cws[_ck.K_HOLD] = self._k_hold
+        cws[_ck.STATIC_HOLD] = self._static_hold
+        cws[_ck.PHI : _ck.PHI + self._n * self._n] = phi.ravel()
+        cws[_ck.GAMMA : _ck.GAMMA + self._n] = gamma
+        self._cws = cws
         self.reset()
 
     def reset(self) -> None:
@@ -184,6 +203,12 @@ class TrackingController:
     def committed_voltage(self) -> float:
         """The voltage that the next :meth:`step` will return (applied from the next instant)."""
         return self._committed
+
+    def fast_path(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(controller_ws, solver_ws)`` for compiled callers of the steps in
+        :mod:`scan_nodes.core._controller_kernel` (the closed loop's kernel), which then keep the
+        controller's state themselves, starting from :meth:`reset`'s."""
+        return self._cws, self._ws
 
     # ------------------------------------------------------------------ hot path
     def step(
@@ -205,107 +230,68 @@ class TrackingController:
             phi_d = float(demand_angle)
         if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2) and math.isfinite(phi_d)):
             raise ValueError(f"measured_state and the demand must be finite, got {list(measured_state)}, {phi_d}")
-        u_now = self._committed
-        if cfg.prediction:
-            ph, g = self._phi, self._gamma
-            if n == 3:
-                s0 = ph[0] * x0 + ph[1] * x1 + ph[2] * x2 + g[0] * u_now
-                s1 = ph[3] * x0 + ph[4] * x1 + ph[5] * x2 + g[1] * u_now
-                s2 = ph[6] * x0 + ph[7] * x1 + ph[8] * x2 + g[2] * u_now
-            else:
-                s0 = ph[0] * x0 + ph[1] * x1 + g[0] * u_now
-                s1 = ph[2] * x0 + ph[3] * x1 + g[1] * u_now
-                s2 = 0.0
-        else:
-            s0, s1, s2 = x0, x1, x2
-        f2 = self._k_current * phi_d
-        hold = self._k_hold * phi_d if self._equilibrium else self._static_hold
+        # The same three compiled steps as the closed loop's kernel: problem, solve, decide.
+        s0, s1, s2, f2, hold = _ck.problem(self._cws, x0, x1, x2, phi_d, self._committed)
         t0 = time.perf_counter()
         sign, _first, total, ok = self._kernel(self._ws, s0, s1, s2, phi_d, 0.0, f2, self._last_sign)
         solve_time = time.perf_counter() - t0
+        voltage, new_voltage, saturated, self._committed, self._last_sign, failed = _ck.decide(
+            self._cws, self._ws, sign, ok, hold, self._committed, self._last_sign, self._last_output
+        )
+        self._last_output = new_voltage
         if ok:
             ws = self._ws
-            nint = int(ws[self._out_nint])
-            intervals = tuple(float(ws[self._out_d + k]) for k in range(nint))
+            intervals = tuple(float(ws[self._out_d + k]) for k in range(int(ws[self._out_nint])))
             error = float(ws[self._out_err])
-            u_new = self._output(int(sign), intervals, hold)
-            failed = False
-            if sign != 0:
-                self._last_sign = int(sign)
         else:
             intervals = ()
             total = math.nan
             error = math.nan
             sign = 0
-            u_new = self._last_output  # keep the previous command
-            failed = True
-        self._last_output = u_new
-        if cfg.computation_delay:
-            self._committed = u_new
-            voltage = u_now
-        else:
-            voltage = u_new
-        solved_from = (s0, s1, s2) if n == 3 else (s0, s1)
-        target = (phi_d, 0.0, f2) if n == 3 else (phi_d, 0.0)
+        return self.decision(voltage, new_voltage, saturated, sign, intervals, total, (s0, s1, s2), phi_d, f2, hold,
+                             solve_time, error, failed)
+
+    def decision(
+        self,
+        voltage: float,
+        next_voltage: float,
+        saturated: bool,
+        sign: int,
+        intervals: tuple[float, ...],
+        total_time_s: float,
+        start: tuple[float, float, float],
+        demand_angle: float,
+        f2: float,
+        hold: float,
+        solve_time_s: float,
+        terminal_error: float,
+        failed: bool,
+    ) -> ControlDecision:
+        """The :class:`ControlDecision` of one period's results (from :meth:`step` or a compiled loop).
+
+        ``start`` is the solver's start padded to 3 entries, ``f2`` the target's third entry
+        (both cut to the model order here).
+        """
+        n = self._n
         return ControlDecision(
-            voltage,
-            u_new,
-            abs(voltage) >= self._u0,
+            float(voltage),
+            float(next_voltage),
+            bool(saturated),
             int(sign),
             intervals,
-            float(total),
-            solved_from,
-            cfg.prediction,
-            target,
-            phi_d,
+            float(total_time_s),
+            tuple(float(v) for v in start[:n]),
+            self.config.prediction,
+            (float(demand_angle), 0.0, float(f2)) if n == 3 else (float(demand_angle), 0.0),
+            float(demand_angle),
             -self._u0,
             self._u0,
-            hold,
-            solve_time,
-            error,
-            failed,
-            failed,
+            float(hold),
+            float(solve_time_s),
+            float(terminal_error),
+            bool(failed),
+            bool(failed),
         )
-
-    def _output(self, sign: int, intervals: tuple[float, ...], hold: float) -> float:
-        """The period's voltage from the plan (``sign`` of its first interval) by the output rule."""
-        u0 = self._u0
-        if sign == 0:
-            return hold
-        rule = self.config.output_rule
-        if rule == "bang":
-            # Voltage of the plan tie_s after its start: a shorter first interval is a tie.
-            elapsed = 0.0
-            s = sign
-            for d in intervals:
-                elapsed += d
-                if elapsed > self._tie:
-                    return u0 if s > 0 else -u0
-                s = -s
-            return hold
-        ts = self._ts
-        if rule == "average":
-            acc = 0.0
-            elapsed = 0.0
-            s = sign
-            for d in intervals:
-                take = min(d, ts - elapsed)
-                if take > 0.0:
-                    acc += take * (u0 if s > 0 else -u0)
-                    elapsed += take
-                s = -s
-            acc += (ts - elapsed) * hold
-            return acc / ts
-        # rounded: switching instants to the nearest sample; the first interval still lasting
-        # after rounding is the one active during [0, Ts).
-        end = 0.0
-        s = sign
-        for d in intervals:
-            end += d
-            if round(end / ts) >= 1:
-                return u0 if s > 0 else -u0
-            s = -s
-        return hold
 
 
 def benchmark(n_steps: int = 20_000) -> dict[str, float]:
@@ -332,6 +318,15 @@ def benchmark(n_steps: int = 20_000) -> dict[str, float]:
             ctrl.step(state, demand.sample(k // 40))
         results[f"controller step, {mirror} c0 o3, 0.1 ms sine tracking"] = (time.perf_counter() - t0) / n_steps * 1e6
     return results
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the solver's and the control law's kernels."""
+    timeoptimal.warm_up()
+    for order in (2, 3):
+        controller = TrackingController(ControllerConfig("large", order=order))
+        controller.step([0.0] * order, 0.01)
+        controller.step([0.0] * order, 0.01)
 
 
 if __name__ == "__main__":  # pragma: no cover - manual benchmark

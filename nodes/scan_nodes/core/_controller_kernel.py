@@ -1,0 +1,139 @@
+"""Numba kernels of the tracking controller (private; the API is :mod:`scan_nodes.core.controller`).
+
+One control period is three steps, each written once for every caller:
+
+1. :func:`problem`: the solver's start (the one-step prediction or the measurement), the target's
+   current component and the holding voltage;
+2. the time-optimal solve (:func:`scan_nodes.core._timeoptimal_kernel.solve_kernel`);
+3. :func:`decide`: the period's voltage by the output rule, the fallback on a failed solve, the
+   computation delay.
+
+:class:`~scan_nodes.core.controller.TrackingController` (and through it the controller node) calls
+them from Python, the closed loop's kernel (:mod:`scan_nodes.core._closedloop_kernel`) from
+compiled code.  The controller's configuration lives in a float64 workspace (layout below); its
+state (the committed voltage, the last plan's first sign, the last output) is passed in and
+returned, so that callers keep it where they like.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._timeoptimal_kernel import WS_OUT_D, WS_OUT_NINT, _jit
+
+# ---- float64 workspace layout ------------------------------------------------------------------
+N = 0  # model order n (2 or 3)
+U0 = 1  # bound |u| <= u0 (V)
+TS = 2  # control period (s)
+TIE = 3  # tie_s (s)
+PREDICTION = 4  # 1.0: solve from the one-step prediction
+DELAY = 5  # 1.0: computation delay (the new voltage is applied from the next instant)
+RULE = 6  # output rule: index into controller.OUTPUT_RULES
+EQUILIBRIUM = 7  # 1.0: equilibrium target [phi_d, 0, k_i phi_d] held by k_u phi_d
+K_CURRENT = 8  # k_i (0 for a static target)
+K_HOLD = 9  # k_u
+STATIC_HOLD = 10  # the voltage holding a static target (0 V for c = 0)
+PHI = 11  # 9: Phi over one control period, n x n row-major (flattened with stride n)
+GAMMA = 20  # 3
+WS_SIZE = 23
+
+RULE_BANG = 0
+RULE_AVERAGE = 1
+RULE_ROUNDED = 2
+
+
+def new_workspace() -> np.ndarray:
+    """A zeroed workspace array."""
+    return np.zeros(WS_SIZE)
+
+
+@_jit
+def problem(ws, x0, x1, x2, phi_d, committed):  # type: ignore[no-untyped-def]
+    """``(s0, s1, s2, f2, hold)``: the solver's start, the target's third component, the holding voltage.
+
+    ``x`` is the measured state (``x2`` ignored for order 2), ``committed`` the voltage applied
+    over the coming period.
+    """
+    if ws[PREDICTION] != 0.0:
+        if int(ws[N]) == 3:
+            s0 = ws[PHI] * x0 + ws[PHI + 1] * x1 + ws[PHI + 2] * x2 + ws[GAMMA] * committed
+            s1 = ws[PHI + 3] * x0 + ws[PHI + 4] * x1 + ws[PHI + 5] * x2 + ws[GAMMA + 1] * committed
+            s2 = ws[PHI + 6] * x0 + ws[PHI + 7] * x1 + ws[PHI + 8] * x2 + ws[GAMMA + 2] * committed
+        else:
+            s0 = ws[PHI] * x0 + ws[PHI + 1] * x1 + ws[GAMMA] * committed
+            s1 = ws[PHI + 2] * x0 + ws[PHI + 3] * x1 + ws[GAMMA + 1] * committed
+            s2 = 0.0
+    else:
+        s0 = x0
+        s1 = x1
+        s2 = x2 if int(ws[N]) == 3 else 0.0
+    f2 = ws[K_CURRENT] * phi_d
+    hold = ws[K_HOLD] * phi_d if ws[EQUILIBRIUM] != 0.0 else ws[STATIC_HOLD]
+    return s0, s1, s2, f2, hold
+
+
+@_jit
+def _output(ws, solver_ws, sign, hold):  # type: ignore[no-untyped-def]
+    """The period's voltage from the plan in ``solver_ws`` (``sign`` of its first interval)."""
+    u0 = ws[U0]
+    if sign == 0:
+        return hold
+    nint = int(solver_ws[WS_OUT_NINT])
+    rule = int(ws[RULE])
+    if rule == RULE_BANG:
+        # Voltage of the plan tie_s after its start: a shorter first interval is a tie.
+        elapsed = 0.0
+        s = sign
+        for k in range(nint):
+            elapsed += solver_ws[WS_OUT_D + k]
+            if elapsed > ws[TIE]:
+                return u0 if s > 0 else -u0
+            s = -s
+        return hold
+    ts = ws[TS]
+    if rule == RULE_AVERAGE:
+        acc = 0.0
+        elapsed = 0.0
+        s = sign
+        for k in range(nint):
+            take = min(solver_ws[WS_OUT_D + k], ts - elapsed)
+            if take > 0.0:
+                acc += take * (u0 if s > 0 else -u0)
+                elapsed += take
+            s = -s
+        acc += (ts - elapsed) * hold
+        return acc / ts
+    # rounded: switching instants to the nearest sample; the first interval still lasting after
+    # rounding is the one active during [0, Ts).  round(r) >= 1 (half to even) is r > 0.5.
+    end = 0.0
+    s = sign
+    for k in range(nint):
+        end += solver_ws[WS_OUT_D + k]
+        if end / ts > 0.5:
+            return u0 if s > 0 else -u0
+        s = -s
+    return hold
+
+
+@_jit
+def decide(ws, solver_ws, sign, ok, hold, committed, last_sign, last_output):  # type: ignore[no-untyped-def]
+    """``(voltage, new_voltage, saturated, committed, last_sign, failed)`` after a solve.
+
+    ``voltage`` is applied from this instant, ``new_voltage`` is the output of the plan solved now
+    (also the new last output); ``committed`` and ``last_sign`` are the new state.  A failed solve
+    keeps the previous output.
+    """
+    if ok:
+        new_voltage = _output(ws, solver_ws, sign, hold)
+        failed = False
+        if sign != 0:
+            last_sign = sign
+    else:
+        new_voltage = last_output
+        failed = True
+    if ws[DELAY] != 0.0:
+        voltage = committed
+        committed = new_voltage
+    else:
+        voltage = new_voltage
+    return voltage, new_voltage, abs(voltage) >= ws[U0], committed, last_sign, failed
