@@ -71,8 +71,8 @@ _STACK_SIZE = 1100
 
 
 def new_workspaces() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Zeroed ``(ws, cws, events)``."""
-    return np.zeros(WS_SIZE), np.zeros(CWS_SIZE, dtype=np.complex128), np.zeros((MAX_EVENT_ITERATIONS, 2))
+    """Zeroed ``(ws, cws)`` and an event buffer (``events``: written before it is read)."""
+    return np.zeros(WS_SIZE), np.zeros(CWS_SIZE, dtype=np.complex128), np.empty((MAX_EVENT_ITERATIONS, 2))
 
 
 # ---- dynamics helpers --------------------------------------------------------------------------

@@ -29,6 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from scan_nodes.core import _closedloop_kernel as _lk
+from scan_nodes.core import controller as controller_module
+from scan_nodes.core import stickslip
 from scan_nodes.core.actuator import MIRRORS, check_choice, linear_model
 from scan_nodes.core.controller import ControllerConfig, TrackingController
 from scan_nodes.core.demand import DemandConfig
@@ -157,6 +160,53 @@ def resolve_phase_shifts(config: ScenarioConfig) -> ScenarioConfig:
     return replace(config, mirrors=mirrors)
 
 
+def _instants(ticks: int, n_steps: int, dt_ns: int) -> np.ndarray:
+    """``t_k = k dt_ns / 1e9`` (s) for ``k = 0, ticks, 2 ticks, ... <= n_steps``, as the graph stamps them."""
+    k = np.arange(0, n_steps + 1, ticks, dtype=np.int64)
+    if n_steps * dt_ns < 2**53:
+        # Both operands exact in float64 and one correctly rounded division: Python's int / int.
+        return (k * dt_ns) / NS_PER_S
+    return np.array([(int(j) * dt_ns) / NS_PER_S for j in k])
+
+
+def _run_mirror(
+    plant: StickSlipPlant,
+    controller: TrackingController,
+    demand_samples: np.ndarray,
+    n_steps: int,
+    demand_ticks: int,
+    plant_ticks: int,
+    control_ticks: int,
+    plant_period_s: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One mirror through the compiled loop: ``(plant_record, control_record)`` (rows: ``_closedloop_kernel``)."""
+    if controller.config.aim == "next":
+        raise ValueError("next_demand_angle is required when aim is 'next'")  # the loop holds the latest sample
+    plant_record = np.empty((_lk.PLANT_ROWS, n_steps // plant_ticks + 1))
+    control_record = np.empty((_lk.CONTROL_ROWS, n_steps // control_ticks + 1))
+    plant_ws, plant_cws, plant_events = plant.fast_path(plant_period_s)
+    control_ws, solver_ws, (committed, last_sign, last_output) = controller.fast_path()
+    _lk.run_mirror(
+        plant_ws, plant_cws, plant_events, control_ws, solver_ws, demand_samples, n_steps, demand_ticks,
+        plant_ticks, control_ticks, plant_period_s, committed, last_sign, last_output, plant_record, control_record,
+    )
+    return plant_record, control_record
+
+
+def _decisions(controller: TrackingController, control_record: np.ndarray) -> list[Any]:
+    """The :class:`~scan_nodes.core.controller.ControlDecision` of every control instant of the record."""
+    decisions = []
+    for c in control_record.T.tolist():
+        nint = int(c[_lk.C_INTERVALS])
+        decisions.append(controller.decision(
+            c[_lk.C_VOLTAGE], c[_lk.C_NEXT_VOLTAGE], c[_lk.C_SATURATED] != 0.0, int(c[_lk.C_FIRST_SIGN]),
+            tuple(c[_lk.C_INTERVAL : _lk.C_INTERVAL + nint]), c[_lk.C_TOTAL_TIME],
+            tuple(c[_lk.C_START : _lk.C_START + 3]), c[_lk.C_DEMAND], c[_lk.C_TARGET_CURRENT], c[_lk.C_HOLD],
+            c[_lk.C_SOLVE_TIME], c[_lk.C_TERMINAL_ERROR], c[_lk.C_FAILED] != 0.0,
+        ))
+    return decisions
+
+
 def simulate(config: ScenarioConfig, keep_decisions: bool = False) -> ClosedLoopResult:
     """Run ``config`` and return every published value (see the module docstring for the timing)."""
     if not config.mirrors:
@@ -177,90 +227,50 @@ def simulate(config: ScenarioConfig, keep_decisions: bool = False) -> ClosedLoop
     ticks = {k: _ticks(v, dt_ns, k) for k, v in periods.items()}
     n_steps = duration_ns // dt_ns
 
-    loops = {}
-    for name, ms in config.mirrors.items():
-        model = linear_model(name, ms.plant_design, ms.plant_order)
-        loops[name] = {
-            "cfg": ms,
-            "plant": StickSlipPlant(model, friction_tc_nm=ms.friction_tc_nm),
-            "ctrl": TrackingController(ms.controller),
-            "order": ms.controller.order,
-            "demand_ticks": ticks[f"{name} demand sample_period_s"],
-            "plant_ticks": ticks[f"{name} plant_period_s"],
-            "ctrl_ticks": ticks[f"{name} control_period_s"],
-            "tp": ms.plant_period,
-            "demand": math.nan,
-            "command": 0.0,
-            "rec": {k: [] for k in ("t", "angle", "velocity", "current", "voltage", "friction_torque", "stuck", "demand",
-                                    "t_demand", "demand_samples", "t_control", "command_voltage", "saturated",
-                                    "first_sign", "total_time", "solve_time", "fallback", "failed", "terminal_error")},
-            "decisions": [],
-        }
-    scan_ticks = ticks.get("scan_period_s", 0)
-    scan_rec: dict[str, list] = {k: [] for k in ("t", "x", "y", "large_angle", "small_angle")}
-
-    for k in range(n_steps + 1):
-        t = (k * dt_ns) / NS_PER_S
-        for lp in loops.values():
-            rec = lp["rec"]
-            if k % lp["demand_ticks"] == 0:
-                # Sample j = k / demand_ticks is the continuous demand at j Ts (DemandConfig.sample).
-                lp["demand"] = float(lp["cfg"].demand.sample(k // lp["demand_ticks"]))
-                rec["t_demand"].append(t)
-                rec["demand_samples"].append(lp["demand"])
-            if k % lp["plant_ticks"] == 0:
-                plant = lp["plant"]
-                if k > 0:
-                    plant.step(lp["command"], lp["tp"])
-                rec["t"].append(t)
-                rec["angle"].append(plant.angle)
-                rec["velocity"].append(plant.velocity)
-                rec["current"].append(plant.current)
-                rec["voltage"].append(plant.voltage)
-                rec["friction_torque"].append(plant.friction_torque)
-                rec["stuck"].append(plant.stuck)
-                rec["demand"].append(lp["demand"])
-            if k % lp["ctrl_ticks"] == 0:
-                # The controller measures the latest PUBLISHED state, as the engine's node does.
-                state = np.array([rec["angle"][-1], rec["velocity"][-1], rec["current"][-1]][: lp["order"]])
-                decision = lp["ctrl"].step(state, lp["demand"])
-                lp["command"] = float(decision.voltage)
-                rec["t_control"].append(t)
-                rec["command_voltage"].append(lp["command"])
-                rec["saturated"].append(bool(decision.saturated))
-                rec["first_sign"].append(int(decision.first_sign))
-                rec["total_time"].append(float(decision.total_time_s))
-                rec["solve_time"].append(float(decision.solve_time_s))
-                rec["fallback"].append(bool(decision.fallback))
-                rec["failed"].append(bool(decision.failed))
-                rec["terminal_error"].append(float(decision.terminal_error))
-                if keep_decisions:
-                    lp["decisions"].append(decision)
-        if scan_ticks and k % scan_ticks == 0:
-            la, sa = loops["large"]["rec"]["angle"][-1], loops["small"]["rec"]["angle"][-1]
-            x, y = scan_point(la, sa, range_m=config.range_m, mirror_distance_m=config.mirror_distance_m)
-            scan_rec["t"].append(t)
-            scan_rec["x"].append(float(x))
-            scan_rec["y"].append(float(y))
-            scan_rec["large_angle"].append(la)
-            scan_rec["small_angle"].append(sa)
-
+    # The mirrors do not interact (the scan geometry only reads their published angles), so each
+    # runs through the whole duration on its own: the same values as stepping them side by side.
     mirrors = {}
-    for name, lp in loops.items():
-        rec = lp["rec"]
-        arrays = {k: np.asarray(v, dtype=bool if k in ("stuck", "saturated", "fallback", "failed")
-                                else int if k == "first_sign" else float) for k, v in rec.items()}
-        demand_cfg = lp["cfg"].demand
+    for name, ms in config.mirrors.items():
+        demand_ticks = ticks[f"{name} demand sample_period_s"]
+        plant_ticks = ticks[f"{name} plant_period_s"]
+        control_ticks = ticks[f"{name} control_period_s"]
+        # Sample j = k / demand_ticks is the continuous demand at j Ts (DemandConfig.sample).
+        samples = np.array([float(ms.demand.sample(j)) for j in range(n_steps // demand_ticks + 1)])
+        controller = TrackingController(ms.controller)
+        plant = StickSlipPlant(linear_model(name, ms.plant_design, ms.plant_order), friction_tc_nm=ms.friction_tc_nm)
+        p, c = _run_mirror(plant, controller, samples, n_steps, demand_ticks, plant_ticks, control_ticks, ms.plant_period)
+        failed = c[_lk.C_FAILED] != 0.0
         mirrors[name] = MirrorTrace(
-            name=name, demand_config=demand_cfg, phase_shift_deg=float(demand_cfg.phase_shift_deg),
-            decisions=lp["decisions"], **arrays,
+            name=name, demand_config=ms.demand, phase_shift_deg=float(ms.demand.phase_shift_deg),
+            t=_instants(plant_ticks, n_steps, dt_ns), angle=p[_lk.P_ANGLE], velocity=p[_lk.P_VELOCITY],
+            current=p[_lk.P_CURRENT], voltage=p[_lk.P_VOLTAGE], friction_torque=p[_lk.P_FRICTION_TORQUE],
+            stuck=p[_lk.P_STUCK] != 0.0, demand=p[_lk.P_DEMAND],
+            t_demand=_instants(demand_ticks, n_steps, dt_ns), demand_samples=samples,
+            t_control=_instants(control_ticks, n_steps, dt_ns), command_voltage=c[_lk.C_VOLTAGE],
+            saturated=c[_lk.C_SATURATED] != 0.0, first_sign=c[_lk.C_FIRST_SIGN].astype(int),
+            total_time=c[_lk.C_TOTAL_TIME], solve_time=c[_lk.C_SOLVE_TIME], fallback=failed.copy(), failed=failed,
+            terminal_error=c[_lk.C_TERMINAL_ERROR], decisions=_decisions(controller, c) if keep_decisions else [],
         )
     scan = None
     if with_scan:
-        n = len(scan_rec["t"])
+        scan_ticks = ticks["scan_period_s"]
+        k = np.arange(0, n_steps + 1, scan_ticks)
+        # The latest published states: each plant publishes before the geometry runs in a step.
+        large = mirrors["large"].angle[k // ticks["large plant_period_s"]]
+        small = mirrors["small"].angle[k // ticks["small plant_period_s"]]
+        x, y = scan_point(large, small, range_m=config.range_m, mirror_distance_m=config.mirror_distance_m)
         scan = ScanTrace(
-            t=np.asarray(scan_rec["t"]), x=np.asarray(scan_rec["x"]), y=np.asarray(scan_rec["y"]),
-            range_m=np.full(n, float(config.range_m)), large_angle=np.asarray(scan_rec["large_angle"]),
-            small_angle=np.asarray(scan_rec["small_angle"]),
+            t=_instants(scan_ticks, n_steps, dt_ns), x=x, y=y, range_m=np.full(k.size, float(config.range_m)),
+            large_angle=large, small_angle=small,
         )
     return ClosedLoopResult(mirrors=mirrors, scan=scan, duration_s=n_steps * dt_ns / NS_PER_S, dt_s=dt_ns / NS_PER_S)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel of the loop and of the plant and controller nodes."""
+    stickslip.warm_up()
+    controller_module.warm_up()
+    for order in (2, 3):
+        plant = StickSlipPlant(linear_model("small", "c0", order))
+        controller = TrackingController(ControllerConfig("small", order=order, control_period_s=1e-4))
+        _run_mirror(plant, controller, np.full(2, 0.01), 40, 40, 1, 1, 1e-4)

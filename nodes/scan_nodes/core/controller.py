@@ -204,11 +204,14 @@ class TrackingController:
         """The voltage that the next :meth:`step` will return (applied from the next instant)."""
         return self._committed
 
-    def fast_path(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(controller_ws, solver_ws)`` for compiled callers of the steps in
-        :mod:`scan_nodes.core._controller_kernel` (the closed loop's kernel), which then keep the
-        controller's state themselves, starting from :meth:`reset`'s."""
-        return self._cws, self._ws
+    def fast_path(self) -> tuple[np.ndarray, np.ndarray, tuple[float, int, float]]:
+        """``(controller_ws, solver_ws, state)`` for compiled callers of the steps in
+        :mod:`scan_nodes.core._controller_kernel` (the closed loop's kernel).
+
+        ``state`` is the controller's present ``(committed voltage, last first sign, last output)``;
+        such a caller keeps the state from then on (this object's is not updated).
+        """
+        return self._cws, self._ws, (self._committed, self._last_sign, self._last_output)
 
     # ------------------------------------------------------------------ hot path
     def step(
@@ -259,7 +262,7 @@ class TrackingController:
         sign: int,
         intervals: tuple[float, ...],
         total_time_s: float,
-        start: tuple[float, float, float],
+        start: tuple[float, ...],
         demand_angle: float,
         f2: float,
         hold: float,
@@ -267,30 +270,20 @@ class TrackingController:
         terminal_error: float,
         failed: bool,
     ) -> ControlDecision:
-        """The :class:`ControlDecision` of one period's results (from :meth:`step` or a compiled loop).
+        """The :class:`ControlDecision` of one period's results (from :meth:`step` or a compiled loop's record).
 
-        ``start`` is the solver's start padded to 3 entries, ``f2`` the target's third entry
-        (both cut to the model order here).
+        ``start`` is the solver's start padded to 3 entries and ``f2`` the target's third entry
+        (both cut to the model order here); numbers are Python floats, ``sign`` an int.
         """
-        n = self._n
+        if self._n == 3:
+            solved_from = start if len(start) == 3 else tuple(start[:3])
+            target = (demand_angle, 0.0, f2)
+        else:
+            solved_from = tuple(start[:2])
+            target = (demand_angle, 0.0)
         return ControlDecision(
-            float(voltage),
-            float(next_voltage),
-            bool(saturated),
-            int(sign),
-            intervals,
-            float(total_time_s),
-            tuple(float(v) for v in start[:n]),
-            self.config.prediction,
-            (float(demand_angle), 0.0, float(f2)) if n == 3 else (float(demand_angle), 0.0),
-            float(demand_angle),
-            -self._u0,
-            self._u0,
-            float(hold),
-            float(solve_time_s),
-            float(terminal_error),
-            bool(failed),
-            bool(failed),
+            voltage, next_voltage, saturated, sign, intervals, total_time_s, solved_from, self.config.prediction,
+            target, demand_angle, -self._u0, self._u0, hold, solve_time_s, terminal_error, failed, failed,
         )
 
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
+from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import expm
@@ -45,6 +46,15 @@ __all__ = ["StickSlipPlant", "EVENT_KINDS", "benchmark", "warm_up"]
 EVENT_KINDS = ("break", "stick", "reverse")
 
 DEFAULT_FRICTION_TC_NM = 0.1
+
+
+@lru_cache(maxsize=64)
+def _augmented_exponential(m_bytes: bytes, size: int, dt: float) -> np.ndarray:
+    """``expm(M dt)`` of the augmented ``[[A, B, F], [0, 0, 0]]``, computed once per model and step
+    length in a process (plants are built per run, and many runs repeat them)."""
+    e = expm(np.frombuffer(m_bytes).reshape(size, size) * dt)
+    e.setflags(write=False)
+    return e
 
 
 class StickSlipPlant:
@@ -160,7 +170,7 @@ class StickSlipPlant:
         m[:n, :n] = self._a_np
         m[:n, n] = self._b_np
         m[:n, n + 1] = self._f_np
-        e = expm(m * dt)
+        e = _augmented_exponential(m.tobytes(), n + 2, dt)
         phi, gu, gf = e[:n, :n], e[:n, n], e[:n, n + 1]
         if self.friction_tc_nm == 0.0:
             # The linear plant must equal the model's own ZOH discretisation bit for bit.

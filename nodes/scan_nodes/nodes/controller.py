@@ -21,9 +21,9 @@ from scan_nodes.core.controller import (
     TARGET_MODES,
     ControllerConfig,
     TrackingController,
+    warm_up,
 )
 from scan_nodes.core.demand import DemandConfig
-from scan_nodes.core.timeoptimal import warm_up
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
@@ -83,7 +83,8 @@ class ControllerNode(Node):
         )
         self.config = config
         self._aim_next = config.aim == "next"
-        # Load (or compile) the solver's kernels now: the first control instant must not pay it.
+        # Load (or compile) the solver's and the control law's kernels now: the first control
+        # instant must not pay it.
         warm_up()
         self.controller = TrackingController(config)
         self.guard = InputGuard(self)

@@ -14,7 +14,7 @@ from rclpy.node import Node
 from scan_msgs.msg import MirrorCommand, MirrorState
 
 from scan_nodes.core.actuator import DESIGNS, linear_model
-from scan_nodes.core.stickslip import StickSlipPlant
+from scan_nodes.core.stickslip import StickSlipPlant, warm_up
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
@@ -47,6 +47,7 @@ class PlantNode(Node):
         angle0 = p.number("initial_angle_deg", 0.0, "initial mirror angle (at rest)", low=-30.0, high=30.0, unit="deg")
         model = linear_model(self.mirror, design, order)
         x0 = [math.radians(angle0)] + [0.0] * (order - 1)
+        warm_up()  # load (or compile) the plant's kernel now: the first period must not pay it
         self.plant = StickSlipPlant(model, friction_tc_nm=friction, x0=x0, record_events=False)
         self.guard = InputGuard(self)
         self._held_v = 0.0  # at rest with u = 0 until the first command takes effect
