@@ -11,8 +11,10 @@ recording to a temporary bag:
   (:func:`scan_nodes.core.closedloop.simulate`, ``engine=core``), without ROS and without a bag.
 
 It prints a table with each figure's ratio to the stock one; ``--json`` prints a list of rows
-with the keys ``scenario``, ``engine``, ``processes``, ``real_time_factor``, ``wall_s`` and
-``steps_per_s`` (engine steps per wall-clock second).
+with the keys ``scenario``, ``engine``, ``processes``, ``real_time_factor``, ``wall_s``,
+``steps_per_s`` (engine steps per wall-clock second) and ``cpu_s`` (this process's CPU seconds
+for the core loop, which is all computation: beside ``wall_s`` it shows what a busy machine took
+away; null for the graph engines, whose work spreads over threads and processes).
 """
 
 from __future__ import annotations
@@ -44,7 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _row(name: str, engine: str, processes: bool, steps: int, simulated_s: float, wall_s: float) -> dict[str, object]:
+def _row(
+    name: str, engine: str, processes: bool, steps: int, simulated_s: float, wall_s: float, cpu_s: float | None = None
+) -> dict[str, object]:
     return {
         "scenario": name,
         "engine": engine,
@@ -52,6 +56,7 @@ def _row(name: str, engine: str, processes: bool, steps: int, simulated_s: float
         "real_time_factor": simulated_s / wall_s if wall_s > 0 else float("inf"),
         "wall_s": wall_s,
         "steps_per_s": steps / wall_s if wall_s > 0 else float("inf"),
+        "cpu_s": cpu_s,
     }
 
 
@@ -62,11 +67,11 @@ def _run_core(name: str, duration_s: float) -> dict[str, object]:
     base = scenario(name).spec
     simulate(closedloop_config(base.with_overrides({}, WARM_UP_S)))
     config = closedloop_config(base.with_overrides({}, duration_s))
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     result = simulate(config)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     steps = round(result.duration_s / result.dt_s) + 1  # instants 0, dt, ..., duration
-    return _row(name, "core", False, steps, result.duration_s, wall)
+    return _row(name, "core", False, steps, result.duration_s, wall, cpu)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,12 +104,14 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(rows, indent=2))
         return 0
     stock_rtf = {r["scenario"]: r["real_time_factor"] for r in rows if r["engine"] == "stock"}
-    print(f"{'scenario':<12} {'engine':<8} {'processes':<10} {'real-time factor':>17} {'wall s':>8} {'steps/s':>10} {'x stock':>8}")
+    print(f"{'scenario':<12} {'engine':<8} {'processes':<10} {'real-time factor':>17} {'wall s':>8} {'steps/s':>10} "
+          f"{'cpu s':>7} {'x stock':>8}")
     for r in rows:
         stock = stock_rtf.get(r["scenario"])
         ratio = f"{r['real_time_factor'] / stock:>7.1f}x" if stock else f"{'-':>8}"
+        cpu = f"{r['cpu_s']:>7.2f}" if r["cpu_s"] is not None else f"{'-':>7}"
         print(f"{r['scenario']:<12} {r['engine']:<8} {str(r['processes']).lower():<10} {r['real_time_factor']:>16.3f}x "
-              f"{r['wall_s']:>8.2f} {r['steps_per_s']:>10.0f} {ratio}")
+              f"{r['wall_s']:>8.2f} {r['steps_per_s']:>10.0f} {cpu} {ratio}")
     return 0
 
 
