@@ -8,7 +8,8 @@ recording to a temporary bag:
   (``engine=stock``), over a shorter stretch because it is slow;
 - the project's lockstep over separate processes (``processes=true``), unless ``--no-processes``;
 - the pure core closed loop that the graph equals value for value
-  (:func:`scan_nodes.core.closedloop.simulate`, ``engine=core``), without ROS and without a bag.
+  (:func:`scan_nodes.core.closedloop.simulate`, ``engine=core``), without ROS and without a bag:
+  after a short warm-up run, the median of ``--core-repeats`` runs.
 
 It prints a table with each figure's ratio to the stock one; ``--json`` prints a list of rows
 with the keys ``scenario``, ``engine``, ``processes``, ``real_time_factor``, ``wall_s``,
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 import time
@@ -30,7 +32,7 @@ from scan_nodes.sim.scenarios import scenario
 
 SCENARIOS = ("section7.2", "section6")
 ENGINES = ("project", "stock", "core")
-WARM_UP_S = 0.01  # a short core run first: numba's cache is loaded before the timed run
+WARM_UP_S = 0.01  # a short core run first: numba's cache is loaded before the timed runs
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--stock-steps", type=int, default=400, metavar="N", help="steps of each stock run (default 400)")
     parser.add_argument("--process-duration", type=float, default=0.2, metavar="S", help="simulated seconds per multi-process run (default 0.2)")
     parser.add_argument("--core-duration", type=float, default=2.0, metavar="S", help="simulated seconds per core run (default 2)")
+    parser.add_argument("--core-repeats", type=int, default=3, metavar="N", help="core runs, the median is shown (default 3)")
     parser.add_argument("--no-processes", action="store_true", help="skip the multi-process runs")
     parser.add_argument("--scenario", action="append", choices=SCENARIOS, help="only this scenario (repeatable)")
     parser.add_argument("--engine", action="append", choices=ENGINES, help="only this engine (repeatable)")
@@ -60,22 +63,31 @@ def _row(
     }
 
 
-def _run_core(name: str, duration_s: float) -> dict[str, object]:
+def _run_core(name: str, duration_s: float, repeats: int) -> dict[str, object]:
     from scan_nodes.core.closedloop import simulate
     from scan_nodes.sim.reference import closedloop_config
 
     base = scenario(name).spec
     simulate(closedloop_config(base.with_overrides({}, WARM_UP_S)))
     config = closedloop_config(base.with_overrides({}, duration_s))
-    start, cpu_start = time.perf_counter(), time.process_time()
-    result = simulate(config)
-    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    runs = []
+    for _ in range(repeats):
+        start, cpu_start = time.perf_counter(), time.process_time()
+        result = simulate(config)
+        runs.append((time.perf_counter() - start, time.process_time() - cpu_start))
+    wall, cpu = sorted(runs)[len(runs) // 2]
     steps = round(result.duration_s / result.dt_s) + 1  # instants 0, dt, ..., duration
     return _row(name, "core", False, steps, result.duration_s, wall, cpu)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.core_repeats < 1:
+        print(f"scanner bench graph: --core-repeats must be an integer >= 1, got {args.core_repeats}", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.core_duration) and args.core_duration > 0.0):
+        print(f"scanner bench graph: --core-duration must be a number of seconds > 0, got {args.core_duration:g}", file=sys.stderr)
+        return 2
     engines = args.engine or ENGINES
     rows = []
     with tempfile.TemporaryDirectory(prefix="scanner-bench-") as tmp:
@@ -97,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
                 run = run_in_processes(base.with_overrides({}, args.process_duration), str(Path(tmp) / f"{name}-processes"))
                 rows.append(_row(name, "project", True, run.steps, run.simulated_s, run.wall_s))
             if "core" in engines:
-                rows.append(_run_core(name, args.core_duration))
+                rows.append(_run_core(name, args.core_duration, args.core_repeats))
             if not args.json:
                 print(f"  {name} done", file=sys.stderr)
     if args.json:

@@ -208,7 +208,11 @@ def _decisions(controller: TrackingController, control_record: np.ndarray) -> li
 
 
 def simulate(config: ScenarioConfig, keep_decisions: bool = False) -> ClosedLoopResult:
-    """Run ``config`` and return every published value (see the module docstring for the timing)."""
+    """Run ``config`` and return every published value (see the module docstring for the timing).
+
+    Each mirror runs through one compiled loop (:mod:`scan_nodes.core._closedloop_kernel`) over the
+    plant's and the control law's kernels, the ones the plant and controller nodes call.
+    """
     if not config.mirrors:
         raise ValueError("a scenario needs at least one mirror")
     for name in config.mirrors:
