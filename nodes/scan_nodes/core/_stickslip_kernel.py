@@ -113,7 +113,7 @@ def _derivative(ws, x0, x1, x2, u, friction):  # type: ignore[no-untyped-def]
 
 @_jit
 def _cdot(cws, base, y0, y1, y2, n):  # type: ignore[no-untyped-def]
-    # sum_j c[base + j] y_j, formed as Python's sum() forms it
+    # sum_j c[base + j] y_j (y real or complex), formed as Python's sum() forms it
     acc = 0j
     acc = acc + cws[base] * y0
     acc = acc + cws[base + 1] * y1
@@ -133,8 +133,9 @@ def _expm1_over(lam, tau):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _store_outputs(ws):  # type: ignore[no-untyped-def]
-    # current, T_RL and T_CF of the current instant (the plant's published values)
+def store_outputs(ws):  # type: ignore[no-untyped-def]
+    """Refresh the outputs (current, ``T_RL``, ``T_CF``) from the state: after every step, and
+    after the Python class set the initial state."""
     n = int(ws[N])
     x0 = ws[X]
     x1 = ws[X + 1]
@@ -153,12 +154,6 @@ def _store_outputs(ws):  # type: ignore[no-untyped-def]
         ws[OUT_FRICTION_TORQUE] = 0.0
     else:
         ws[OUT_FRICTION_TORQUE] = s * ws[TC]
-
-
-@_jit
-def store_outputs(ws):  # type: ignore[no-untyped-def]
-    """Refresh the outputs after the Python class changed the state (construction)."""
-    _store_outputs(ws)
 
 
 # ---- the fast paths ----------------------------------------------------------------------------
@@ -234,7 +229,7 @@ def plant_step(ws, cws, events, u, dt):  # type: ignore[no-untyped-def]
             ws[X] = n0
             ws[X + 1] = n1
             ws[X + 2] = n2
-            _store_outputs(ws)
+            store_outputs(ws)
             return 0
     elif n == 3:
         # Stuck, order 3: the current relaxes exponentially, phi and omega stay put.
@@ -243,15 +238,15 @@ def plant_step(ws, cws, events, u, dt):  # type: ignore[no-untyped-def]
         torque_end = ws[INERTIA] * (ws[A + 3] * x0 + ws[A + 5] * i_end)
         if -tc <= torque_end <= tc:
             ws[X + 2] = i_end
-            _store_outputs(ws)
+            store_outputs(ws)
             return 0
     else:
         torque = _linear_torque(ws, x0, x1, x2, u)
         if -tc <= torque <= tc:
-            _store_outputs(ws)
+            store_outputs(ws)
             return 0
     count = _event_step(ws, cws, events, u, dt)
-    _store_outputs(ws)
+    store_outputs(ws)
     return count
 
 
@@ -362,21 +357,10 @@ def _flow(cws, n, x0, x1, x2, z0, z1, z2, tau):  # type: ignore[no-untyped-def]
     c0 = _expm1_over(cws[C_LAM], tau) * z0
     c1 = _expm1_over(cws[C_LAM + 1], tau) * z1
     c2 = _expm1_over(cws[C_LAM + 2], tau) * z2 if n == 3 else 0j
-    r0 = x0 + _cvdot(cws, C_V, c0, c1, c2, n).real
-    r1 = x1 + _cvdot(cws, C_V + 3, c0, c1, c2, n).real
-    r2 = x2 + _cvdot(cws, C_V + 6, c0, c1, c2, n).real if n == 3 else x2
+    r0 = x0 + _cdot(cws, C_V, c0, c1, c2, n).real
+    r1 = x1 + _cdot(cws, C_V + 3, c0, c1, c2, n).real
+    r2 = x2 + _cdot(cws, C_V + 6, c0, c1, c2, n).real if n == 3 else x2
     return r0, r1, r2
-
-
-@_jit
-def _cvdot(cws, base, c0, c1, c2, n):  # type: ignore[no-untyped-def]
-    # sum_k V[r][k] c_k of complex c, formed as Python's sum() forms it
-    acc = 0j
-    acc = acc + cws[base] * c0
-    acc = acc + cws[base + 1] * c1
-    if n == 3:
-        acc = acc + cws[base + 2] * c2
-    return acc
 
 
 @_jit
@@ -466,8 +450,7 @@ def _first_zero(ws, cws, n, x0, x1, x2, y1, z0, z1, z2, s, horizon):  # type: ig
 @_jit
 def _search(cws, n, omega0, q0, q1, q2, s, a, b, wa, da, wb, db, m2):  # type: ignore[no-untyped-def]
     """``(found, tau)``: the first zero of ``w`` in (a, b] given ``w(a) > 0`` and ``|w''| <= m2``."""
-    stack = np.empty((_STACK_SIZE, 6))
-    top = 0
+    stack = np.empty((_STACK_SIZE, 6))  # rows (a, b, w(a), w'(a), w(b), w'(b)), depth first
     stack[0, 0] = a
     stack[0, 1] = b
     stack[0, 2] = wa
