@@ -16,9 +16,8 @@ from collections.abc import Callable
 from rclpy.node import Node
 from scan_msgs.msg import ControllerStatus, MirrorCommand, MirrorDemand, MirrorState
 
-from scan_nodes.core.controller import ControllerConfig, TrackingController
+from scan_nodes.core.controller import ControllerConfig, TrackingController, warm_up
 from scan_nodes.core.demand import DemandConfig
-from scan_nodes.core.timeoptimal import warm_up
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
@@ -67,7 +66,8 @@ class ControllerNode(Node):
         self.mirror = config.mirror
         self.config = config
         self._aim_next = config.aim == "next"
-        # Load (or compile) the solver's kernels now: the first control instant must not pay it.
+        # Load (or compile) the solver's and the control law's kernels now: the first control
+        # instant must not pay it.
         warm_up()
         self.controller = TrackingController(config)
         self.runtime = params.runtime("controller")

@@ -14,6 +14,7 @@ from rclpy.node import Node
 from scan_msgs.msg import MirrorCommand, MirrorState
 
 from scan_nodes.core.plant import PlantConfig
+from scan_nodes.core.stickslip import warm_up
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
@@ -41,6 +42,7 @@ class PlantNode(Node):
         self.config = config
         self.mirror = config.mirror
         self.period_s = config.period_s
+        warm_up()  # load (or compile) the plant's kernel now: the first period must not pay it
         self.plant = config.make_plant()
         self.guard = InputGuard(self)
         self._held_v = 0.0  # at rest with u = 0 until the first command takes effect
