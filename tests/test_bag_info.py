@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from scan_nodes.bag import SCAN_TOPICS, BagWriter, bag_info, format_bag_info
+from scan_nodes.bag import SCAN_TOPICS, BagWriter, bag_info, format_bag_info, repair_bag
 from scan_nodes.bag.samples import sample_stream
 from scan_nodes.cli.bag import main
 
@@ -37,6 +37,7 @@ def test_bag_info_facts(bag: Path) -> None:
         for t, m in SCAN_TOPICS.items()
     ]
     assert info["custom_data"] == {"scenario": "sine"} and info["repair"] is None
+    assert info["intact"] and info["integrity"].verified
 
 
 def test_formatted_text_like_ros2_bag_info(bag: Path) -> None:
@@ -88,7 +89,13 @@ def test_cli_usage_errors_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert "info" in capsys.readouterr().out
 
 
-def test_info_repairs_a_killed_recorders_bag_and_says_so(
+def folder_state(folder: Path) -> list[tuple[str, int, int]]:
+    """Every file under ``folder`` with its size and modification time (ns)."""
+    return sorted((str(p.relative_to(folder)), p.stat().st_size, p.stat().st_mtime_ns)
+                  for p in folder.rglob("*"))
+
+
+def test_info_of_a_killed_recorders_bag_shows_what_repair_would_recover_and_writes_nothing(
     bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     broken = tmp_path / "killed" / "run1"
@@ -97,12 +104,21 @@ def test_info_repairs_a_killed_recorders_bag_and_says_so(
     mcap = broken / "run1.mcap"
     with mcap.open("r+b") as stream:
         stream.truncate(mcap.stat().st_size // 2)
+    before = folder_state(broken.parent)
     assert main(["info", "--no-repair", str(broken)]) == 2
     assert "incomplete" in capsys.readouterr().err
-    assert main(["info", str(broken)]) == 0
+    assert main(["info", str(broken)]) == 1  # shown, but the bag needs repair
     out = capsys.readouterr().out
-    assert out.startswith(f"repaired bag {broken}: metadata.yaml is missing; "
+    assert out.startswith(f"bag {broken} needs repair: metadata.yaml is missing; "
                           "run1.mcap is truncated (no footer)")
-    assert "original kept as run1.mcap.orig" in out and "Topic information: " in out
-    info = bag_info(broken)  # now intact: no second repair
-    assert info["repair"] is None and 0 < info["message_count"] < COUNT
+    assert "the bag itself was not changed" in out and "Topic information: " in out
+    assert "Integrity:         DAMAGED: the MCAP file is truncated (no footer)" in out
+    assert folder_state(broken.parent) == before  # nothing written, nothing renamed
+    shown = bag_info(broken)
+    assert not shown["intact"] and 0 < shown["message_count"] < COUNT
+    # What was shown is what the repair then recovers.
+    report = repair_bag(broken)
+    assert report.total_recovered == shown["message_count"]
+    after = bag_info(broken)
+    assert after["intact"] and after["repair"] is None
+    assert after["topics"] == shown["topics"]

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from ruamel.yaml import YAML
 
 from scan_nodes.bag import (
     SCAN_TOPICS, BagError, BagWriter, bag_info, iter_raw, load_bag, load_bag_mcap, repair_bag,
@@ -110,14 +111,26 @@ def test_repaired_bag_decodes_identically_with_both_readers(written, tmp_path: P
     assert compare_columns(load_bag(bag).topics, load_bag_mcap(bag).topics) == []
 
 
-def test_missing_metadata_only_recovers_everything_and_keeps_custom_data(
-    written, tmp_path: Path
-) -> None:
+def test_missing_metadata_only_is_rebuilt_from_the_summary(written, tmp_path: Path) -> None:
+    """The MCAP file verifies: only metadata.yaml is written, equal to the one rosbags wrote."""
     source, records, _, _ = written
+    original = YAML(typ="safe").load((source / "metadata.yaml").read_text())
     bag = damaged_copy(source, tmp_path, None)
     report = repair_bag(bag)
-    assert report.problems == ["metadata.yaml is missing"] and report.stop_reason == "footer"
-    assert report.total_recovered == COUNT
+    assert report.problems == ["metadata.yaml is missing"] and report.action == "metadata"
+    assert report.total_recovered == COUNT and report.backups == []
+    assert (bag / "run.mcap").read_bytes() == (source / "run.mcap").read_bytes()
+    assert YAML(typ="safe").load((bag / "metadata.yaml").read_text()) == original
+    assert [tuple(m) for m in iter_raw(bag)] == records
+    assert bag_info(bag)["custom_data"] == {"scenario": "s"}
+
+
+def test_a_rewritten_bag_keeps_custom_data_of_the_closed_file(written, tmp_path: Path) -> None:
+    """Cut off the end magic: the rosbag2 metadata record, inside the file, still holds it."""
+    source, records, _, _ = written
+    bag = damaged_copy(source, tmp_path, (source / "run.mcap").stat().st_size - 1)
+    report = repair_bag(bag)
+    assert report.action == "recovery" and report.total_recovered == COUNT
     assert [tuple(m) for m in iter_raw(bag)] == records
     assert bag_info(bag)["custom_data"] == {"scenario": "s", "repaired_from": "run.mcap"}
 

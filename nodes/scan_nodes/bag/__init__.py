@@ -1,13 +1,18 @@
-"""rosbag2 bags with MCAP storage for the scanner: write, read, inspect, repair. No rclpy.
+"""rosbag2 bags with MCAP storage for the scanner: write, read, verify, inspect, repair. No rclpy.
 
 - :class:`BagWriter`: context manager writing raw CDR (``write``) or message objects
   (``write_message``), each completed chunk flushed at once (see :mod:`.writer` for the
-  durability guarantee).
+  durability guarantee), with chunk, data-section and summary CRCs, chunk compression
+  (:data:`COMPRESSIONS`) and run metadata.
 - :func:`load_bag` / :class:`BagReader` / :func:`iter_raw`: decode to per-topic numpy
   columns (rosbags), or raw CDR in bag-time order for replay; :func:`load_bag_mcap`: the same
   columns through mcap + mcap-ros2-support, an independent decoder.
-- :func:`bag_info` / :func:`format_bag_info`: ``ros2 bag info``-like summary.
-- :func:`repair_bag`: recover the complete chunks of a bag whose recorder was killed.
+- :func:`verify_mcap`: check a file against its CRCs, each damage named by its file offset.
+- :func:`bag_info` / :func:`format_bag_info`: ``ros2 bag info``-like summary, with integrity.
+- :func:`repair_bag`: keep the chunks that verify of a damaged bag or one whose recorder was
+  killed, rebuild ``metadata.yaml``; :func:`recovered_copy`: the same into a temporary copy,
+  for readers, which never write into a bag.
+- :func:`bag_run_metadata`: the run metadata given to the writer.
 - :func:`scanner_typestore`, :data:`SCAN_TOPICS`: the scan_msgs types and the graph's topics.
 
 Every failure is a :class:`BagError`.
@@ -17,30 +22,40 @@ from __future__ import annotations
 
 from .errors import BagError
 from .info import bag_info, format_bag_info
+from .integrity import IntegrityReport, verify_mcap
 from .layout import BagLayout, inspect_layout
+from .mcapfile import COMPRESSIONS
+from .metadata import bag_run_metadata
 from .reader import BagData, BagReader, RawMessage, bag_msgtypes, iter_raw, load_bag
 from .reader_mcap import load_bag_mcap
-from .repair import RepairReport, repair_bag
+from .repair import RepairReport, recovered_copy, repair_bag
 from .typesys import SCAN_TOPICS, scan_msgs_msg_dir, scanner_typestore
-from .writer import BagWriter
+from .writer import DEFAULT_COMPRESSION, RUN_METADATA_RECORD, BagWriter
 
 __all__ = [
+    "COMPRESSIONS",
+    "DEFAULT_COMPRESSION",
+    "RUN_METADATA_RECORD",
     "SCAN_TOPICS",
     "BagData",
     "BagError",
     "BagLayout",
     "BagReader",
     "BagWriter",
+    "IntegrityReport",
     "RawMessage",
     "RepairReport",
     "bag_info",
     "bag_msgtypes",
+    "bag_run_metadata",
     "format_bag_info",
     "inspect_layout",
     "iter_raw",
     "load_bag",
     "load_bag_mcap",
+    "recovered_copy",
     "repair_bag",
     "scan_msgs_msg_dir",
     "scanner_typestore",
+    "verify_mcap",
 ]

@@ -11,3 +11,11 @@ from __future__ import annotations
 
 class BagError(Exception):
     """A bag could not be written, read, inspected or repaired; the message says why."""
+
+
+class McapFormatError(BagError):
+    """A record of an MCAP file does not have the layout the specification gives it.
+
+    Raised by the record-level code (:mod:`.mcapfile`) and caught where a damaged record is
+    an expected finding (verification, repair) rather than an error.
+    """

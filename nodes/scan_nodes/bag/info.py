@@ -1,7 +1,10 @@
-"""A summary of a bag like ``ros2 bag info`` (which has no wheel on this platform).
+"""A summary of a bag like ``ros2 bag info`` (which has no wheel on this platform), and its integrity.
 
-Read from ``metadata.yaml`` (what ``ros2 bag info`` reads too).  A bag left incomplete by a
-killed recorder is repaired first (see :mod:`.repair`) and the summary says so.
+Read from ``metadata.yaml`` (what ``ros2 bag info`` reads too), after checking the MCAP file
+against its CRCs (:func:`~.integrity.verify_mcap`).  A bag that needs repair (recorder killed,
+a damaged chunk) is summarised as :func:`~.repair.repair_bag` would leave it, from a
+temporary copy outside the bag: the bag itself is never written.  The summary says so, and
+:attr:`BagInfo`'s ``intact`` is False.
 Times are printed in UTC so that the text does not depend on the machine's time zone; the
 scanner records simulated time, so its bags start near the epoch.
 """
@@ -12,11 +15,10 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from ruamel.yaml import YAML, YAMLError
-
 from .errors import BagError
-from .layout import inspect_layout
-from .repair import RepairReport, repair_bag
+from .integrity import IntegrityReport, verify_mcap
+from .layout import inspect_layout, read_metadata_file
+from .repair import RepairReport, recovered_copy
 
 
 def _nested(mapping: dict, *keys: str, default: Any = None) -> Any:
@@ -28,41 +30,14 @@ def _nested(mapping: dict, *keys: str, default: Any = None) -> Any:
     return value
 
 
-def _read_metadata(metadata_path: Path) -> dict:
-    try:
-        document = YAML(typ="safe").load(metadata_path.read_text(encoding="utf-8"))
-    except (OSError, YAMLError) as err:
-        raise BagError(f"cannot read {metadata_path}: {err}") from err
-    info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
-    if not isinstance(info, dict):
-        raise BagError(f"{metadata_path} has no rosbag2_bagfile_information")
-    return info
-
-
-def bag_info(path: Path | str, *, repair: bool = True) -> dict[str, Any]:
-    """Facts about the bag at ``path``.
-
-    Keys: ``path``, ``files`` (names), ``bag_size_bytes``, ``storage_id``, ``ros_distro``,
-    ``duration_ns``, ``start_ns``, ``end_ns``, ``message_count``, ``topics`` (list of dicts
-    with ``name``, ``type``, ``count``, ``serialization_format``), ``custom_data`` and
-    ``repair`` (the :class:`RepairReport` if the bag was repaired first, else None).
-
-    Args:
-        repair: repair an incomplete bag first (default); False raises :class:`BagError`.
-    """
-    layout = inspect_layout(path)
-    report: RepairReport | None = None
-    if layout.needs_repair:
-        if not repair:
-            raise BagError(f"bag {layout.bag_dir} is incomplete: {'; '.join(layout.problems())}")
-        report = repair_bag(layout.bag_dir)
-    info = _read_metadata(layout.metadata_path)
+def _facts(bag_dir: Path) -> dict[str, Any]:
+    info = read_metadata_file(bag_dir / "metadata.yaml")
     files = [str(name) for name in info.get("relative_file_paths") or []]
     size = 0
     for name in files:
-        file_path = layout.bag_dir / name
+        file_path = bag_dir / name
         if not file_path.is_file():
-            raise BagError(f"bag {layout.bag_dir}: file {name} listed in metadata.yaml is missing")
+            raise BagError(f"bag {bag_dir}: file {name} listed in metadata.yaml is missing")
         size += file_path.stat().st_size
     start_ns = int(_nested(info, "starting_time", "nanoseconds_since_epoch", default=0))
     duration_ns = int(_nested(info, "duration", "nanoseconds", default=0))
@@ -79,7 +54,6 @@ def bag_info(path: Path | str, *, repair: bool = True) -> dict[str, Any]:
         for entry in info.get("topics_with_message_count") or []
     ]
     return {
-        "path": layout.bag_dir,
         "files": files,
         "bag_size_bytes": size,
         "storage_id": str(info.get("storage_identifier", "")),
@@ -91,8 +65,49 @@ def bag_info(path: Path | str, *, repair: bool = True) -> dict[str, Any]:
         "message_count": message_count,
         "topics": topics,
         "custom_data": dict(info.get("custom_data") or {}),
-        "repair": report,
     }
+
+
+def bag_info(path: Path | str, *, repair: bool = True) -> dict[str, Any]:
+    """Facts about the bag at ``path``; never writes into the bag.
+
+    Keys: ``path``, ``files`` (names), ``bag_size_bytes``, ``storage_id``, ``ros_distro``,
+    ``duration_ns``, ``start_ns``, ``end_ns``, ``message_count``, ``topics`` (list of dicts
+    with ``name``, ``type``, ``count``, ``serialization_format``), ``custom_data``,
+    ``integrity`` (the :class:`~.integrity.IntegrityReport` of the MCAP file, None if it is
+    truncated), ``repair`` (the preview :class:`RepairReport` if the bag needs repair, else
+    None) and ``intact`` (True: complete, CRCs matching, nothing to repair).
+
+    For a bag that needs repair the facts are those of what the repair would recover; the
+    files and size are those of the bag as it is.
+
+    Args:
+        repair: show what a repair would recover for a bag that needs one (default); False
+            raises :class:`BagError` instead.
+
+    Raises:
+        BagError: no bag, not MCAP, or a ``metadata.yaml`` that is not valid (one line).
+    """
+    layout = inspect_layout(path)
+    layout.require_metadata()
+    integrity: IntegrityReport | None = (
+        verify_mcap(layout.mcap_path) if layout.mcap_complete else None
+    )
+    if not layout.needs_repair and integrity is not None and integrity.ok:
+        facts = _facts(layout.bag_dir)
+        return {"path": layout.bag_dir, **facts, "integrity": integrity, "repair": None,
+                "intact": True}
+    if not repair:
+        problems = layout.problems() + (integrity.problems if integrity is not None else [])
+        raise BagError(f"bag {layout.bag_dir} is incomplete or damaged: {'; '.join(problems)}")
+    with recovered_copy(layout.bag_dir, verify=True) as (readable, report):
+        facts = _facts(readable)
+    size = layout.mcap_path.stat().st_size + (
+        layout.metadata_path.stat().st_size if layout.has_metadata else 0
+    )
+    facts.update(files=[layout.mcap_path.name], bag_size_bytes=size)
+    return {"path": layout.bag_dir, **facts, "integrity": integrity, "repair": report,
+            "intact": False}
 
 
 def format_size(size_bytes: int) -> str:
@@ -123,6 +138,7 @@ def format_bag_info(info: dict[str, Any]) -> str:
     report: RepairReport | None = info.get("repair")
     if report is not None and report.repaired:
         lines += [report.summary(), ""]
+    integrity: IntegrityReport | None = info.get("integrity")
     lines += [
         f"{'Files:':<{label}}{(chr(10) + ' ' * label).join(info['files'])}",
         f"{'Bag size:':<{label}}{format_size(info['bag_size_bytes'])}",
@@ -149,4 +165,9 @@ def format_bag_info(info: dict[str, Any]) -> str:
         lines.append("Topic information: ")
     for key, value in info.get("custom_data", {}).items():
         lines.append(f"{'Custom data:':<{label}}{key}: {value}")
+    integrity_lines = integrity.summary_lines() if integrity is not None else [
+        "DAMAGED: the MCAP file is truncated (no footer)"
+    ]
+    for index, line in enumerate(integrity_lines):
+        lines.append(f"{'Integrity:' if index == 0 else '':<{label}}{line}")
     return "\n".join(lines)

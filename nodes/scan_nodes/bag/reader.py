@@ -6,12 +6,16 @@ needed), through rosbags' ``AnyReader``.  :func:`load_bag` gives per-topic colum
 order for replay.  An independent decoder over mcap-ros2-support is :func:`.load_bag_mcap`.
 
 A bag left incomplete by a killed recorder is refused with a :class:`BagError` unless
-``repair=True`` is passed (then :func:`.repair_bag` is run first).
+``repair=True`` is passed: then what :func:`.repair_bag` would recover is read from a
+temporary copy outside the bag (:func:`.recovered_copy`); reading never writes into the bag.
+A ``metadata.yaml`` that is not valid is refused with one line pointing to ``bag repair``.
+Chunk CRCs are checked as the chunks are read (rosbags does).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -87,19 +91,16 @@ def specs_from_typestore(typestore: Typestore) -> MessageSpecs:
     }
 
 
-def _check_complete(path: Path | str, repair: bool) -> Path:
+def _incomplete_error(path: Path | str) -> BagError | None:
     layout = inspect_layout(path)
-    if layout.needs_repair:
-        if not repair:
-            raise BagError(
-                f"bag {layout.bag_dir} is incomplete ({'; '.join(layout.problems())}), "
-                "probably because the recorder was killed; repair it first "
-                f"(`./scanner bag repair {layout.bag_dir}` or repair_bag())"
-            )
-        from .repair import repair_bag  # repair imports this module
-
-        repair_bag(layout.bag_dir)
-    return layout.bag_dir
+    layout.require_metadata()
+    if not layout.needs_repair:
+        return None
+    return BagError(
+        f"bag {layout.bag_dir} is incomplete ({'; '.join(layout.problems())}), "
+        "probably because the recorder was killed; repair it first "
+        f"(`./scanner bag repair {layout.bag_dir}` or repair_bag())"
+    )
 
 
 class BagReader:
@@ -107,7 +108,13 @@ class BagReader:
 
     Args:
         path: the bag directory (or its ``.mcap`` file).
-        repair: repair an incomplete bag first instead of raising :class:`BagError`.
+        repair: read an incomplete bag as :func:`.repair_bag` would recover it (from a
+            temporary copy, removed on close; the bag is not changed) instead of raising
+            :class:`BagError`.
+
+    Attributes:
+        path: the bag directory.
+        repair_report: the report of that recovery when one was needed, else None.
     """
 
     def __init__(self, path: Path | str, *, repair: bool = False) -> None:
@@ -115,26 +122,41 @@ class BagReader:
         self._repair = repair
         self._reader: AnyReader | None = None
         self._connections: dict[str, Connection] = {}
+        self._resources = ExitStack()
+        self.repair_report = None
 
     def open(self) -> BagReader:
-        bag_dir = _check_complete(self.path, self._repair)
-        self.path = bag_dir
+        from .repair import recovered_copy  # repair imports this package's writer
+
+        if not self._repair and (error := _incomplete_error(self.path)) is not None:
+            raise error
         try:
-            reader = AnyReader([bag_dir])
-            reader.open()
-        except (AnyReaderError, ReaderError, OSError) as err:
-            raise BagError(f"cannot read bag {bag_dir}: {err}") from err
-        self._reader = reader
-        for connection in reader.connections:
-            if connection.topic in self._connections:
-                raise BagError(f"bag {bag_dir} has topic {connection.topic} more than once")
-            self._connections[connection.topic] = connection
+            readable, self.repair_report = self._resources.enter_context(
+                recovered_copy(self.path)
+            )
+            self.path = self.repair_report.bag_dir if self.repair_report else readable
+            try:
+                reader = AnyReader([readable])
+                reader.open()
+            except (AnyReaderError, ReaderError, OSError) as err:
+                raise BagError(f"cannot read bag {self.path}: {err}") from err
+            self._reader = reader
+            for connection in reader.connections:
+                if connection.topic in self._connections:
+                    raise BagError(f"bag {self.path} has topic {connection.topic} more than once")
+                self._connections[connection.topic] = connection
+        except BaseException:
+            self.close()
+            raise
         return self
 
     def close(self) -> None:
-        if self._reader is not None:
-            reader, self._reader = self._reader, None
-            reader.close()
+        try:
+            if self._reader is not None:
+                reader, self._reader = self._reader, None
+                reader.close()
+        finally:
+            self._resources.close()
 
     def __enter__(self) -> BagReader:
         return self.open()

@@ -90,7 +90,8 @@ def load_bag_mcap(path: Path | str, topics: Iterable[str] | None = None) -> BagD
     wanted = None if topics is None else list(dict.fromkeys(topics))
     try:
         with layout.mcap_path.open("rb") as stream:
-            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            # CRC validation on: a chunk that does not match its CRC fails the read.
+            reader = make_reader(stream, validate_crcs=True, decoder_factories=[DecoderFactory()])
             summary = reader.get_summary()
             if summary is None:
                 raise BagError(f"{layout.mcap_path} has no summary section")

@@ -43,15 +43,23 @@ from __future__ import annotations
 import os
 import struct
 import time
+import zlib
+from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
+from io import BytesIO
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING
 
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk, write_channel, write_schema
 
 from .errors import BagError
+from .mcapfile import (
+    COMPRESSIONS, FOOTER_BODY, MAGIC, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END,
+    OP_FOOTER, OP_MESSAGE_INDEX, OP_METADATA, OP_METADATA_INDEX, OP_SCHEMA, OP_STATISTICS,
+    OP_SUMMARY_OFFSET, RECORD_HEADER, CrcFile, compress, prefixed, record_bytes, string_map,
+)
 from .typesys import scanner_typestore
 
 if TYPE_CHECKING:
@@ -66,22 +74,47 @@ DEFAULT_CHUNK_SIZE = 256 * 1024
 DEFAULT_FLUSH_INTERVAL_S = 1.0
 ROSBAG2_VERSION = 9
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")
+_CHUNK_HEAD = struct.Struct("<QQQI")  # message start, message end, uncompressed size, crc
+_CHANNEL_ID = struct.Struct("<H")
+_CHANNEL_OFFSET = struct.Struct("<HQ")
+_CHANNEL_COUNT = struct.Struct("<HQ")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+DEFAULT_COMPRESSION = "none"  # as rosbag2
+# Name of the MCAP Metadata record holding the run metadata given to BagWriter.
+RUN_METADATA_RECORD = "scanner_run"
 
 
-class _FlushingMcapWriter(McapWriter):
-    """rosbags' MCAP storage writer that closes chunks early and flushes each one to the OS."""
+class _CheckedMcapWriter(McapWriter):
+    """rosbags' MCAP storage writer with CRCs, chunk compression, early chunks and metadata.
+
+    Differences from rosbags' ``McapWriter`` (whose schema and channel bookkeeping it keeps):
+    every chunk carries the CRC-32 of its records and is compressed with ``compression``
+    (an MCAP compression string); the DataEnd record carries the data-section CRC and the
+    footer the summary CRC, so readers that validate CRCs (mcap, Foxglove, rosbags for
+    chunks, :mod:`.integrity`) can detect damage.  Chunks close at ``chunk_size`` bytes or
+    ``flush_interval_s`` and are flushed to the OS at once; Metadata records can be written
+    at any time between chunks (:meth:`write_metadata`) and are indexed in the summary.
+    """
 
     # Defaults; BagWriter sets the instance values right after the storage is created.
     chunk_size: int = MAX_CHUNK_SIZE
     flush_interval_s: float | None = None
     fsync: bool = False
     on_chunk_flushed: Callable[[int], None] | None = None
+    compression: str = ""
 
     def __init__(self, path: Path, compression: object) -> None:
         super().__init__(path, compression)  # type: ignore[arg-type]
+        # rosbags wrote the magic and the Header record; the data-section CRC starts there.
+        self.bio.flush()
+        self.bio = CrcFile(self.bio, zlib.crc32(self.path.read_bytes()))  # type: ignore[assignment]
+        self.compression = ""
         self.pending_messages = 0
         self.flushed_messages = 0
         self._chunk_opened_at = time.monotonic()
+        self._chunk_indexes: list[bytes] = []
+        self._metadata_indexes: list[tuple[int, int, str]] = []
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         # Same records and statistics as rosbags' McapWriter.write, packed with one struct
@@ -112,10 +145,39 @@ class _FlushingMcapWriter(McapWriter):
             self.close_chunk()
 
     def close_chunk(self) -> None:
-        super().close_chunk()
-        self.bio.flush()
+        """Write the pending chunk (compressed, with CRC) and its message indexes; flush."""
+        chunk = self.chunk
+        records = chunk.bio.getvalue()
+        data = compress(records, self.compression)
+        head = _CHUNK_HEAD.pack(
+            chunk.message_start_time, chunk.message_end_time, len(records), zlib.crc32(records)
+        ) + prefixed(self.compression) + _U64.pack(len(data))
+        bio = self.bio
+        chunk_start = bio.tell()
+        bio.write(RECORD_HEADER.pack(OP_CHUNK, len(head) + len(data)))
+        bio.write(head)
+        bio.write(data)
+        chunk_end = bio.tell()
+        index_offsets = []
+        for channel_id, entries in chunk.msgs.items():
+            index_offsets.append(_CHANNEL_OFFSET.pack(channel_id, bio.tell()))
+            flat = [value for entry in entries for value in entry]
+            body = _CHANNEL_ID.pack(channel_id) + _U32.pack(8 * len(flat))
+            bio.write(RECORD_HEADER.pack(OP_MESSAGE_INDEX, len(body) + 8 * len(flat)))
+            bio.write(body)
+            bio.write(struct.pack(f"<{len(flat)}Q", *flat))
+        offsets = b"".join(index_offsets)
+        self._chunk_indexes.append(
+            struct.pack("<QQQQ", chunk.message_start_time, chunk.message_end_time, chunk_start,
+                        chunk_end - chunk_start)
+            + _U32.pack(len(offsets)) + offsets
+            + _U64.pack(bio.tell() - chunk_end) + prefixed(self.compression)
+            + _U64.pack(len(data)) + _U64.pack(len(records))
+        )
+        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        bio.flush()
         if self.fsync:
-            os.fsync(self.bio.fileno())
+            os.fsync(bio.fileno())
         self.flushed_messages += self.pending_messages
         self.pending_messages = 0
         if self.on_chunk_flushed is not None:
@@ -126,9 +188,68 @@ class _FlushingMcapWriter(McapWriter):
         if self.pending_messages:
             self.close_chunk()
 
+    def write_metadata(self, name: str, values: Mapping[str, str]) -> None:
+        """Write a Metadata record now (outside any chunk) and flush it to the OS."""
+        offset = self.bio.tell()
+        self.bio.write(record_bytes(OP_METADATA, prefixed(name) + string_map(dict(values))))
+        self._metadata_indexes.append((offset, self.bio.tell() - offset, name))
+        self.bio.flush()
+
+    def close(self, version: int, metadata: str) -> None:
+        """Write the pending chunk, the rosbag2 metadata, DataEnd, summary and footer."""
+        _ = version
+        if self.chunk.bio.tell():
+            self.close_chunk()
+        self.write_metadata("rosbag2", {"serialized_metadata": metadata})
+        bio = self.bio
+        bio.write(record_bytes(OP_DATA_END, _U32.pack(bio.crc)))
+        summary_start = bio.tell()
+        bio.crc = 0  # from here on: the summary CRC
+
+        groups: list[tuple[int, int, int]] = []  # opcode, start, length
+
+        def group(opcode: int, records: list[bytes]) -> None:
+            if records:
+                start = bio.tell()
+                for record in records:
+                    bio.write(record)
+                groups.append((opcode, start, bio.tell() - start))
+
+        schemas, channels = BytesIO(), BytesIO()
+        for schema in self.schemas:
+            write_schema(schemas, schema)
+        for channel in self.channels:
+            write_channel(channels, channel, self.schemas)
+        group(OP_SCHEMA, [schemas.getvalue()] if self.schemas else [])
+        group(OP_CHANNEL, [channels.getvalue()] if self.channels else [])
+        group(OP_CHUNK_INDEX, [record_bytes(OP_CHUNK_INDEX, body) for body in self._chunk_indexes])
+        group(OP_METADATA_INDEX, [
+            record_bytes(OP_METADATA_INDEX, struct.pack("<QQ", offset, length) + prefixed(name))
+            for offset, length, name in self._metadata_indexes
+        ])
+        counts = b"".join(_CHANNEL_COUNT.pack(cid, n) for cid, n in sorted(self.channel_stats.items()))
+        statistics = (
+            struct.pack("<QHIIII", sum(self.channel_stats.values()), len(self.schemas),
+                        len(self.channels), 0, len(self._metadata_indexes), len(self._chunk_indexes))
+            + struct.pack("<QQ", self.message_start_time, self.message_end_time)
+            + _U32.pack(len(counts)) + counts
+        )
+        group(OP_STATISTICS, [record_bytes(OP_STATISTICS, statistics)])
+        summary_offset_start = bio.tell()
+        for opcode, start, length in groups:
+            bio.write(record_bytes(OP_SUMMARY_OFFSET, struct.pack("<BQQ", opcode, start, length)))
+        bio.write(RECORD_HEADER.pack(OP_FOOTER, FOOTER_BODY.size))
+        bio.write(struct.pack("<QQ", summary_start, summary_offset_start))
+        bio.write(_U32.pack(bio.crc))
+        bio.write(MAGIC)
+        bio.flush()
+        if self.fsync:
+            os.fsync(bio.fileno())
+        bio.close()
+
 
 class _Rosbag2Writer(Writer):
-    STORAGE_PLUGINS = {StoragePlugin.MCAP: _FlushingMcapWriter}  # type: ignore[dict-item]
+    STORAGE_PLUGINS = {StoragePlugin.MCAP: _CheckedMcapWriter}  # type: ignore[dict-item]
 
 
 class BagWriter:
@@ -148,6 +269,11 @@ class BagWriter:
         custom_data: string key/values stored in ``metadata.yaml`` (``custom_data``).
         offered_qos_profiles: topic -> the publishers' QoS (rosbags ``Qos``), stored in the
             bag for a later ``ros2 bag play``; topics not listed store none.
+        compression: chunk compression, one of :data:`COMPRESSIONS` (``none``, ``zstd``,
+            ``lz4``); ``none`` is rosbag2's default.
+        run_metadata: name -> text describing the run; written on open as an MCAP Metadata
+            record named :data:`RUN_METADATA_RECORD` (so it survives a kill of the writer)
+            and into ``custom_data``; read back with :func:`~.metadata.bag_run_metadata`.
 
     Not thread-safe: call it from one thread (the recorder's executor thread).
     """
@@ -164,7 +290,20 @@ class BagWriter:
         on_chunk_flushed: Callable[[int], None] | None = None,
         custom_data: Mapping[str, str] | None = None,
         offered_qos_profiles: Mapping[str, Sequence[Qos]] | None = None,
+        compression: str = DEFAULT_COMPRESSION,
+        run_metadata: Mapping[str, str] | None = None,
     ) -> None:
+        if compression not in COMPRESSIONS:
+            raise ValueError(
+                f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}"
+            )
+        self._run_metadata = _checked_text_map("run_metadata", run_metadata)
+        custom = _checked_text_map("custom_data", custom_data)
+        for key, value in self._run_metadata.items():
+            if custom.get(key, value) != value:
+                raise ValueError(
+                    f"run_metadata and custom_data both set {key!r}, to different values"
+                )
         if not MIN_CHUNK_SIZE <= chunk_size <= MAX_CHUNK_SIZE:
             raise ValueError(
                 f"chunk_size must be {MIN_CHUNK_SIZE}..{MAX_CHUNK_SIZE} bytes, got {chunk_size}"
@@ -178,10 +317,11 @@ class BagWriter:
         self.fsync = fsync
         self.on_chunk_flushed = on_chunk_flushed
         self._initial_topics = dict(topics)
-        self._custom_data = dict(custom_data or {})
+        self.compression = compression
+        self._custom_data = {**custom, **self._run_metadata}
         self._initial_qos = dict(offered_qos_profiles or {})
         self._writer: _Rosbag2Writer | None = None
-        self._storage: _FlushingMcapWriter | None = None
+        self._storage: _CheckedMcapWriter | None = None
         self._connections: dict[str, Connection] = {}
         self._msgtypes: dict[str, str] = {}
         self._counts: dict[str, int] = {}
@@ -203,13 +343,17 @@ class BagWriter:
         except OSError as err:
             raise BagError(f"cannot create bag {self.path}: {err.strerror}") from err
         storage = writer.storage
-        assert isinstance(storage, _FlushingMcapWriter)
+        if not isinstance(storage, _CheckedMcapWriter):
+            raise BagError(f"bag {self.path}: rosbags created a {type(storage).__name__} storage")
         storage.chunk_size = self.chunk_size
         storage.flush_interval_s = self.flush_interval_s
         storage.fsync = self.fsync
         storage.on_chunk_flushed = self.on_chunk_flushed
+        storage.compression = COMPRESSIONS[self.compression]
         self._writer, self._storage = writer, storage
         try:
+            if self._run_metadata:
+                storage.write_metadata(RUN_METADATA_RECORD, self._run_metadata)
             for key, value in self._custom_data.items():
                 self.set_custom_data(key, value)
             for topic, msgtype in self._initial_topics.items():
@@ -361,8 +505,22 @@ class BagWriter:
     def flush(self) -> None:
         """Write and flush the pending chunk now (e.g. from a timer when traffic stops)."""
         self._require_open()
-        assert self._storage is not None
-        self._storage.flush_pending()
+        self._storage.flush_pending()  # type: ignore[union-attr]
+
+    def write_metadata(self, name: str, values: Mapping[str, str]) -> None:
+        """Write an MCAP Metadata record ``name`` with ``values`` now (indexed in the summary).
+
+        The record goes to the file at once, between chunks: it survives a kill of the writer.
+        """
+        self._require_open()
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"metadata record name must be a non-empty string, got {name!r}")
+        self._storage.write_metadata(name, _checked_text_map(f"metadata {name}", values))  # type: ignore[union-attr]
+
+    @property
+    def run_metadata(self) -> dict[str, str]:
+        """The run metadata given on construction."""
+        return dict(self._run_metadata)
 
     # -- counts ----------------------------------------------------------------------------
 
@@ -391,3 +549,17 @@ class BagWriter:
             state = "closed" if self._closed else "not open"
             raise BagError(f"bag writer for {self.path} is {state}")
         return self._writer
+
+
+def _checked_text_map(what: str, mapping: Mapping[str, str] | None) -> dict[str, str]:
+    """``mapping`` as a dict, checked to map non-empty strings to strings."""
+    checked: dict[str, str] = {}
+    for key, value in (mapping or {}).items():
+        if not isinstance(key, str) or not key:
+            raise ValueError(f"{what}: names must be non-empty strings, got {key!r}")
+        if not isinstance(value, str):
+            raise ValueError(
+                f"{what}: value of {key!r} must be a string, got {type(value).__name__}"
+            )
+        checked[key] = value
+    return checked

@@ -1,11 +1,14 @@
 """``./scanner bag``: bag tools.
 
 - ``./scanner bag info BAG``: files, size, duration, start/end, messages, and each topic's
-  type, count and serialization format (like ``ros2 bag info``). An incomplete bag (recorder
-  killed) is repaired first, and the output says so.
-- ``./scanner bag repair BAG``: only the repair, with its report.
+  type, count and serialization format (like ``ros2 bag info``), and the integrity of the
+  MCAP file (chunk, data-section and summary CRCs; a damaged chunk named by its offset).
+  A bag that needs repair is shown as ``bag repair`` would leave it; nothing is written.
+- ``./scanner bag repair BAG``: keep every chunk that verifies and rebuild what is missing
+  or damaged (the originals are kept as ``*.orig``), with its report.
 
-BAG is the bag directory or its ``.mcap`` file. Errors print one line and exit with 2.
+BAG is the bag directory or its ``.mcap`` file.  Exit status: 0 intact (info) or repaired /
+nothing to repair (repair); 1 the bag needs repair (info); 2 an error, printed as one line.
 """
 
 from __future__ import annotations
@@ -15,18 +18,25 @@ import sys
 
 from scan_nodes.bag import BagError, bag_info, format_bag_info, repair_bag
 
+EXIT_OK = 0
+EXIT_NEEDS_REPAIR = 1
 EXIT_USAGE = 2
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="scanner bag", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True, metavar="{info,repair}")
-    info = commands.add_parser("info", help="summary of a bag, like ros2 bag info")
+    info = commands.add_parser(
+        "info", help="summary and integrity of a bag, like ros2 bag info (exit 1: needs repair)"
+    )
     info.add_argument("bag", help="bag directory or its .mcap file")
     info.add_argument(
-        "--no-repair", action="store_true", help="fail on an incomplete bag instead of repairing it"
+        "--no-repair", action="store_true",
+        help="fail on a bag that needs repair instead of showing what a repair would recover",
     )
-    repair = commands.add_parser("repair", help="recover a bag whose recorder was killed")
+    repair = commands.add_parser(
+        "repair", help="recover a damaged bag or one whose recorder was killed"
+    )
     repair.add_argument("bag", help="bag directory or its .mcap file")
     return parser
 
@@ -38,13 +48,14 @@ def main(argv: list[str] | None = None) -> int:
         return int(exit_request.code or 0)
     try:
         if args.command == "info":
-            print(format_bag_info(bag_info(args.bag, repair=not args.no_repair)))
-        else:
-            print(repair_bag(args.bag).summary())
+            info = bag_info(args.bag, repair=not args.no_repair)
+            print(format_bag_info(info))
+            return EXIT_OK if info["intact"] else EXIT_NEEDS_REPAIR
+        print(repair_bag(args.bag).summary())
     except BagError as err:
         print(f"scanner bag {args.command}: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":
