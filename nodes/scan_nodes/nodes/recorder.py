@@ -17,8 +17,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from scan_nodes.bag.errors import BagError
+from scan_nodes.bag.mcapfile import COMPRESSIONS
 from scan_nodes.bag.typesys import SCAN_TOPICS
-from scan_nodes.bag.writer import BagWriter
+from scan_nodes.bag.writer import DEFAULT_COMPRESSION, BagWriter
 from scan_nodes.nodes.common import ParameterError, Parameters, run_node
 
 RECORD_QOS = QoSProfile(
@@ -43,6 +44,7 @@ class RecorderNode(Node):
         p = Parameters(self)
         bag_path = p.text("bag_path", "", "directory of the bag to create (must not exist)")
         topics = p.strings("topics", list(SCAN_TOPICS), "topics to record (default: every topic of the graph and /clock)")
+        compression = p.choice("compression", DEFAULT_COMPRESSION, "chunk compression of the bag (none as rosbag2, zstd, lz4)", choices=list(COMPRESSIONS))
         if not bag_path:
             raise ParameterError("recorder: parameter bag_path must name a directory to create, got ''")
         unknown = [t for t in topics if t not in SCAN_TOPICS]
@@ -52,7 +54,7 @@ class RecorderNode(Node):
             raise ParameterError(f"recorder: parameter bag_path must not exist yet, got {bag_path!r}")
         self.topics = {t: SCAN_TOPICS[t] for t in topics}
         try:
-            self.writer = BagWriter(bag_path, self.topics).open()
+            self.writer = BagWriter(bag_path, self.topics, compression=compression).open()
         except BagError as exc:
             raise ParameterError(f"recorder: cannot create the bag at {bag_path!r}: {exc}") from None
         self.bag_path = bag_path
