@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from scan_nodes.analysis import metrics as mt
 from scan_nodes.analysis.bagexport import write_closedloop_bag
 from scan_nodes.analysis.report import analyze_bag, analyze_run, format_summary
 from scan_nodes.analysis.runs import run_from_bag, run_from_closedloop
@@ -82,8 +83,21 @@ def test_metrics_match_direct_core_computation(core_result, bag: Path) -> None:
         )
         err = tr.angle - tr.demand
         assert r["mirrors"][name]["error_vs_demand"]["run"]["max_deg"] == pytest.approx(math.degrees(np.max(np.abs(err))))
-        phases = mt.stick_phases(tr.t, tr.stuck)
-        assert r["mirrors"][name]["sticking"]["count"] == len(phases) >= 1  # both start stuck
+        # Stick phases counted by a plain loop (a second implementation, not stick_phases):
+        # a phase starts at a stuck sample after a sliding one and ends at the next sliding
+        # sample (or at the last sample if it is still stuck).
+        starts, total = [], 0.0
+        for i, stuck in enumerate(tr.stuck):
+            if stuck and (i == 0 or not tr.stuck[i - 1]):
+                starts.append(i)
+            if not stuck and i > 0 and tr.stuck[i - 1]:
+                total += tr.t[i] - tr.t[starts[-1]]
+        if tr.stuck[-1]:
+            total += tr.t[-1] - tr.t[starts[-1]]
+        sticking = r["mirrors"][name]["sticking"]
+        assert sticking["count"] == len(starts) and starts[0] == 0  # both mirrors start stuck
+        assert sticking["total_s"] == pytest.approx(total, rel=1e-12)
+        assert sticking["phases"][0]["start_s"] == 0.0
         assert r["mirrors"][name]["saturated_share"]["run"] == pytest.approx(np.mean(tr.saturated))
     s = core_result.scan
     x_id, y_id = scan_point(default_demand("large").angle(s.t), default_demand("small").angle(s.t), 200.0, 0.30)
@@ -101,6 +115,57 @@ def test_cli_json_and_plots(bag: Path, tmp_path: Path, capsys) -> None:
     assert set(data["mirrors"]) == {"large", "small"} and "definitions" in data
     assert all(d["definition"] and d["report"] for d in data["definitions"].values())
     assert len(list(out_plots.glob("*.png"))) == 8
+
+
+def folder_state(folder: Path) -> list[tuple[str, int, int]]:
+    return sorted((str(p.relative_to(folder)), p.stat().st_size, p.stat().st_mtime_ns)
+                  for p in [folder, *folder.rglob("*")])
+
+
+def test_cli_analyses_a_truncated_bag_without_writing_into_it(bag: Path, tmp_path: Path,
+                                                              capsys) -> None:
+    from scan_nodes.bag import repair_bag
+
+    killed = tmp_path / "killed" / bag.name
+    shutil.copytree(bag, killed)
+    (killed / "metadata.yaml").unlink()
+    mcap = next(killed.glob("*.mcap"))
+    os.truncate(mcap, int(mcap.stat().st_size * 0.8))
+    before = folder_state(killed.parent)
+    out_json = tmp_path / "m.json"
+    assert analyze_cli.main([str(killed), "--json", str(out_json)]) == 0
+    captured = capsys.readouterr()
+    assert folder_state(killed.parent) == before
+    assert "is incomplete" in captured.err and "the bag is not changed" in captured.err
+    assert f"analysis of {killed}" in captured.out
+    # The analysis is that of the bag `bag repair` makes of it.
+    repair_bag(killed)
+    assert json.loads(out_json.read_text())["mirrors"] == json.loads(json.dumps(
+        analyze_cli._json_ready(analyze_bag(killed)["mirrors"])))
+
+
+def test_cli_on_random_bytes_gives_the_diagnosis_of_bag_repair(tmp_path: Path, capsys) -> None:
+    from scan_nodes.cli import bag as bag_cli
+
+    folder = tmp_path / "x"
+    folder.mkdir()
+    (folder / "x.mcap").write_bytes(np.random.default_rng(7).bytes(4096))
+    assert bag_cli.main(["repair", str(folder / "x.mcap")]) == 2
+    repair_says = capsys.readouterr().err.removeprefix("scanner bag repair: error: ")
+    assert "is not an MCAP file" in repair_says
+    assert analyze_cli.main([str(folder / "x.mcap")]) == 1
+    assert capsys.readouterr().err == f"scanner analyze: {repair_says}"
+
+
+def test_cli_on_invalid_metadata_is_one_line(bag: Path, tmp_path: Path, capsys) -> None:
+    broken = tmp_path / bag.name
+    shutil.copytree(bag, broken)
+    (broken / "metadata.yaml").write_text("this: is: not [valid yaml")
+    assert analyze_cli.main([str(broken)]) == 1
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1
+    assert err.startswith(f"scanner analyze: {broken / 'metadata.yaml'} is not valid YAML")
+    assert f"`./scanner bag repair {broken}` rebuilds it" in err
 
 
 def test_cli_errors_and_definitions(tmp_path: Path, capsys) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -54,15 +55,67 @@ def test_tracking_plot_draws_bag_arrays(run: Run, tmp_path: Path) -> None:
     np.testing.assert_allclose(data["ideal_deg"], np.degrees(SMALL.ideal()(m.t_state)))
 
 
-def test_voltage_and_friction_plots(run: Run, tmp_path: Path) -> None:
+@pytest.fixture()
+def figures(monkeypatch: pytest.MonkeyPatch) -> list:
+    """The matplotlib figures the plot functions save, kept for inspection."""
+    saved = []
+    original = plots._save
+
+    def keep(fig, path):
+        saved.append(fig)
+        return original(fig, path)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    return saved
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    """Width and height from the PNG's IHDR chunk (bytes 16..24)."""
+    data = path.read_bytes()
+    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+
+
+def pixels_of(path: Path, colour: str) -> int:
+    """How many pixels of the PNG are within a small distance of ``colour``."""
+    import matplotlib.colors
+    import matplotlib.image
+
+    image = matplotlib.image.imread(path)[..., :3]
+    target = np.array(matplotlib.colors.to_rgb(colour))
+    return int(np.sum(np.max(np.abs(image - target), axis=-1) < 0.05))
+
+
+def test_voltage_and_friction_plots_draw_the_closed_form_signals(run: Run, tmp_path: Path, figures: list) -> None:
+    """The curves on the figure are compared with the fixture's closed forms, recomputed here."""
     m = run.mirrors["large"]
-    path_u, data_u = plots.plot_voltage_current(m, tmp_path / "u.png")
-    path_f, data_f = plots.plot_friction(m, tmp_path / "f.png")
-    assert _is_png(path_u) and _is_png(path_f)
-    np.testing.assert_array_equal(data_u["voltage_v"], m.voltage)
-    np.testing.assert_array_equal(data_u["current_a"], m.current)
-    np.testing.assert_array_equal(data_f["friction_torque_nm"], m.friction_torque)
-    np.testing.assert_array_equal(data_f["stuck"], m.stuck.astype(float))
+    t = np.arange(0, 8001) * 1e-4
+    path_u, _ = plots.plot_voltage_current(m, tmp_path / "u.png")
+    path_f, _ = plots.plot_friction(m, tmp_path / "f.png")
+    (ax_u, ax_i), (ax_f, ax_s, ax_v) = figures[0].axes, figures[1].axes
+    voltage, current = ax_u.get_lines()[0], ax_i.get_lines()[0]
+    np.testing.assert_array_equal(voltage.get_xdata(), t)
+    np.testing.assert_array_equal(voltage.get_ydata(), np.where(np.sin(300 * t) > 0, 20.0, -20.0))
+    assert voltage.get_drawstyle() == "steps-pre"  # the voltage is held over each plant step
+    np.testing.assert_allclose(current.get_ydata(), 0.1 * np.sin(50 * t), rtol=0, atol=1e-15)
+    assert (ax_u.get_ylabel(), ax_i.get_ylabel()) == ("LAT voltage u [V]", "LAT current i [A]")
+    assert set(np.unique(ax_f.get_lines()[0].get_ydata())) <= {-0.1, 0.0, 0.1}
+    stuck = ax_s.get_lines()[0].get_ydata()
+    # t < 0.5 ms is stuck: the samples 0, 0.1, ..., 0.4 ms, five of them.
+    assert stuck[:6].tolist() == [1.0, 1.0, 1.0, 1.0, 1.0, 0.0] and stuck.sum() == 5
+    assert ax_s.get_ylim() == (-0.1, 1.1)
+    # 10 x 6 in at 110 dpi; the lines are in the picture in their colours.
+    assert png_size(path_u) == png_size(path_f) == (1100, 660)
+    # (Thresholds about half the counts drawn: 7166 purple, 1115 green, 968 red pixels.)
+    assert pixels_of(path_u, "tab:purple") > 3000 and pixels_of(path_u, "tab:green") > 500
+    assert pixels_of(path_f, "tab:red") > 400
+
+
+def test_the_colour_check_sees_a_curve_that_is_not_drawn(run: Run, tmp_path: Path) -> None:
+    """The pixel count above can fail: an all-NaN voltage draws no purple at all."""
+    m = run.mirrors["large"]
+    blank = dataclasses.replace(m, voltage=np.full(m.voltage.size, np.nan))
+    path, _ = plots.plot_voltage_current(blank, tmp_path / "blank.png")
+    assert pixels_of(path, "tab:purple") == 0 and pixels_of(path, "tab:green") > 500
 
 
 def test_scan_pass_plots_split_passes(run: Run, tmp_path: Path) -> None:

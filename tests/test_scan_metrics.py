@@ -58,22 +58,59 @@ def _mirror(name: str, demand: DemandDescription) -> MirrorRun:
                      t_command=T, command_voltage=z, saturated=z.astype(bool))
 
 
-def test_scan_summary_of_delayed_pattern() -> None:
-    """Scan points of the pattern 1 ms late: the distance is the pattern's speed times 1 ms (to first order)."""
-    delay = 1e-3
-    la, sa = LARGE.ideal()(T - delay), SMALL.ideal()(T - delay)
-    from scan_nodes.core.geometry import scan_point
+def _beam(theta_large: np.ndarray, theta_small: np.ndarray, range_m: float = 200.0,
+          mirror_distance_m: float = 0.30) -> tuple[np.ndarray, np.ndarray]:
+    """The section-2 geometry written out here (model-facts), not the package's scan_point:
+    H = R tan(2 theta_large), V = (sqrt(R^2 + H^2) + e) tan(2 theta_small)."""
+    h = range_m * np.tan(2.0 * theta_large)
+    return h, (np.sqrt(range_m**2 + h**2) + mirror_distance_m) * np.tan(2.0 * theta_small)
 
-    x, y = scan_point(la, sa, 200.0)
+
+def _angles(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ideal demand angles written out: 8.35 deg cos(2 pi 2.5 t), -3.57 deg sin(2 pi 20 t)."""
+    return (math.radians(8.35) * np.cos(2 * np.pi * 2.5 * t),
+            math.radians(-3.57) * np.sin(2 * np.pi * 20.0 * t))
+
+
+def test_scan_summary_of_delayed_pattern() -> None:
+    """Scan points of the pattern 1 ms late: every distance is computed here independently, from
+    the geometry and demand written out in this test, and the summary must agree exactly."""
+    delay = 1e-3
+    la, sa = _angles(T - delay)
+    x, y = _beam(la, sa)
     run = Run(mirrors={"large": _mirror("large", LARGE), "small": _mirror("small", SMALL)},
               scan=ScanRun(T, x, y, np.full(T.size, 200.0), la, sa), source="synthetic", duration_s=2.0)
     s = scan_summary(run)
-    x_id, y_id = ideal_points(T, LARGE.ideal(), SMALL.ideal(), 200.0)
-    x_d, y_d = ideal_points(T + 1e-7, LARGE.ideal(), SMALL.ideal(), 200.0)
-    speed = np.hypot(x_d - x_id, y_d - y_id) / 1e-7
-    assert s["overall"]["max_m"] == pytest.approx(np.max(speed) * delay, rel=0.02)
+    x_id, y_id = _beam(*_angles(T))
+    d = np.hypot(x - x_id, y - y_id)
+    # Same formula, different evaluation order: agreement to rounding (1e-12 relative).
+    assert s["overall"]["max_m"] == pytest.approx(np.max(d), rel=1e-12)
+    assert s["overall"]["rms_m"] == pytest.approx(np.sqrt(np.mean(d**2)), rel=1e-12)
+    k = np.floor(T / 0.2 + 1e-9).astype(int) + 1  # passes of 0.2 s, half-open
+    for p in s["passes"][:10]:
+        mine = d[k == p["number"]]
+        assert p["points"] == mine.size == 50
+        assert p["rms_m"] == pytest.approx(np.sqrt(np.mean(mine**2)), rel=1e-12)
+        assert p["max_m"] == pytest.approx(np.max(mine), rel=1e-12)
+    steady = d[(T >= 0.4 - 1e-9) & (k <= 10)]  # complete passes from the steady start 0.4 s
+    assert s["steady"]["rms_m"] == pytest.approx(np.sqrt(np.mean(steady**2)), rel=1e-12)
+    # The recorded points are the geometry of their own angles: the package's geometry
+    # agrees with the one written here to rounding (200 m * 1e-15).
     assert s["geometry_check_m"] == pytest.approx(0.0, abs=1e-9)
     assert s["pass_duration_s"] == pytest.approx(0.2) and len(s["passes"]) == 11
+    # Hand bounds on the largest distance (speed x 1 ms): at least the vertical speed at a zero
+    # crossing of the small mirror, 2 R A_s w_s = 2 * 200 * 0.0623 * 125.7 = 3132 m/s; at most
+    # the peak vertical plus horizontal speeds with their sec^2 factors, about 4450 m/s.
+    assert 3.1 < s["overall"]["max_m"] < 4.5
+
+
+def test_geometry_check_catches_points_off_their_angles() -> None:
+    """The geometry check above can fail: points 1 cm off their angles' geometry show as 1 cm."""
+    la, sa = _angles(T)
+    x, y = _beam(la, sa)
+    run = Run(mirrors={"large": _mirror("large", LARGE), "small": _mirror("small", SMALL)},
+              scan=ScanRun(T, x + 0.01, y, np.full(T.size, 200.0), la, sa), source="synthetic", duration_s=2.0)
+    assert scan_summary(run)["geometry_check_m"] == pytest.approx(0.01, rel=1e-9)
 
 
 def test_reference_of_small_mirror_is_minus_sine() -> None:

@@ -1,13 +1,16 @@
 """``./scanner analyze BAG [--json FILE] [--plots DIR]``: tracking and scan metrics from a bag.
 
-Reads only the bag. Prints a summary; ``--json`` writes every metric with its definition and
+Reads only the bag, and never writes into it: a bag whose recorder was killed is analysed as
+``./scanner bag repair`` would recover it, from a temporary copy outside the bag (a note on
+stderr says so). Prints a summary; ``--json`` writes every metric with its definition and
 the report figure it corresponds to; ``--plots`` writes the PNG figures; ``--definitions``
-prints the definitions as a markdown table.
+prints the definitions as a markdown table. A bag that cannot be read gives one line, exit 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -44,8 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from scan_nodes.analysis.report import analyze_bag, definitions_markdown, format_summary
-    from scan_nodes.bag.errors import BagError
+    from scan_nodes.analysis.report import analyze_run, definitions_markdown, format_summary
+    from scan_nodes.analysis.runs import run_from_bag
+    from scan_nodes.bag import BagError, recovered_copy
 
     if args.definitions:
         print(definitions_markdown())
@@ -57,7 +61,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"scanner analyze: --steady-start must be >= 0 s, got {args.steady_start}", file=sys.stderr)
         return 2
     try:
-        result = analyze_bag(args.bag, plots_dir=args.plots, steady_start_s=args.steady_start,
+        with recovered_copy(args.bag) as (readable, repair):
+            if repair is not None:
+                print(f"scanner analyze: bag {repair.bag_dir} is incomplete "
+                      f"({'; '.join(repair.problems)}); analysing the {repair.total_recovered} "
+                      "messages `./scanner bag repair` would recover (the bag is not changed)",
+                      file=sys.stderr)
+            run = dataclasses.replace(run_from_bag(readable), source=str(args.bag))
+        result = analyze_run(run, plots_dir=args.plots, steady_start_s=args.steady_start,
                              mirror_distance_m=args.mirror_distance)
     except (BagError, OSError, ValueError, KeyError) as exc:
         print(f"scanner analyze: {exc}", file=sys.stderr)

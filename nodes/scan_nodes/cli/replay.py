@@ -12,6 +12,14 @@ import signal
 import sys
 from pathlib import Path
 
+# Bounds of the arguments. /clock ticks finer than a tenth of the graph's 0.1 ms step add
+# nothing but time (1e-12 s meant a tick per nanosecond: a replay that never ended); coarser
+# than 1 s, nodes on simulated time would see it jump by whole scan periods.
+CLOCK_PERIOD_RANGE_S = (1e-5, 1.0)
+# Playback rates other than 0 (as fast as possible): 1/100 .. 1000 x real time, so that a
+# replay of a bag of a few seconds ends within minutes.
+RATE_RANGE = (0.01, 1000.0)
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="./scanner replay", description=__doc__.split("\n\n")[0])
@@ -22,13 +30,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def argument_problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with the numeric arguments, naming the allowed range; None if nothing."""
+    low, high = RATE_RANGE
+    if not (args.rate == 0 or low <= args.rate <= high):
+        return f"--rate must be 0 (as fast as possible) or {low:g}..{high:g} x real time, got {args.rate:g}"
+    low, high = CLOCK_PERIOD_RANGE_S
+    if not low <= args.clock_period <= high:  # also false for nan and inf
+        return f"--clock-period must be {low:g}..{high:g} s, got {args.clock_period:g}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if not args.rate >= 0:
-        print(f"scanner replay: --rate must be >= 0, got {args.rate}", file=sys.stderr)
-        return 2
-    if not args.clock_period > 0:
-        print(f"scanner replay: --clock-period must be > 0 s, got {args.clock_period}", file=sys.stderr)
+    if problem := argument_problem(args):
+        print(f"scanner replay: {problem}", file=sys.stderr)
         return 2
     if not Path(args.bag).exists():
         print(f"scanner replay: no bag at {args.bag}", file=sys.stderr)
