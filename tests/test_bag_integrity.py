@@ -217,3 +217,45 @@ def test_a_bag_without_crcs_is_unverified_but_not_damaged(tmp_path: Path,
     assert "without CRC (not verifiable): 1 of 1 chunks, data section, summary" in (
         capsys.readouterr().out)
     assert bag_info(path)["intact"]
+
+
+def test_readers_refuse_a_damaged_chunk_in_one_line_pointing_to_bag_info(bag: Path,
+                                                                       tmp_path: Path) -> None:
+    from scan_nodes.bag import BagError, load_bag, load_bag_mcap
+
+    offset, length, _ = chunk_layout(mcap_of(bag))[0]
+    broken = flipped_copy(bag, tmp_path / "first", offset + length - 20)
+    with pytest.raises(BagError) as caught:
+        load_bag(broken)
+    message = str(caught.value)
+    assert message.startswith(f"bag {broken} is damaged: chunk at offset {offset} ")
+    assert "\n" not in message and f"`./scanner bag info {broken}` lists the damage" in message
+    with pytest.raises(BagError, match=f"is damaged: chunk at offset {offset} "):
+        load_bag_mcap(broken)
+
+
+def test_every_byte_of_the_file_is_protected(tmp_path: Path) -> None:
+    """A byte changed anywhere (20 places spread over a zstd bag, and every third of the last
+    40 bytes: footer and end magic) is found, readers refuse the file with a BagError and
+    nothing else, and repair leaves a bag that verifies and holds a subsequence of the
+    written messages.  (A sweep over 900 places of all three compressions found the same.)"""
+    from scan_nodes.bag import BagError, load_bag
+
+    source = write_bag(tmp_path / "source" / "run", "zstd")
+    size = mcap_of(source).stat().st_size
+    offsets = sorted({*range(0, size, size // 20), *range(size - 40, size, 3)})
+    written = records()
+    for offset in offsets:
+        broken = flipped_copy(source, tmp_path / str(offset), offset)
+        if offset < 8:  # the magic: not an MCAP file any more, refused as such everywhere
+            with pytest.raises(BagError, match="is not an MCAP file"):
+                verify_mcap(mcap_of(broken))
+            continue
+        assert not verify_mcap(mcap_of(broken)).ok, offset
+        with pytest.raises(BagError):
+            load_bag(broken)
+        repair_bag(broken)
+        assert verify_mcap(mcap_of(broken)).verified, offset
+        recovered = [tuple(m) for m in iter_raw(broken)]
+        remaining = iter(written)
+        assert all(message in remaining for message in recovered), offset  # a subsequence

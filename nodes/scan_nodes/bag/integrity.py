@@ -106,7 +106,8 @@ class IntegrityReport:
         """A few lines for a person."""
         with_crc = sum(1 for c in self.chunks if c.intact is not None)
         if self.verified:
-            return [f"CRCs verified: {len(self.chunks)} chunks, data section, summary"]
+            chunks = f"{len(self.chunks)} chunk" + ("" if len(self.chunks) == 1 else "s")
+            return [f"CRCs verified: {chunks}, data section, summary"]
         if self.ok:
             unverified = []
             if with_crc < len(self.chunks):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 from ruamel.yaml import YAML, YAMLError
@@ -137,6 +138,18 @@ def read_metadata_file(metadata_path: Path) -> dict:
     return parse_metadata_text(text, metadata_path)
 
 
+@lru_cache(maxsize=64)
+def _metadata_problem(path: str, inode: int, mtime_ns: int, size: int) -> str | None:
+    """Why ``metadata.yaml`` at ``path`` is unusable (None if it is fine), cached per version
+    of the file: ruamel's parser takes tens of ms, and every reader inspects the layout."""
+    _ = inode, mtime_ns, size  # the cache key: a changed file is parsed again
+    try:
+        read_metadata_file(Path(path))
+    except BagError as err:
+        return str(err)
+    return None
+
+
 @dataclass(frozen=True)
 class BagLayout:
     """The files of one bag and what is wrong with them, if anything.
@@ -197,10 +210,8 @@ def inspect_layout(path: Path | str) -> BagLayout:
     has_metadata = metadata_path.is_file()
     problem = None
     if has_metadata:
-        try:
-            read_metadata_file(metadata_path)
-        except BagError as err:
-            problem = str(err)
+        stat = metadata_path.stat()
+        problem = _metadata_problem(str(metadata_path), stat.st_ino, stat.st_mtime_ns, stat.st_size)
     return BagLayout(
         bag_dir=bag_dir,
         mcap_path=mcap_path,

@@ -14,6 +14,7 @@ Chunk CRCs are checked as the chunks are read (rosbags does).
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterable, Iterator
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -24,9 +25,11 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Nodetype
 from rosbags.rosbag2 import ReaderError
+from rosbags.rosbag2.storage_mcap import zstd  # the zstd module rosbags decompresses with
 
 from .columns import Column, ColumnBuilder, FieldSpec, MessageSpecs, STRING_TYPES
 from .errors import BagError
+from .integrity import verify_mcap
 from .layout import inspect_layout
 
 if TYPE_CHECKING:
@@ -103,6 +106,30 @@ def _incomplete_error(path: Path | str) -> BagError | None:
     )
 
 
+def require_intact(mcap_path: Path, bag_dir: Path) -> None:
+    """Refuse a complete MCAP file that does not match its CRCs, in one line.
+
+    Checking the whole file first costs little (it runs about a hundred times faster than
+    decoding) and turns any damage into this one error instead of whatever a decoder makes
+    of damaged bytes.
+    """
+    report = verify_mcap(mcap_path)
+    if not report.ok:
+        more = f" (and {len(report.problems) - 1} more)" if len(report.problems) > 1 else ""
+        raise BagError(
+            f"bag {bag_dir} is damaged: {report.problems[0]}{more}; `./scanner bag info "
+            f"{bag_dir}` lists the damage, `./scanner bag repair {bag_dir}` keeps what verifies"
+        )
+
+
+# What decoders raise on damaged bytes that no CRC covers (bags written before the CRCs):
+# rosbags' ReaderError, zstd/lz4 errors (lz4 raises RuntimeError), bad lengths and text.
+_DAMAGED_DATA_ERRORS = (
+    AnyReaderError, ReaderError, ValueError, KeyError, IndexError, struct.error, RuntimeError,
+    OverflowError, OSError, zstd.ZstdError,
+)
+
+
 class BagReader:
     """Context manager reading one rosbag2 bag through rosbags' ``AnyReader``.
 
@@ -135,10 +162,12 @@ class BagReader:
                 recovered_copy(self.path)
             )
             self.path = self.repair_report.bag_dir if self.repair_report else readable
+            if self.repair_report is None:
+                require_intact(next(readable.glob("*.mcap")), readable)
             try:
                 reader = AnyReader([readable])
                 reader.open()
-            except (AnyReaderError, ReaderError, OSError) as err:
+            except _DAMAGED_DATA_ERRORS as err:
                 raise BagError(f"cannot read bag {self.path}: {err}") from err
             self._reader = reader
             for connection in reader.connections:
@@ -212,8 +241,11 @@ class BagReader:
         try:
             for connection, timestamp, data in reader.messages(connections=connections):
                 yield RawMessage(connection.topic, timestamp, bytes(data))
-        except (AnyReaderError, ReaderError) as err:
-            raise BagError(f"cannot read messages of bag {self.path}: {err}") from err
+        except _DAMAGED_DATA_ERRORS as err:
+            raise BagError(
+                f"cannot read messages of bag {self.path}: {err} (`./scanner bag info "
+                f"{self.path}` locates the damage, `./scanner bag repair` keeps what verifies)"
+            ) from err
 
     def iter_messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
         """Decoded messages ``(topic, timestamp_ns, message)`` in bag-time order."""
@@ -222,7 +254,7 @@ class BagReader:
         for raw in self.iter_raw(topics):
             try:
                 message = reader.deserialize(raw.cdr, msgtypes[raw.topic])
-            except AnyReaderError as err:
+            except _DAMAGED_DATA_ERRORS as err:
                 raise BagError(
                     f"cannot decode a {msgtypes[raw.topic]} on {raw.topic} at "
                     f"{raw.timestamp_ns} ns in bag {self.path}: {err}"

@@ -9,9 +9,11 @@ compare :func:`load_bag_mcap` with :func:`.reader.load_bag` value for value.
 from __future__ import annotations
 
 import re
+import struct
 from collections.abc import Iterable
 from pathlib import Path
 
+import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -19,7 +21,7 @@ from mcap_ros2.decoder import DecoderFactory
 from .columns import NUMPY_DTYPES, STRING_TYPES, ColumnBuilder, FieldSpec, MessageSpecs
 from .errors import BagError
 from .layout import inspect_layout
-from .reader import BagData
+from .reader import BagData, require_intact
 
 _SCHEMA_SEPARATOR = re.compile(r"^={10,}\s*$", re.MULTILINE)
 # "float64[]", "float64[3]", "float64[<=3]", "string<=10", "pkg/Type", "Type"
@@ -87,6 +89,7 @@ def load_bag_mcap(path: Path | str, topics: Iterable[str] | None = None) -> BagD
     layout = inspect_layout(path)
     if not layout.mcap_complete:
         raise BagError(f"bag {layout.bag_dir}: {layout.mcap_path.name} is truncated; repair it")
+    require_intact(layout.mcap_path, layout.bag_dir)
     wanted = None if topics is None else list(dict.fromkeys(topics))
     try:
         with layout.mcap_path.open("rb") as stream:
@@ -115,7 +118,8 @@ def load_bag_mcap(path: Path | str, topics: Iterable[str] | None = None) -> BagD
                 topics=list(builders), log_time_order=False
             ):
                 builders[channel.topic].add(message.log_time, decoded)
-    except McapError as err:
+    except (McapError, ValueError, KeyError, struct.error, RuntimeError, OverflowError,
+            zstandard.ZstdError) as err:  # damage no CRC covers (bags written before the CRCs)
         raise BagError(f"cannot read {layout.mcap_path}: {err}") from err
     return BagData(
         path=layout.bag_dir,

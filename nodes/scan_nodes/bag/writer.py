@@ -1,21 +1,29 @@
 """Writing rosbag2 bags (MCAP storage) from already-serialised CDR bytes or message objects.
 
 :class:`BagWriter` wraps rosbags' rosbag2 ``Writer`` with MCAP storage and adds what a
-recorder needs: topic-keyed writes, per-topic counts and a durability guarantee.
+recorder needs: topic-keyed writes, per-topic counts, a durability guarantee, integrity data
+(CRCs), chunk compression and run metadata.
 
 How rosbags' MCAP writer buffers (rosbags 0.11.9, ``McapWriter``): messages are appended to
 an in-memory chunk; when the chunk exceeds 1 MiB (fixed) it is written to the file as one
 Chunk record followed by its MessageIndex records; the file object is an ordinary buffered
-``open('xb')`` that is never flushed before close.  A chunk record larger than the file
-buffer (8 KiB) passes straight to the OS, but the index records after it, and any chunk
-smaller than the buffer, stay in the process until the buffer fills.  The summary, footer
-and ``metadata.yaml`` are written only on close; the schemas and channels go into the first
-chunk, so a writer killed before its first chunk leaves no usable data.
+``open('xb')`` that is never flushed before close.  The summary, footer and
+``metadata.yaml`` are written only on close; the schemas and channels go into the first
+chunk.  Every CRC it writes is 0 (allowed by MCAP, but then no reader can detect damage), and
+its only compression is zstd for everything.
 
-What :class:`BagWriter` changes: the chunk is closed at ``chunk_size`` (default 256 KiB; the
-measured write rate is the same as with 1 MiB, see :mod:`.benchmark`) or when it is older
-than ``flush_interval_s``, or on :meth:`BagWriter.flush`, and the file is flushed right after
-every chunk.
+What :class:`BagWriter`'s storage (:class:`_CheckedMcapWriter`) changes:
+
+- the chunk is closed at ``chunk_size`` (default 256 KiB; the measured write rate is the same
+  as with 1 MiB, see :mod:`.benchmark`) or when it is older than ``flush_interval_s``, or on
+  :meth:`BagWriter.flush`, and the file is flushed right after every chunk;
+- every chunk stores the CRC-32 of its records, DataEnd the CRC-32 of the whole data section
+  and the footer that of the summary (checked by :mod:`.integrity`, mcap's reader with
+  ``validate_crcs``, Foxglove's ``validateCrcs``; rosbags checks the chunk CRCs as it reads);
+- chunks are compressed with ``compression``: ``none`` (default, as rosbag2), ``zstd`` or
+  ``lz4`` (MCAP's two compressions);
+- ``run_metadata`` goes into an MCAP Metadata record written and flushed on open, indexed in
+  the summary, and into ``custom_data`` of ``metadata.yaml``.
 
 Durability guarantee of :class:`BagWriter`:
 
@@ -29,8 +37,9 @@ Durability guarantee of :class:`BagWriter`:
   records, and, with ``flush_interval_s`` set, at most the messages written during the last
   ``flush_interval_s`` seconds of wall time before the last write (the age is checked on
   each write, so when traffic stops, call :meth:`BagWriter.flush`, e.g. from a timer).
-  :func:`repair_bag` recovers the completed chunks and regenerates ``metadata.yaml``;
-  ``custom_data`` is only written on close and is lost with a kill.
+  :func:`repair_bag` recovers the completed chunks and regenerates ``metadata.yaml``; the run
+  metadata survives (its record is on disk from the start), other ``custom_data`` is only
+  written on close and is lost with a kill.
 - Power loss: data flushed to the OS may still be in the page cache; pass ``fsync=True`` to
   ``os.fsync`` after every chunk (slower) if that matters.
 
