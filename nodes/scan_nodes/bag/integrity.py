@@ -17,6 +17,7 @@ parts are reported as unverified, not as damaged.
 from __future__ import annotations
 
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -121,6 +122,13 @@ class IntegrityReport:
         ]
 
 
+def _crc_state(stored: int, computed: int) -> str:
+    """"absent" (0 stored: not computed by the writer), "ok" or "mismatch"."""
+    if stored == 0:
+        return "absent"
+    return "ok" if stored == computed else "mismatch"
+
+
 def _read_tail(stream: IO[bytes], size: int) -> tuple[int, int, int] | None:
     """The footer fields if the file ends with a footer and the magic."""
     if size < len(MAGIC) + FOOTER_SIZE + len(MAGIC):
@@ -163,12 +171,8 @@ def _read_summary(stream: IO[bytes], size: int, report: IntegrityReport) -> _Sum
     footer_fields = RECORD_HEADER.size + 16  # opcode, length, summary_start, summary_offset_start
     stream.seek(footer_at)
     computed = zlib.crc32(stream.read(footer_fields), zlib.crc32(summary))
-    if stored_crc == 0:
-        report.summary_crc = "absent"
-    elif computed == stored_crc:
-        report.summary_crc = "ok"
-    else:
-        report.summary_crc = "mismatch"
+    report.summary_crc = _crc_state(stored_crc, computed)
+    if report.summary_crc == "mismatch":
         report.problems.append(
             f"summary at offset {summary_start} ({footer_at - summary_start} bytes): CRC "
             f"mismatch (stored 0x{stored_crc:08x}, computed 0x{computed:08x}); its index "
@@ -239,7 +243,9 @@ def check_chunk(record: RawRecord) -> tuple[ChunkCheck, ChunkRecord | None, byte
                       chunk.message_end_time), chunk, records
 
 
-def walk_records(stream: IO[bytes], size: int, report: IntegrityReport):
+def walk_records(
+    stream: IO[bytes], size: int, report: IntegrityReport
+) -> Iterator[tuple[RawRecord | Gap, ChunkCheck | None, bytes | None]]:
     """Walk the data section, filling ``report``; yield ``(record, check, chunk_records)``.
 
     ``check`` and ``chunk_records`` are set for Chunk records (``chunk_records`` None if the
@@ -282,12 +288,8 @@ def walk_records(stream: IO[bytes], size: int, report: IntegrityReport):
         if item.opcode == OP_DATA_END:
             stored = parse_data_end(item.body)
             computed = scan.crc_before_last
-            if stored == 0:
-                report.data_crc = "absent"
-            elif stored == computed:
-                report.data_crc = "ok"
-            else:
-                report.data_crc = "mismatch"
+            report.data_crc = _crc_state(stored, computed)
+            if report.data_crc == "mismatch":
                 report.problems.append(
                     f"data section (offset 0..{item.offset}): CRC mismatch (stored "
                     f"0x{stored:08x}, computed 0x{computed:08x})"

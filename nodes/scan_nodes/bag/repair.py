@@ -35,7 +35,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import Any
+from typing import IO
 
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
@@ -239,7 +239,7 @@ class _Recovery:
         else:
             self.writer.write_metadata(name, values)
 
-    def run(self, stream: Any, size: int, integrity: IntegrityReport) -> None:
+    def run(self, stream: IO[bytes], size: int, integrity: IntegrityReport) -> None:
         """Copy every intact record; fill the report's counts, offsets and dropped parts."""
         last_end = 0
         stopped_in_record = False
