@@ -164,10 +164,10 @@ def test_killing_the_recorder_fails_the_run_and_bag_info_reads_what_was_flushed(
     assert "recorder" in str(run.error)
     assert not (bag / "metadata.yaml").exists()  # killed: never closed
     capsys.readouterr()
-    assert bag_main(["info", str(bag)]) == 0
+    assert bag_main(["info", str(bag)]) == 1  # shown as bag repair would leave it: needs repair
     info = capsys.readouterr().out
     assert "/large/state" in info and "repair" in info.lower(), info
-    data = load_bag(bag)  # repaired by bag info
+    data = load_bag(bag, repair=True)  # what bag repair recovers, read without writing
     n = assert_consecutive_prefixes(data)
     assert n > 0
     # Only a tail is lost, all topics alike: each one reaches to within a period of the end.
