@@ -4,7 +4,7 @@
   run at the end of a step: exit 130, a complete bag with ``metadata.yaml``, counts that
   agree with the number of steps done.
 - SIGKILL to the recorder of a multi-process run: the run fails naming the recorder; the bag
-  lost at most its unflushed last chunk, and ``./scanner bag info`` repairs and reads the rest.
+  lost at most its unflushed last chunk, and ``./scanner bag info`` shows what ``bag repair`` recovers.
 - SIGKILL to ``large_controller`` of a multi-process run: the run fails naming it (no hang),
   and the recorder closes the bag written so far.
 """

@@ -4,7 +4,7 @@ Subscribes with ``raw=True`` (the CDR bytes are written as received, never deser
 reliable and deep enough that nothing is dropped in lockstep, and stamps each record with the
 simulated time of its reception. On shutdown (SIGINT, SIGTERM, end of the run) the bag is
 closed completely with ``metadata.yaml``; if the process is killed outright, every completed
-chunk is already on disk and ``./scanner bag info`` repairs the rest (:mod:`scan_nodes.bag`).
+chunk is already on disk and ``./scanner bag repair`` recovers it (:mod:`scan_nodes.bag`).
 """
 
 from __future__ import annotations
