@@ -61,8 +61,8 @@ _U64 = struct.Struct("<Q")
 # Chunk compression: the name a user gives (recorder parameter ``compression``) -> the MCAP
 # ``compression`` string.  ``none`` is rosbag2's default.
 COMPRESSIONS: dict[str, str] = {"none": "", "zstd": "zstd", "lz4": "lz4"}
-# zstd level 3 is zstd's and rosbag2's default: the graph's messages shrink about 3x for
-# about a fifth of the raw write rate (``python -m scan_nodes.bag.benchmark --compression zstd``).
+# zstd level 3 is zstd's and rosbag2's default: the graph's messages shrink about 3x (lz4: 2x)
+# for about 15 % of the raw write rate (``python -m scan_nodes.bag.benchmark --compression zstd``).
 _ZSTD_LEVEL = 3
 _zstd_compressor = zstandard.ZstdCompressor(level=_ZSTD_LEVEL)
 _zstd_decompressor = zstandard.ZstdDecompressor()
