@@ -180,7 +180,7 @@ class _Recovery:
 
     def _register(self, channel: Channel) -> None:
         if channel.id in self.channel_topics:
-            return  # chunks repeat nothing here, but a preloaded summary does
+            return  # registered already, from the verified summary preloaded
         schema = self.schemas.get(channel.schema_id)
         if schema is None:
             raise BagError(f"channel {channel.topic} refers to unknown schema {channel.schema_id}")
