@@ -6,7 +6,7 @@
   ``--processes`` every node exits cleanly too: no ``scanner-lockstep-*`` folder and no Fast
   DDS file in ``/dev/shm`` of the run is left (SIGHUP used to kill the coordinator at once).
 - SIGKILL to the recorder of a multi-process run: the run fails naming the recorder; the bag
-  lost at most its unflushed last chunk, and ``./scanner bag info`` repairs and reads the rest.
+  lost at most its unflushed last chunk, and ``./scanner bag info`` shows what ``bag repair`` recovers.
 - SIGKILL to ``large_controller`` of a multi-process run: the run fails naming it within 1 s
   (it used to take 5.4 s: the plant waited 5 s for the dead node's commands), says how many
   steps completed and what the bag holds, and the recorder closes the bag written so far.
@@ -175,10 +175,10 @@ def test_killing_the_recorder_fails_the_run_and_bag_info_reads_what_was_flushed(
     assert "recorder" in str(run.error)
     assert not (bag / "metadata.yaml").exists()  # killed: never closed
     capsys.readouterr()
-    assert bag_main(["info", str(bag)]) == 0
+    assert bag_main(["info", str(bag)]) == 1  # shown as bag repair would leave it: needs repair
     info = capsys.readouterr().out
     assert "/large/state" in info and "repair" in info.lower(), info
-    data = load_bag(bag)  # repaired by bag info
+    data = load_bag(bag, repair=True)  # what bag repair recovers, read without writing
     n = assert_consecutive_prefixes(data)
     assert n > 0
     # Only a tail is lost, all topics alike: each one reaches to within a period of the end.

@@ -106,18 +106,12 @@ def test_bag_lacking_the_recorded_output_exits_2_naming_it(bag_without_large_sta
     assert "lacks /large/state, the recorded output of large_plant to compare with" in err
 
 
-def test_bag_without_its_run_asks_for_the_scenario(bag: Path, tmp_path: Path, capsys) -> None:
-    import shutil
-
-    import yaml
-
-    from scan_nodes.core.nodeparams import RUN_CUSTOM_DATA_KEY
+def test_bag_without_its_run_asks_for_the_scenario(tmp_path: Path, capsys) -> None:
+    from scan_nodes.sim.inprocess import run_in_process
+    from scan_nodes.sim.run import resolve_run
 
     bare = tmp_path / "mybag"
-    shutil.copytree(bag, bare)
-    metadata = yaml.safe_load((bare / "metadata.yaml").read_text())
-    del metadata["rosbag2_bagfile_information"]["custom_data"][RUN_CUSTOM_DATA_KEY]
-    (bare / "metadata.yaml").write_text(yaml.safe_dump(metadata))
+    run_in_process(resolve_run("section6", duration_s=0.02).spec.with_overrides({}), str(bare))  # a spec made in code records none
     code, _, err = replay(capsys, str(bare), "--into", "large_plant")
     assert code == 2 and "holds no run description" in err and "give --scenario NAME" in err
     code, out, _ = replay(capsys, str(bare), "--into", "large_plant", "--scenario", "section6")

@@ -16,7 +16,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "solve": ("solve", "solve one time-optimal positioning problem and print the plan"),
     "bench": ("bench", "benchmarks: 'bench solver' (solve times), 'bench graph' (real-time factors)"),
     "replay": ("replay", "republish a recorded bag with /clock; --into NODE: replay it into graph nodes and compare"),
-    "bag": ("bag", "bag tools: 'bag info BAG' (topics, types, counts, like ros2 bag info)"),
+    "bag": ("bag", "bag tools: 'bag info BAG' (like ros2 bag info, with the CRC check), 'bag repair BAG', 'bag params BAG' (the stored run)"),
     "analyze": ("analyze", "tracking and scan metrics and plots from a recorded bag"),
     "reproduce": ("reproduce", "run the report's experiments and compare claim by claim"),
     "study": ("study", "design studies: a parameter grid and/or Monte Carlo over the graph, on Dask"),

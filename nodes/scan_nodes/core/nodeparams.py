@@ -49,6 +49,9 @@ def mirror_topic(mirror: str, kind: str) -> str:
 
 # Where a bag keeps the parameter file of the run that recorded it (rosbag2 metadata.yaml custom_data).
 RUN_CUSTOM_DATA_KEY = "scanner.run"
+# Chunk compressions of the recorded MCAP files (names as rosbag2 gives them); none is rosbag2's default.
+BAG_COMPRESSIONS = ("none", "zstd", "lz4")
+DEFAULT_BAG_COMPRESSION = "none"
 
 # Every topic of the graph, and /clock.
 GRAPH_TOPICS: tuple[str, ...] = (
@@ -65,8 +68,9 @@ class RecorderConfig:
     bag_path: str = param("", "directory of the bag to create (must not exist)", set_by_runner=True)
     topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record (default: every topic of the graph and /clock)",
                                     type=STRING_LIST, choices=GRAPH_TOPICS)
-    run_description: str = param("", f"the resolved run (a parameter file's text), stored in the bag: metadata.yaml custom_data "
-                                     f"{RUN_CUSTOM_DATA_KEY!r}", set_by_runner=True)
+    compression: str = param(DEFAULT_BAG_COMPRESSION, "chunk compression of the bag (none as rosbag2, zstd, lz4)", choices=BAG_COMPRESSIONS)
+    run_description: str = param("", f"the resolved run (a parameter file's text), stored in the bag: an MCAP metadata record "
+                                     f"and metadata.yaml custom_data, both {RUN_CUSTOM_DATA_KEY!r}", set_by_runner=True)
 
 
 # Scheduled changes of a node's runtime parameters, each "T_S name=value" (from the run

@@ -4,7 +4,7 @@ Subscribes with ``raw=True`` (the CDR bytes are written as received, never deser
 reliable and deep enough that nothing is dropped in lockstep, and stamps each record with the
 simulated time of its reception. On shutdown (SIGINT, SIGTERM, end of the run) the bag is
 closed completely with ``metadata.yaml``; if the process is killed outright, every completed
-chunk is already on disk and ``./scanner bag info`` repairs the rest (:mod:`scan_nodes.bag`).
+chunk is already on disk and ``./scanner bag repair`` recovers it (:mod:`scan_nodes.bag`).
 """
 
 from __future__ import annotations
@@ -49,9 +49,10 @@ class RecorderNode(Node):
         if Path(bag_path).exists():
             raise ParameterError(f"recorder: parameter bag_path must not exist yet, got {bag_path!r}")
         self.topics = {t: SCAN_TOPICS[t] for t in topics}
-        custom_data = {RUN_CUSTOM_DATA_KEY: config.run_description} if config.run_description else None
+        # In an MCAP metadata record written on open (it survives a killed recorder) and in custom_data.
+        run_metadata = {RUN_CUSTOM_DATA_KEY: config.run_description} if config.run_description else None
         try:
-            self.writer = BagWriter(bag_path, self.topics, custom_data=custom_data).open()
+            self.writer = BagWriter(bag_path, self.topics, compression=config.compression, run_metadata=run_metadata).open()
         except BagError as exc:
             raise ParameterError(f"recorder: cannot create the bag at {bag_path!r}: {exc}") from None
         self.bag_path = bag_path

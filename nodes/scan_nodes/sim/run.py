@@ -249,14 +249,25 @@ def _resolve(
 
 
 def stored_run(bag_path: str | Path) -> str:
-    """The parameter file of the run that recorded the bag at ``bag_path`` (its ``metadata.yaml``)."""
-    metadata = Path(bag_path) / "metadata.yaml"
+    """The parameter file of the run that recorded the bag at ``bag_path``.
+
+    Read from the bag's MCAP metadata record (written when the recording starts, so a bag whose
+    recorder was killed keeps it), else from ``custom_data`` of its ``metadata.yaml``.
+    """
+    from scan_nodes.bag.errors import BagError
+    from scan_nodes.bag.metadata import bag_run_metadata
+
     try:
-        info = yaml.safe_load(metadata.read_text(encoding="utf-8"))
-        text = ((info or {}).get("rosbag2_bagfile_information") or {}).get("custom_data") or {}
-        text = text.get(RUN_CUSTOM_DATA_KEY)
-    except (OSError, yaml.YAMLError, AttributeError) as exc:
+        text = bag_run_metadata(bag_path).get(RUN_CUSTOM_DATA_KEY)
+    except BagError as exc:
         raise GraphError(f"cannot read the run of bag {str(bag_path)!r}: {exc}") from None
+    if text is None:
+        metadata = Path(bag_path) / "metadata.yaml"
+        try:
+            info = yaml.safe_load(metadata.read_text(encoding="utf-8"))
+            text = (((info or {}).get("rosbag2_bagfile_information") or {}).get("custom_data") or {}).get(RUN_CUSTOM_DATA_KEY)
+        except (OSError, yaml.YAMLError, AttributeError):
+            text = None
     if not isinstance(text, str):
-        raise GraphError(f"bag {str(bag_path)!r} holds no run description ({metadata.name} has no custom_data {RUN_CUSTOM_DATA_KEY!r})")
+        raise GraphError(f"bag {str(bag_path)!r} holds no run description (no {RUN_CUSTOM_DATA_KEY!r} metadata)")
     return text
