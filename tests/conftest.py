@@ -56,3 +56,22 @@ def ros_available() -> bool:
 
 
 requires_ros = pytest.mark.skipif(not ros_available(), reason="needs the built workspace: run ./scanner test")
+
+
+def held_by_a_live_process(name: str) -> bool:
+    """Fast DDS holds an flock on a segment's ``_el`` file for as long as its owner lives."""
+    import fcntl
+
+    try:
+        fd = os.open(f"/dev/shm/{name}", os.O_RDWR)
+    except OSError:
+        return True  # gone or not ours to open: not a leak of this test
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    else:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)

@@ -8,7 +8,6 @@ exit within 5 s with no Fast DDS shared-memory files left behind.
 
 from __future__ import annotations
 
-import fcntl
 import os
 import signal
 import subprocess
@@ -17,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import requires_ros
+from conftest import held_by_a_live_process, requires_ros
 
 pytestmark = requires_ros
 
@@ -41,23 +40,6 @@ def shm_entries() -> set[str]:
         return {p.name for p in Path("/dev/shm").iterdir() if p.name.startswith(("fastrtps", "fast_datasharing", "sem.fastrtps"))}
     except FileNotFoundError:
         return set()
-
-
-def held_by_a_live_process(name: str) -> bool:
-    """Fast DDS holds an flock on a segment's ``_el`` file for as long as its owner lives."""
-    try:
-        fd = os.open(f"/dev/shm/{name}", os.O_RDWR)
-    except OSError:
-        return True  # gone or not ours to open: not a leak of this test
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        return True
-    else:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        return False
-    finally:
-        os.close(fd)
 
 
 def leaked_segments(before: set[str]) -> list[str]:
@@ -109,6 +91,25 @@ def test_executable_starts_spins_and_stops_on_sigint(exe: str, tmp_path: Path) -
     assert not leftover, f"{exe} left Fast DDS files in /dev/shm: {sorted(leftover)}"
     if exe == "recorder":
         assert (tmp_path / "bag" / "metadata.yaml").is_file()
+
+
+def test_a_shutdown_while_the_node_is_starting_is_an_interruption_not_a_traceback() -> None:
+    """SIGINT while a node is still being built (the controller and plant load compiled kernels
+    first): rclpy's handler shuts the context down and the half-built node's next rcl call
+    fails. run_node must exit 0 as for any interruption; before the fix it raised RCLError."""
+    import rclpy
+    from rclpy.node import Node
+    from std_msgs.msg import String
+
+    from scan_nodes.nodes.common import run_node
+
+    def starting_node() -> Node:
+        node = Node("starting")
+        rclpy.shutdown()  # what rclpy's SIGINT handler does
+        node.create_publisher(String, "/starting/out", 10)
+        return node
+
+    assert run_node(starting_node, ["--ros-args"]) == 0
 
 
 @pytest.mark.parametrize(

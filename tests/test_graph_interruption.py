@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import requires_ros
+from conftest import held_by_a_live_process, requires_ros
 
 pytestmark = requires_ros
 
@@ -313,25 +313,6 @@ def lockstep_folder_of(pids: set[int]) -> Path | None:
             if item.startswith(b"SCANNER_LOCKSTEP="):
                 return Path(item.split(b"=", 1)[1].decode()).parent
     return None
-
-
-def held_by_a_live_process(name: str) -> bool:
-    """A lock file that someone still holds (another run's share of a port file) is not left over."""
-    import fcntl
-
-    try:
-        fd = os.open(f"/dev/shm/{name}", os.O_RDWR)
-    except OSError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        return True
-    else:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        return False
-    finally:
-        os.close(fd)
 
 
 @pytest.mark.parametrize("signum", SIGNALS, ids=[s.name for s in SIGNALS])

@@ -209,6 +209,7 @@ class TrackingController:
         """
         self.config = replace(self.config, u0_v=u0_v)  # checked like any configuration
         self._u0 = float(u0_v)
+        self._cws[_ck.U0] = self._u0  # the compiled control law's copy of the bound
         self.solver = TimeOptimalSolver(self.model, -self._u0, self._u0, warm_start=self.config.warm_start)
         self._kernel, self._ws = self.solver.fast_path()
 

@@ -240,6 +240,11 @@ def run_node(
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT or SIGTERM while the node was still starting: rclpy's handler shut the context
+        # down under the half-built node, whose next rcl call then failed. An interruption, not a fault.
     finally:
         if node is not None:
             close = getattr(node, "close", None)
