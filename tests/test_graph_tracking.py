@@ -119,10 +119,10 @@ def test_small_mirror_sine_tracking_is_the_independently_predicted_sinusoid(sine
     """After the transient the small mirror's angle is the steady sinusoid predicted by a second,
     independent computation: the pure-core closed loop of this mirror alone over 2 s, its steady
     output fitted by least squares (phase lag ~36.5 deg and amplitude error against the ideal,
-    analysis.phase.steady_lag_deg). What is left is the chattering band plus what the 1 ms
+    core.phaselead.steady_lag_deg). What is left is the chattering band plus what the 1 ms
     sample-and-hold demand moves in one sample (the fit absorbs the mean delay): 0.52 deg on
     3.57 deg, where the error against the demand itself includes the whole lag (~2.4 deg)."""
-    from scan_nodes.analysis.phase import steady_lag_deg
+    from scan_nodes.core.phaselead import steady_lag_deg
     from scan_nodes.bag import load_bag
     from scan_nodes.core.closedloop import MirrorScenario
     from scan_nodes.core.controller import ControllerConfig

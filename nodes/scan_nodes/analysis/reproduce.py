@@ -55,7 +55,7 @@ from scan_nodes.core.actuator import (
 from scan_nodes.core.closedloop import MirrorScenario, ScenarioConfig, simulate
 from scan_nodes.core.controller import ControllerConfig
 from scan_nodes.core.demand import DemandConfig, default_demand
-from scan_nodes.core.geometry import scan_point
+from scan_nodes.core.geometry import DEFAULT_MIRROR_DISTANCE_M, DEFAULT_RANGE_M, scan_point
 from scan_nodes.core.stickslip import StickSlipPlant
 from scan_nodes.core.timeoptimal import time_optimal_plan
 
@@ -144,7 +144,7 @@ def table_2_rows() -> list[Row]:
     t = np.array([float(r[0]) for r in TABLE_2])
     large = default_demand("large").angle(t)
     small = default_demand("small").angle(t)
-    x, y = scan_point(large, small, 200.0, 0.30)
+    x, y = scan_point(large, small, DEFAULT_RANGE_M, DEFAULT_MIRROR_DISTANCE_M)
     ours = {"large mirror position": np.degrees(large), "small mirror position": np.degrees(small), "horizontal position": x,
             "vertical position": y}
     units = {"large mirror position": "deg", "small mirror position": "deg", "horizontal position": "m", "vertical position": "m"}

@@ -32,6 +32,7 @@ import numpy as np
 from scan_nodes.core._timeoptimal_kernel import WS_OUT_ITER
 from scan_nodes.core.actuator import linear_model
 from scan_nodes.core.controller import BANG_TIE_S
+from scan_nodes.core.demand import default_demand
 from scan_nodes.core.timeoptimal import TimeOptimalSolver, equilibrium_target, warm_up
 
 DESIGNS = (("large", "c0"), ("small", "c0"), ("large", "damped"))
@@ -52,11 +53,11 @@ class Row:
 
 
 def _demand(mirror: str):  # type: ignore[no-untyped-def]
-    if mirror == "large":
-        amplitude, frequency = math.radians(8.35), 2.5
-        return lambda t: amplitude * math.cos(2.0 * math.pi * frequency * t)
-    amplitude, frequency = math.radians(-3.57), 20.0
-    return lambda t: amplitude * math.sin(2.0 * math.pi * frequency * t)
+    """The report's demand of ``mirror`` as a scalar function of t (the core's, without numpy per call)."""
+    demand = default_demand(mirror)
+    amplitude, frequency = math.radians(demand.amplitude_deg), demand.frequency_hz
+    wave = math.cos if demand.waveform == "cosine" else math.sin
+    return lambda t: amplitude * wave(2.0 * math.pi * frequency * t)
 
 
 def bench_cold(mirror: str, design: str, count: int, seed: int) -> Row:
