@@ -51,8 +51,8 @@ def test_bag_info_names_the_run_and_its_sources(bag: Path, capsys) -> None:
 
     assert main(["info", str(bag)]) == 0
     out = capsys.readouterr().out
-    assert "Run:              section6" in out
-    assert "from            scenario section6" in out and "from            -p large_controller.u0_v=12" in out
+    assert "Run:               section6" in out
+    assert "   from scenario section6" in out and "   from -p large_controller.u0_v=12" in out
 
 
 def test_the_run_survives_a_metadata_yaml_without_it(bag: Path, tmp_path: Path) -> None:

@@ -23,6 +23,7 @@ from scan_nodes.bag import BagError, bag_info, format_bag_info, repair_bag
 EXIT_OK = 0
 EXIT_NEEDS_REPAIR = 1
 EXIT_USAGE = 2
+LABEL_WIDTH = 19  # as format_bag_info aligns its values
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -54,10 +55,10 @@ def run_lines(bag: str) -> list[str]:
     try:
         run = parse_param_yaml(stored_run(bag), "stored run").get(RUN_NODE, {})
     except (GraphError, ParamFileError) as exc:
-        return [f"Run:              none stored ({exc})"]
-    lines = [f"Run:              {run.get('name', '?')}" + (f": {run['description']}" if run.get("description") else "")]
-    lines += [f"  from            {source}" for source in run.get("sources") or ()]
-    lines.append("                  ('./scanner bag params BAG' prints every parameter)")
+        return [f"{'Run:':<{LABEL_WIDTH}}none stored ({exc})"]
+    lines = [f"{'Run:':<{LABEL_WIDTH}}{run.get('name', '?')}" + (f": {run['description']}" if run.get("description") else "")]
+    lines += [f"{'':<{LABEL_WIDTH}}from {source}" for source in run.get("sources") or ()]
+    lines.append(f"{'':<{LABEL_WIDTH}}('./scanner bag params BAG' prints every parameter)")
     return lines
 
 
