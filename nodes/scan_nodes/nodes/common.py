@@ -12,7 +12,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from types import MappingProxyType
 from typing import Any
 
 import rclpy
@@ -113,6 +114,9 @@ class Parameters:
         return RuntimeParameters(self._node, kind, self.scheduled_changes)
 
 
+_NO_CHANGES: Mapping[str, Any] = MappingProxyType({})
+
+
 class RuntimeParameters:
     """The node's parameters that may change while it runs (``read_only: false`` in the table).
 
@@ -155,8 +159,10 @@ class RuntimeParameters:
         self._pending.update(accepted)
         return SetParametersResult(successful=True)
 
-    def due(self, t_ns: int) -> dict[str, Any]:
+    def due(self, t_ns: int) -> Mapping[str, Any]:
         """The changes to apply at ``t_ns`` (scheduled ones due by then, then those set by hand), logged."""
+        if not self._pending and not (self._schedule and self._schedule[0][0] <= t_ns):
+            return _NO_CHANGES  # every control and sample instant asks: no dict made when nothing changes
         while self._schedule and self._schedule[0][0] <= t_ns:
             _, name, value = self._schedule.pop(0)
             result = self._node.set_parameters([Parameter(name, value=value)])[0]

@@ -1,26 +1,22 @@
-"""Checks of a whole study against the nodes themselves, before any point runs.
+"""Checks of a whole study, before any point runs.
 
-:mod:`scan_nodes.study.spec` checks the file's structure; what only the nodes know is checked
-here, by building the graph's nodes (no recorder, no time stepped) in a private rclpy context,
-as a run would:
+:mod:`scan_nodes.study.spec` checks the file's structure; the rest is checked here through the
+run description (:func:`scan_nodes.sim.run.resolve_run`), which checks every name and value
+against the core's parameter table, as the nodes declare and build them:
 
-- every study parameter must be declared by its node (an unknown name is an error with the
+- every study parameter must be a parameter of its node (an unknown name is an error with the
   nearest declared name);
 - every value must be one the node accepts: each grid value once, and for each Monte Carlo
   parameter its smallest and largest drawn value (the nodes' ranges are intervals, so all
   values between pass too);
-- every point's periods must fit the engine's step (each point, without building nodes);
+- every point's periods must fit the engine's step;
 - with ``--engine core``, every point must give a closed-loop configuration, and every varied
   parameter must change it: a parameter the pure loop does not model (e.g. a plant's
   ``initial_angle_deg`` today) would otherwise give silently equal points.
-
-Building the nodes takes about 50 ms a graph, so a study costs one build per grid value and two
-per Monte Carlo parameter, not one per point.
 """
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -44,18 +40,6 @@ class Plan:
     base_duration_s: float
 
 
-def _nodes_of(spec: GraphSpec) -> dict[str, dict[str, Any]]:
-    """Declared parameters (name -> value) of every node ``spec`` builds; raises ParameterError."""
-    from scan_nodes.sim.inprocess import build_nodes, close_nodes, private_context
-
-    with private_context() as context:
-        nodes = build_nodes(spec, context)  # no bag path: no recorder
-        try:
-            return {name: {p: v.value for p, v in node.get_parameters_by_prefix("").items()} for name, node in nodes.items()}
-        finally:
-            close_nodes(nodes)
-
-
 def _split(name: str) -> tuple[str, str]:
     node, _, param = name.partition(".")
     return node, param
@@ -74,25 +58,6 @@ class _Checker:
         except GraphError as exc:
             raise StudyError(f"{self.source}: {what}: {exc}") from None
         return spec
-
-    def build(self, values: Mapping[str, Scalar], what: str) -> dict[str, dict[str, Any]]:
-        from scan_nodes.nodes.common import ParameterError
-
-        spec = self.resolve(values, what)
-        try:
-            return _nodes_of(spec)
-        except ParameterError as exc:
-            raise StudyError(f"{self.source}: {what}: {exc}") from None
-
-    def check_declared(self, declared: Mapping[str, Mapping[str, Any]]) -> None:
-        names = list(self.study.fixed) + list(self.study.parameters)
-        known = [f"{n}.{p}" for n, params in declared.items() for p in params]
-        for name in names:
-            node, param = _split(name)
-            if param not in declared.get(node, {}):
-                near = difflib.get_close_matches(name, known, n=1)
-                hint = f"; did you mean {near[0]}?" if near else f"; {node} declares {', '.join(sorted(declared.get(node, {})))}"
-                raise StudyError(f"{self.source}: {name}: {node} has no parameter {param!r}{hint}")
 
 
 def _variants(study: Study, first: Mapping[str, Scalar], points: Sequence[Point]) -> list[tuple[str, str, dict[str, Scalar]]]:
@@ -117,11 +82,10 @@ def check_study(study: Study, engine: str = "core", *, allow_large: bool = False
         raise StudyError(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     study.check_size(allow_large)
     checker = _Checker(study)
-    # The nodes as the first grid point builds them: declared names and the nominal values of
+    # Every parameter of every node as the first grid point resolves them: the nominal values of
     # relative parameters (the base's value, or the node's default).
     first_grid = {k: v for axis in study.grid for k, v in axis.settings[0].items()}
-    declared = checker.build(first_grid, "base")
-    checker.check_declared(declared)
+    declared = checker.resolve(first_grid, "base").parameters
     nominal = {}
     for name in study.relative_parameters:
         node, param = _split(name)
@@ -134,7 +98,7 @@ def check_study(study: Study, engine: str = "core", *, allow_large: bool = False
     first = dict(points[0].values)
     variants = _variants(study, first, points)
     for _, what, values in variants:
-        checker.check_declared(checker.build(values, what))
+        checker.resolve(values, what)
     specs = [checker.resolve(p.values, f"point {p.id}") for p in points]
     base_duration = specs[0].duration_s
     if engine == "core":
