@@ -14,6 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from .errors import BagArgumentError
 from .integrity import verify_mcap
 from .mcapfile import COMPRESSIONS
 from .reader import load_bag
@@ -33,7 +34,7 @@ def measure_throughput(
     The samples cycle over all ten scanner topics, so the sizes are the graph's mix.
     """
     if message_count < 1 or repeat < 1:
-        raise ValueError(f"message_count and repeat must be >= 1, got {message_count}, {repeat}")
+        raise BagArgumentError(f"message_count and repeat must be >= 1, got {message_count}, {repeat}")
     typestore = scanner_typestore()
     # Build a pool of distinct messages and cycle it: generating 200k objects would dominate.
     pool = sample_stream(min(message_count, 2_000))

@@ -19,3 +19,11 @@ class McapFormatError(BagError):
     Raised by the record-level code (:mod:`.mcapfile`) and caught where a damaged record is
     an expected finding (verification, repair) rather than an error.
     """
+
+
+class BagArgumentError(BagError, ValueError):
+    """An argument the bag API does not take (a compression, chunk size, metadata name, ...).
+
+    A ``ValueError`` too, as Python's convention for a bad argument has it; the message names
+    the argument and what is allowed.
+    """

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from .errors import BagArgumentError
 from .typesys import SCAN_TOPICS, scanner_typestore
 
 if TYPE_CHECKING:
@@ -79,7 +80,7 @@ def sample_message(msgtype: str, index: int, typestore: Typestore | None = None)
             header=header, x=value, y=_special(index), range=1000.0 + index,
             large_angle=-value, small_angle=_special(index + 2),
         )
-    raise ValueError(f"msgtype must be one of the scanner types {sorted(set(SCAN_TOPICS.values()))}, "
+    raise BagArgumentError(f"msgtype must be one of the scanner types {sorted(set(SCAN_TOPICS.values()))}, "
                      f"got {msgtype!r}")
 
 
@@ -89,7 +90,7 @@ def sample_stream(
 ) -> list[SampleMessage]:
     """``count`` messages cycling over ``topics`` (default all), strictly increasing times."""
     if count < 0:
-        raise ValueError(f"count must be >= 0, got {count}")
+        raise BagArgumentError(f"count must be >= 0, got {count}")
     chosen = list((topics or SCAN_TOPICS).items())
     return [
         SampleMessage(

@@ -65,7 +65,7 @@ from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk, write_channel
 
 from scan_nodes.core.nodeparams import DEFAULT_BAG_COMPRESSION as DEFAULT_COMPRESSION
 
-from .errors import BagError
+from .errors import BagArgumentError, BagError
 from .mcapfile import (
     COMPRESSIONS, FOOTER_BODY, MAGIC, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END,
     OP_FOOTER, OP_MESSAGE_INDEX, OP_METADATA, OP_METADATA_INDEX, OP_SCHEMA, OP_STATISTICS,
@@ -304,22 +304,22 @@ class BagWriter:
         run_metadata: Mapping[str, str] | None = None,
     ) -> None:
         if compression not in COMPRESSIONS:
-            raise ValueError(
+            raise BagArgumentError(
                 f"compression must be one of {', '.join(COMPRESSIONS)}, got {compression!r}"
             )
         self._run_metadata = _checked_text_map("run_metadata", run_metadata)
         custom = _checked_text_map("custom_data", custom_data)
         for key, value in self._run_metadata.items():
             if custom.get(key, value) != value:
-                raise ValueError(
+                raise BagArgumentError(
                     f"run_metadata and custom_data both set {key!r}, to different values"
                 )
         if not MIN_CHUNK_SIZE <= chunk_size <= MAX_CHUNK_SIZE:
-            raise ValueError(
+            raise BagArgumentError(
                 f"chunk_size must be {MIN_CHUNK_SIZE}..{MAX_CHUNK_SIZE} bytes, got {chunk_size}"
             )
         if flush_interval_s is not None and not flush_interval_s > 0:
-            raise ValueError(f"flush_interval_s must be > 0 s or None, got {flush_interval_s}")
+            raise BagArgumentError(f"flush_interval_s must be > 0 s or None, got {flush_interval_s}")
         self.path = Path(path)
         self.typestore = typestore if typestore is not None else scanner_typestore()
         self.chunk_size = chunk_size
@@ -430,7 +430,7 @@ class BagWriter:
         """
         writer = self._require_open()
         if (msgdef is None) != (rihs01 is None):
-            raise ValueError("msgdef and rihs01 must be given together or not at all")
+            raise BagArgumentError("msgdef and rihs01 must be given together or not at all")
         if topic in self._connections:
             if self._msgtypes[topic] == msgtype:
                 return
@@ -526,7 +526,7 @@ class BagWriter:
         """
         self._require_open()
         if not isinstance(name, str) or not name:
-            raise ValueError(f"metadata record name must be a non-empty string, got {name!r}")
+            raise BagArgumentError(f"metadata record name must be a non-empty string, got {name!r}")
         self._storage.write_metadata(name, _checked_text_map(f"metadata {name}", values))  # type: ignore[union-attr]
 
     @property
@@ -568,9 +568,9 @@ def _checked_text_map(what: str, mapping: Mapping[str, str] | None) -> dict[str,
     checked: dict[str, str] = {}
     for key, value in (mapping or {}).items():
         if not isinstance(key, str) or not key:
-            raise ValueError(f"{what}: names must be non-empty strings, got {key!r}")
+            raise BagArgumentError(f"{what}: names must be non-empty strings, got {key!r}")
         if not isinstance(value, str):
-            raise ValueError(
+            raise BagArgumentError(
                 f"{what}: value of {key!r} must be a string, got {type(value).__name__}"
             )
         checked[key] = value

@@ -95,7 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     for mirror, lead in run.auto_leads_deg.items():
         print(f"  {mirror} mirror: automatic phase lead {lead:.4f} deg", file=sys.stderr)
     print(f"  {spec.duration_s:g} s simulated in steps of {spec.step_ns() * 1e-6:g} ms, recording to {bag}", file=sys.stderr)
+    from scan_nodes.bag.errors import BagError
     from scan_nodes.nodes.common import ParameterError
+    from scan_nodes.sim.errors import SimError
     from scan_nodes.sim.inprocess import RunFailure, failure_reason
     from scan_nodes.sim.isolation import IsolationError
 
@@ -114,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     except IsolationError as exc:
         print(f"\nscanner sim: {exc}", file=sys.stderr)
         return 2 if args.domain_id is not None else 1
-    except Exception as exc:  # RunFailure (a node failed or died, a foreign publisher), or before stepping
+    except (SimError, BagError, OSError) as exc:  # RunFailure (a node failed or died, a foreign publisher), or before stepping
         import os
 
         if os.environ.get("SCANNER_DEBUG"):
@@ -133,10 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     if summary.interrupted:
         return 130
     if not args.no_analysis:
-        try:
-            from scan_nodes.analysis.report import analyze_bag, format_summary
-        except ImportError:
-            return 0
+        from scan_nodes.analysis.report import analyze_bag, format_summary
+
         result = analyze_bag(bag, plots_dir=bag / "plots")
         print(format_summary(result))
     return 0

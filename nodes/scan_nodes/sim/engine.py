@@ -52,11 +52,12 @@ from rosgraph_msgs.msg import Clock
 
 from scan_nodes.nodes.common import GRAPH_QOS
 from scan_nodes.nodes.fastcdr import codec
+from scan_nodes.sim.errors import GraphError, SimError
 
 CLOCK = codec(Clock)
 
 
-class EngineError(RuntimeError):
+class EngineError(SimError, RuntimeError):
     """The simulation engine cannot go on (a callback raised, or the graph is inconsistent)."""
 
 
@@ -153,7 +154,7 @@ class LockstepExecutor(Executor):
         publishers (0: only at :meth:`drain`)."""
         super().__init__(context=context)
         if isinstance(graph_check_every, bool) or not isinstance(graph_check_every, int) or graph_check_every < 0:
-            raise ValueError(f"graph_check_every must be an integer >= 0 (steps), got {graph_check_every!r}")
+            raise GraphError(f"graph_check_every must be an integer >= 0 (steps), got {graph_check_every!r}")
         self.graph_check_every = graph_check_every
         self._entries: list[_NodeEntry] = []
         self._clock_node: Node | None = None

@@ -26,6 +26,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from scan_nodes.sim.engine import LockstepExecutor
+from scan_nodes.sim.errors import GraphError, SimError
 from scan_nodes.sim.graph import NODE_ORDER, GraphSpec
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment
 
@@ -46,7 +47,7 @@ def node_class(executable: str) -> type[Node]:
     elif executable == "recorder":
         from scan_nodes.nodes.recorder import RecorderNode as cls
     else:
-        raise ValueError(f"unknown executable {executable!r}")
+        raise GraphError(f"unknown executable {executable!r}")
     return cls
 
 
@@ -86,7 +87,7 @@ def completed_summary(steps: int, step_ns: int, **fields: object) -> RunSummary:
     return RunSummary(steps=steps, simulated_s=max(steps - 1, 0) * step_ns * 1e-9, **fields)
 
 
-class RunFailure(RuntimeError):
+class RunFailure(SimError, RuntimeError):
     """A run ended early because something failed; ``summary`` is what it completed.
 
     ``str()`` is the reason and the completed steps, one line; ``summary.describe_bag()`` says

@@ -37,6 +37,8 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
+from scan_nodes.sim.errors import GraphError, SimError
+
 # ROS 2 on Linux: domain ids 0-101 keep every participant's ports below the ephemeral range
 # (0-232 are valid, the rest collide with ephemeral ports on many hosts).
 DOMAIN_ID_MAX = 232
@@ -66,7 +68,7 @@ LOCK_DIR_NAME = "scanner-ros-domains"
 COOLING_S = 30.0
 
 
-class IsolationError(RuntimeError):
+class IsolationError(SimError, RuntimeError):
     """No ROS domain can be reserved, or an explicit one is held by another run."""
 
 
@@ -74,7 +76,7 @@ def check_domain_id(domain_id: object, *, name: str = "domain id") -> int:
     """``domain_id`` as an int in [0, DOMAIN_ID_MAX], else ValueError naming ``name`` and what
     is allowed."""
     if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not 0 <= domain_id <= DOMAIN_ID_MAX:
-        raise ValueError(
+        raise GraphError(
             f"{name} must be an integer in [0, {DOMAIN_ID_MAX}] "
             f"({SAFE_DOMAIN_IDS.start - 1}-{SAFE_DOMAIN_IDS.stop - 1} are safe on Linux), got {domain_id!r}"
         )
@@ -85,7 +87,7 @@ def hermetic_environment(base: Mapping[str, str], *, domain_id: int | None, disc
     """``base`` without any discovery setting of its own: ``discovery_range`` (``OFF`` or
     ``LOCALHOST``) and ``domain_id`` (when given) instead."""
     if discovery_range not in ("OFF", "LOCALHOST"):
-        raise ValueError(f"a hermetic run's discovery range is OFF or LOCALHOST, got {discovery_range!r}")
+        raise GraphError(f"a hermetic run's discovery range is OFF or LOCALHOST, got {discovery_range!r}")
     env = {k: v for k, v in base.items() if k not in DISCOVERY_VARIABLES}
     env.update(SKIP_DEFAULT_PROFILES)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range
@@ -105,7 +107,7 @@ def run_environment(base: Mapping[str, str], *, domain_id: int | None, explicit:
     """The environment of a run: hermetic, or visible on an explicitly requested domain."""
     if explicit:
         if domain_id is None:
-            raise ValueError("an explicit domain needs a domain id")
+            raise GraphError("an explicit domain needs a domain id")
         return visible_environment(base, domain_id=domain_id)
     return hermetic_environment(base, domain_id=domain_id, discovery_range=discovery_range)
 

@@ -61,6 +61,7 @@ from rclpy.subscription import Subscription
 from rclpy.time import Time
 
 from scan_nodes.sim.engine import count_publications
+from scan_nodes.sim.errors import SimError
 
 LOCKSTEP_ENV = "SCANNER_LOCKSTEP"
 DELIVERY_TIMEOUT_S = 5.0
@@ -91,12 +92,12 @@ def batch_scheduling() -> None:
         pass
 
 
-class LockstepError(RuntimeError):
+class LockstepError(SimError, RuntimeError):
     """The lockstep protocol broke (a message never arrived or was not the graph's, the
     coordinator went away)."""
 
 
-class _AbortRequested(Exception):
+class _AbortRequested(SimError):
     """The coordinator aborted the run (or went away) while this node waited for a step's
     messages: the step is given up."""
 

@@ -22,6 +22,7 @@ from typing import Any
 import yaml
 
 from scan_nodes.core.params import format_value, parse_scalar
+from scan_nodes.sim.errors import SimError
 
 __all__ = ["ParamFileError", "dump_param_yaml", "load_param_file", "parse_param_yaml", "parse_value"]
 
@@ -29,7 +30,7 @@ ROS_PARAMETERS = "ros__parameters"
 WILDCARD = "/**"
 
 
-class ParamFileError(ValueError):
+class ParamFileError(SimError, ValueError):
     """A parameter file (or ``-p`` value) that is not valid ROS 2 parameter YAML; the message says where."""
 
 

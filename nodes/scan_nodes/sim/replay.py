@@ -18,6 +18,7 @@ from rosgraph_msgs.msg import Clock
 from scan_nodes.bag.reader import BagReader, RawMessage
 from scan_nodes.nodes.common import GRAPH_QOS, now_ns
 from scan_nodes.nodes.recorder import message_class
+from scan_nodes.sim.errors import GraphError
 
 
 class BagPlayer(Node):
@@ -31,7 +32,7 @@ class BagPlayer(Node):
         unknown = [t for t in wanted if t not in msgtypes]
         if unknown:
             self._reader.close()
-            raise ValueError(f"topics {unknown} are not in bag {bag_path}; it has {', '.join(msgtypes)}")
+            raise GraphError(f"topics {unknown} are not in bag {bag_path}; it has {', '.join(msgtypes)}")
         self.topics = wanted
         self._pubs = {t: self.create_publisher(message_class(msgtypes[t]), t, GRAPH_QOS) for t in wanted}
         self._messages: Iterator[RawMessage] = self._reader.iter_raw(wanted)
