@@ -12,6 +12,7 @@ across processes).
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -249,6 +250,36 @@ def test_a_lost_scheduler_stops_the_study_and_resume_completes_it(plan, referenc
     assert same_table(out / "results.parquet", reference)
 
 
+def descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (the local cluster's workers and their helpers)."""
+    import psutil
+
+    try:
+        return [c.pid for c in psutil.Process(pid).children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return []
+
+
+def interrupt_mid_study(run: subprocess.Popen, table: Path, send) -> tuple[str, str]:
+    """Once the study has recorded points (a state, not a time), stop its workers (SIGSTOP: no
+    point can finish meanwhile, so the study is surely mid-way), ``send`` the signal, let the
+    workers go on; the study's output."""
+    wait_for(lambda: rows_done(table) >= 2 or run.poll() is not None, 180, "the first points")
+    assert run.poll() is None, run.communicate()
+    workers = descendants(run.pid)
+    for pid in workers:
+        os.kill(pid, signal.SIGSTOP)
+    try:
+        send()
+    finally:
+        for pid in workers:
+            try:
+                os.kill(pid, signal.SIGCONT)
+            except ProcessLookupError:
+                pass
+    return run.communicate(timeout=120)
+
+
 def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study_file: Path, reference: Path,
                                                                           tmp_path: Path) -> None:
     out = tmp_path / "out"
@@ -256,9 +287,7 @@ def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study
     run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        wait_for(lambda: rows_done(table) >= 2 or run.poll() is not None, 180, "the first points")
-        run.send_signal(signal.SIGINT)
-        stdout, stderr = run.communicate(timeout=120)
+        stdout, stderr = interrupt_mid_study(run, table, lambda: run.send_signal(signal.SIGINT))
     finally:
         if run.poll() is None:
             run.kill()
@@ -272,7 +301,7 @@ def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study
     again = subprocess.run(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--resume"],
                            capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
-    assert f"from before" in again.stderr or interrupted_rows == POINTS
+    assert "from before" in again.stderr or interrupted_rows == POINTS
     assert same_table(table, reference)
     assert "complete" in (out / "summary.md").read_text()
 
@@ -282,3 +311,130 @@ def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study
                            timeout=300)
     assert third.returncode == 0, third.stderr
     assert table.read_bytes() == before
+
+
+def test_sigint_to_the_process_group_of_a_study_started_in_the_background_stops_it(study_file: Path, reference: Path,
+                                                                                  tmp_path: Path) -> None:
+    """``setsid ./scanner study ... &`` from a script (SIGINT ignored on entry), then SIGINT to its
+    process group: the study stops with 130 and its table, whatever its workers got."""
+    out = tmp_path / "out"
+    table = out / "results.parquet"
+    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                           preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        stdout, stderr = interrupt_mid_study(run, table, lambda: os.killpg(run.pid, signal.SIGINT))
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    assert run.returncode == 130, stderr
+    assert "Traceback" not in stderr and "Exception ignored" not in stderr, stderr
+    assert "interrupted:" in stderr.strip().splitlines()[-1]
+    assert 2 <= rows_done(table) < POINTS
+    again = subprocess.run(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--resume"],
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert same_table(table, reference)
+
+
+def test_sigterm_stops_a_study_with_143(study_file: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    table = out / "results.parquet"
+    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        stdout, stderr = interrupt_mid_study(run, table, lambda: run.send_signal(signal.SIGTERM))
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert run.returncode == 143, stderr
+    assert 2 <= rows_done(table) < POINTS and "--resume" in stderr.strip().splitlines()[-1]
+
+
+def test_a_cluster_whose_workers_all_died_stops_the_study_and_resume_completes_it(plan, reference: Path,
+                                                                                cluster: Cluster, tmp_path: Path) -> None:
+    import pyarrow.parquet as pq
+
+    from scan_nodes.study.distribute import run_plan
+
+    victim = cluster.add_worker()
+    cluster.wait_for_workers(1)
+
+    def on_row(row: dict) -> None:
+        if victim.poll() is None:
+            victim.send_signal(signal.SIGKILL)  # the only worker
+            victim.wait(timeout=30)
+
+    out = tmp_path / "out"
+    # A short timeout keeps the test short; it is the option's value, not a bound the test asserts.
+    outcome = run_plan(plan, out, scheduler=cluster.address, on_row=on_row, worker_timeout_s=2.0)
+    assert outcome.lost is not None and "no worker for 2 s" in outcome.lost and "all 1 died" in outcome.lost, outcome
+    assert not outcome.complete
+    recorded = [r["id"] for r in pq.read_table(out / "results.parquet").to_pylist()]
+    assert 1 <= len(recorded) < POINTS and len(set(recorded)) == len(recorded)
+
+    cluster.add_worker()
+    cluster.wait_for_workers(1)
+    resumed = run_plan(plan, out, scheduler=cluster.address, resume=True)
+    assert resumed.complete and resumed.before == len(recorded)
+    assert same_table(out / "results.parquet", reference)
+
+
+def test_a_scheduler_without_workers_ends_the_study_in_one_line(study_file: Path, cluster: Cluster,
+                                                               tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = subprocess.run(CLI + ["study", str(study_file), "--out", str(out), "--scheduler", cluster.address,
+                                 "--worker-timeout", "1"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("scanner study: no worker joined") and "--worker-timeout" in last, proc.stderr
+    assert not (out / "results.parquet").exists()
+
+
+HOLDER = """
+import fcntl, os, sys
+fd = os.open(sys.argv[1], os.O_RDONLY | os.O_DIRECTORY)
+fcntl.flock(fd, fcntl.LOCK_EX)
+print("held", flush=True)
+sys.stdin.read()
+"""
+
+
+@pytest.mark.parametrize("resume", [False, True], ids=["new", "resume"])
+def test_a_second_study_on_a_folder_in_use_is_refused_before_any_point(study_file: Path, reference: Path,
+                                                                     tmp_path: Path, resume: bool) -> None:
+    import shutil
+
+    out = tmp_path / "out"
+    out.mkdir()
+    shutil.copy(reference, out / "results.parquet")
+    before = (out / "results.parquet").read_bytes()
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(out)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)  # as a study running there holds it
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        proc = subprocess.run(CLI + ["study", str(study_file), "--out", str(out), "--workers", "1",
+                                     *(["--resume"] if resume else [])], capture_output=True, text=True, timeout=300)
+    finally:
+        holder.communicate("")
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        f"scanner study: {out.resolve()} is in use by another study running now; wait for it to end, or give another --out"]
+    assert (out / "results.parquet").read_bytes() == before
+
+
+def test_the_study_folder_lock_is_held_while_it_runs_and_reentrant(tmp_path: Path) -> None:
+    from scan_nodes.study.distribute import hold_study_dir
+
+    out = tmp_path / "out"
+    with hold_study_dir(out), hold_study_dir(out):  # the CLI holds it, run_plan again
+        probe = subprocess.run([sys.executable, "-c",
+                                "import fcntl, os, sys\n"
+                                "fd = os.open(sys.argv[1], os.O_RDONLY | os.O_DIRECTORY)\n"
+                                "try:\n    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\n"
+                                "except OSError:\n    sys.exit(3)\n", str(out)])
+        assert probe.returncode == 3  # another process cannot take it
+    with hold_study_dir(out):  # released: it can be taken again
+        pass

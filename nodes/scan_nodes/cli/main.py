@@ -23,6 +23,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "dask": ("dask_command", "'dask scheduler' / 'dask worker ADDRESS' in the project's environment (study clusters)"),
 }
 
+# Commands that run for long: they handle SIGINT, SIGTERM and SIGHUP as events (scan_nodes.sim.signals)
+# from their start, whatever the process inherited, and end with 128 + the signal.
+LONG_COMMANDS = frozenset({"sim", "replay", "study", "reproduce", "bench"})
+
 
 def usage() -> str:
     width = max(map(len, SUBCOMMANDS))
@@ -49,7 +53,14 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         raise
     try:
-        return int(module.main(rest) or 0)
+        if name not in LONG_COMMANDS:
+            return int(module.main(rest) or 0)
+        from scan_nodes.sim.signals import stop_on_signals
+
+        with stop_on_signals() as stop:
+            code = int(module.main(rest) or 0)
+        # A command reports "interrupted" as 130; the status names the signal (143 for SIGTERM).
+        return stop.exit_code if stop.requested and code == 130 else code
     except KeyboardInterrupt:
         print("scanner: interrupted", file=sys.stderr)
         return 130

@@ -9,6 +9,7 @@ bag and writes its plots next to it.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -18,8 +19,6 @@ from scan_nodes.sim.run import DEFAULT_SCENARIO, resolve_run, scenario_names
 
 
 def default_bag_dir(name: str) -> Path:
-    import os
-
     root = Path(os.environ.get("SCANNER_ROOT", "."))
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return root / "bags" / f"{name}-{stamp}"
@@ -62,14 +61,59 @@ def _progress(sim_s: float, duration_s: float, rtf: float) -> None:
     print(f"\r  t = {sim_s:7.3f} / {duration_s:g} s simulated, {rtf:5.2f}x real time", end="", file=sys.stderr, flush=True)
 
 
+def _bag_problem(bag: Path) -> str | None:
+    """Why ``bag`` cannot be created as a new directory, or None."""
+    if bag.exists() or bag.is_symlink():
+        return f"--bag {bag} exists already; give a new directory"
+    for parent in bag.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                return f"--bag {bag}: {parent} is a file, not a directory; give a directory path"
+            if not os.access(parent, os.W_OK | os.X_OK):
+                return f"--bag {bag}: cannot create it in {parent} (not writable)"
+            return None
+    return None
+
+
+def _domain_problem(domain_id: int) -> str | None:
+    """Why ``--domain-id`` cannot be used by this run, or None (checked before anything is printed)."""
+    from scan_nodes.sim.errors import SimError
+    from scan_nodes.sim.isolation import DomainReservation, check_domain_id
+
+    try:
+        check_domain_id(domain_id, name="--domain-id")
+        probe = DomainReservation(domain_id)
+        probe.acquire()
+    except SimError as exc:
+        return str(exc)
+    # Kept as found (a ghost of a killed run still cools); the engine takes it again at once.
+    probe.release(clean=False)
+    return None
+
+
+def _bag_contents(bag: Path) -> str:
+    """What the bag holds per topic, as './scanner bag info' reads it (after a failed run)."""
+    from scan_nodes.bag.errors import BagError
+    from scan_nodes.bag.info import bag_info
+
+    try:
+        info = bag_info(bag)
+    except (BagError, OSError) as exc:
+        return f"bag {bag} cannot be read: {' '.join(str(exc).split())}"
+    counts = ", ".join(f"{t['name']} {t['count']}" for t in info["topics"]) or "no messages"
+    state = "" if info["intact"] else " (incomplete: 'bag info' reads what a repair recovers)"
+    return f"bag {bag} holds {counts}{state}"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.list:
         list_scenarios()
         return 0
     try:
-        if args.bag and Path(args.bag).exists():
-            raise GraphError(f"--bag {args.bag} exists already; give a new directory")
+        problem = _bag_problem(Path(args.bag)) if args.bag else None
+        if problem:
+            raise GraphError(problem)
         run = resolve_run(args.scenario, args.params_files, args.overrides, args.duration)
     except GraphError as exc:
         print(f"scanner sim: {exc}", file=sys.stderr)
@@ -78,17 +122,15 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.write(run.to_yaml())
         return 0
     if args.domain_id is not None:
-        from scan_nodes.sim.isolation import check_domain_id
-
-        try:
-            check_domain_id(args.domain_id, name="--domain-id")
-        except ValueError as exc:
-            print(f"scanner sim: {exc}", file=sys.stderr)
+        problem = _domain_problem(args.domain_id)
+        if problem:
+            print(f"scanner sim: {problem}", file=sys.stderr)
             return 2
     spec = run.spec
     bag = Path(args.bag) if args.bag else default_bag_dir(run.name)
-    if bag.exists():
-        print(f"scanner sim: --bag {bag} exists already; give a new directory", file=sys.stderr)
+    problem = _bag_problem(bag)
+    if problem:
+        print(f"scanner sim: {problem}", file=sys.stderr)
         return 2
     bag.parent.mkdir(parents=True, exist_ok=True)
     print(f"run {run.name}: {run.description}", file=sys.stderr)
@@ -100,46 +142,51 @@ def main(argv: list[str] | None = None) -> int:
     from scan_nodes.sim.errors import SimError
     from scan_nodes.sim.inprocess import RunFailure, failure_reason
     from scan_nodes.sim.isolation import IsolationError
+    from scan_nodes.sim.signals import stop_on_signals
 
-    try:
-        if args.processes:
-            from scan_nodes.sim.multiprocess import run_in_processes
+    with stop_on_signals() as stop:
+        try:
+            if args.processes:
+                from scan_nodes.sim.multiprocess import run_in_processes
 
-            summary = run_in_processes(spec, str(bag), progress=_progress, domain_id=args.domain_id)
-        else:
-            from scan_nodes.sim.inprocess import run_in_process
+                summary = run_in_processes(spec, str(bag), progress=_progress, domain_id=args.domain_id)
+            else:
+                from scan_nodes.sim.inprocess import run_in_process
 
-            summary = run_in_process(spec, str(bag), progress=_progress, domain_id=args.domain_id)
-    except ParameterError as exc:
-        print(f"\nscanner sim: {exc}", file=sys.stderr)
-        return 2
-    except IsolationError as exc:
-        print(f"\nscanner sim: {exc}", file=sys.stderr)
-        return 2 if args.domain_id is not None else 1
-    except (SimError, BagError, OSError) as exc:  # RunFailure (a node failed or died, a foreign publisher), or before stepping
-        import os
+                summary = run_in_process(spec, str(bag), progress=_progress, domain_id=args.domain_id)
+        except ParameterError as exc:
+            print(f"\nscanner sim: {exc}", file=sys.stderr)
+            return 2
+        except IsolationError as exc:
+            print(f"\nscanner sim: {exc}", file=sys.stderr)
+            return 2 if args.domain_id is not None else 1
+        except (SimError, BagError, OSError) as exc:  # RunFailure (a node failed or died, a foreign publisher), or before stepping
+            if os.environ.get("SCANNER_DEBUG"):
+                raise
+            print(f"\nscanner sim: {failure_reason(exc)}", file=sys.stderr)
+            if isinstance(exc, RunFailure) and exc.summary is not None:
+                # Counted from the bag as 'bag info' reads it (RunFailure does that).
+                contents = exc.summary.describe_bag() if bag.exists() else "no bag was written"
+                print(f"{exc.summary.describe_completed(spec.n_steps())}; {contents}", file=sys.stderr)
+            elif bag.exists():
+                print(_bag_contents(bag), file=sys.stderr)
+            if bag.exists():
+                print(f"bag so far: {bag} ('./scanner bag info {bag}' reads it)", file=sys.stderr)
+            return 1
+        state = "interrupted" if summary.interrupted else "done"
+        print(f"{state}: {summary.simulated_s:.4f} s simulated in {summary.wall_s:.2f} s wall "
+              f"({summary.real_time_factor:.2f}x real time, {summary.steps} steps)")
+        print(f"bag: {bag}")
+        for topic, count in summary.received.items():
+            print(f"  {topic:<28} {count:>8} messages")
+        if summary.interrupted or stop.requested:
+            return stop.exit_code or 130
+        if not args.no_analysis:
+            from scan_nodes.analysis.report import analyze_bag, format_summary
 
-        if os.environ.get("SCANNER_DEBUG"):
-            raise
-        print(f"\nscanner sim: {failure_reason(exc)}", file=sys.stderr)
-        if isinstance(exc, RunFailure) and exc.summary is not None:
-            print(f"{exc.summary.describe_completed(spec.n_steps())}; {exc.summary.describe_bag()}", file=sys.stderr)
-        print(f"bag so far: {bag} ('./scanner bag info {bag}' reads it)", file=sys.stderr)
-        return 1
-    state = "interrupted" if summary.interrupted else "done"
-    print(f"{state}: {summary.simulated_s:.4f} s simulated in {summary.wall_s:.2f} s wall "
-          f"({summary.real_time_factor:.2f}x real time, {summary.steps} steps)")
-    print(f"bag: {bag}")
-    for topic, count in summary.received.items():
-        print(f"  {topic:<28} {count:>8} messages")
-    if summary.interrupted:
-        return 130
-    if not args.no_analysis:
-        from scan_nodes.analysis.report import analyze_bag, format_summary
-
-        result = analyze_bag(bag, plots_dir=bag / "plots")
-        print(format_summary(result))
-    return 0
+            result = analyze_bag(bag, plots_dir=bag / "plots")
+            print(format_summary(result))
+    return stop.exit_code
 
 
 if __name__ == "__main__":

@@ -14,7 +14,9 @@ import os
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 def default_out_dir(name: str) -> Path:
@@ -32,6 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--engine", default="core", help="core (the pure closed loop, default) or graph (the node graph, bags kept)")
     parser.add_argument("--resume", action="store_true", help="continue the study in --out DIR: run only the points not in its table")
     parser.add_argument("--yes", action="store_true", help="run a study larger than the point limit")
+    parser.add_argument("--worker-timeout", type=float, metavar="S", default=None,
+                        help="stop the study (exit 1, --resume continues) when the cluster has had no worker for S "
+                             "seconds, or its scheduler has not answered for S seconds (default 30)")
     return parser
 
 
@@ -75,41 +80,60 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--scheduler takes an address like tcp://HOST:8786, got {args.scheduler!r}")
     if args.resume and not args.out:
         return fail("--resume needs --out DIR, the directory of the study to continue")
+    from scan_nodes.study.distribute import DEFAULT_WORKER_TIMEOUT_S, hold_study_dir
+
+    worker_timeout_s = DEFAULT_WORKER_TIMEOUT_S if args.worker_timeout is None else args.worker_timeout
+    if not worker_timeout_s > 0:
+        return fail(f"--worker-timeout must be > 0 s, got {worker_timeout_s:g}")
     try:
         study = load_study(args.study)
         plan = check_study(study, args.engine, allow_large=args.yes)
     except StudyError as exc:
         return fail(str(exc))
     out = Path(args.out) if args.out else default_out_dir(study.name)
+    from scan_nodes.sim.signals import stop_on_signals
+
+    # The directory is this study's until it ends: a second study on it is refused here, before
+    # it reads or writes anything there.
+    try:
+        with stop_on_signals() as stop, hold_study_dir(out):
+            return _run(args, study, plan, out, worker_timeout_s, stop, fail)
+    except StudyError as exc:
+        return fail(str(exc))
+
+
+def _run(args: argparse.Namespace, study: Any, plan: Any, out: Path, worker_timeout_s: float, stop: Any,
+         fail: Callable[..., int]) -> int:
+    """The study in ``out`` (held), from its header line to its last line; the exit status."""
+    from scan_nodes.study.distribute import results_table, run_plan
+    from scan_nodes.study.errors import StudyError
+    from scan_nodes.study.summary import write_summary
+
     if not args.resume and (out / "results.parquet").exists():
         return fail(f"{out / 'results.parquet'} exists: --resume continues that study, or give another --out")
     where = args.scheduler or ("a local cluster of " + (f"{args.workers} workers" if args.workers else "one worker per core"))
     print(f"study {study.name}: {len(plan.points)} points, engine {plan.engine}, on {where}; results in {out}",
           file=sys.stderr, flush=True)
 
-    from scan_nodes.study.distribute import results_table, run_plan
-    from scan_nodes.study.summary import write_summary
-
     def recorded_rows() -> list[dict]:
         return results_table(plan, out, resume=True).rows() if (out / "results.parquet").exists() else []
 
     before = len(recorded_rows()) if args.resume else 0
     try:
-        outcome = run_plan(plan, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume)
+        outcome = run_plan(plan, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+                           worker_timeout_s=worker_timeout_s)
     except StudyError as exc:
         # Before any point ran (no scheduler there, workers without the project): a set-up error.
         return fail(str(exc), 2 if len(recorded_rows()) == before else 1)
-    except KeyboardInterrupt:  # during the cluster's start or shutdown
-        outcome = None
     rows = recorded_rows()
-    summary = write_summary(plan, rows, out, wall_s=outcome.wall_s if outcome and outcome.ran else None) if rows else None
+    summary = write_summary(plan, rows, out, wall_s=outcome.wall_s if outcome.ran else None) if rows else None
     again = f"./scanner study {shlex.quote(args.study)} --out {shlex.quote(str(out))} --resume" + (
         f" --engine {plan.engine}" if plan.engine != "core" else "")
     failed = sum(1 for r in rows if r.get("status") != "ok")
     recorded = f"{len(rows)} of {len(plan.points)} points recorded ({failed} failed) in {out / 'results.parquet'}"
-    if outcome is None or outcome.interrupted:
+    if outcome.interrupted or (stop.requested and not outcome.complete):
         print(f"interrupted: {recorded}; continue with: {again}", file=sys.stderr)
-        return 130
+        return stop.exit_code or 130
     if outcome.lost:
         print(f"stopped: {outcome.lost}; {recorded}; continue with: {again}", file=sys.stderr)
         return 1

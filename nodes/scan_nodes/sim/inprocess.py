@@ -12,8 +12,8 @@ steps completed and what the bag holds.
 
 from __future__ import annotations
 
+import dataclasses
 import os
-import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -29,9 +29,10 @@ from scan_nodes.sim.engine import LockstepExecutor
 from scan_nodes.sim.errors import GraphError, SimError
 from scan_nodes.sim.graph import NODE_ORDER, GraphSpec
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment
+from scan_nodes.sim.signals import stop_on_signals
 
-# Signals that stop a run at the end of a step (SIGHUP: the terminal went away), as SIGTERM does.
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+# The step loop stops at the end of a step on a signal (the shared mechanism of every command).
+_stop_on_signals = stop_on_signals  # multiprocess.py imports it under this name
 
 
 def node_class(executable: str) -> type[Node]:
@@ -61,6 +62,7 @@ class RunSummary:
     interrupted: bool = False
     received: dict[str, int] = field(default_factory=dict)
     bag_path: str | None = None
+    bag_intact: bool | None = None  # as 'bag info' found the bag (None: not read, or no bag)
 
     @property
     def real_time_factor(self) -> float:
@@ -79,7 +81,24 @@ class RunSummary:
         if not self.received:
             return f"bag {self.bag_path}: the recorder did not report what it holds"
         counts = ", ".join(f"{topic} {n}" for topic, n in self.received.items())
-        return f"bag {self.bag_path} holds {counts}"
+        incomplete = " (incomplete: counted as 'bag repair' would recover it)" if self.bag_intact is False else ""
+        return f"bag {self.bag_path} holds {counts}{incomplete}"
+
+    def counted_from_bag(self) -> RunSummary:
+        """This summary with ``received`` read from the bag as ``./scanner bag info`` reads it
+        (what a failed run's recorder counted may not all have reached the file: a full disk, a
+        killed recorder); unchanged when there is no readable bag."""
+        if self.bag_path is None:
+            return self
+        from scan_nodes.bag.errors import BagError
+        from scan_nodes.bag.info import bag_info
+
+        try:
+            info = bag_info(self.bag_path)
+        except (BagError, OSError):
+            return self
+        counts = {str(t["name"]): int(t["count"]) for t in info["topics"]}
+        return dataclasses.replace(self, received=counts, bag_intact=bool(info["intact"]))
 
 
 def completed_summary(steps: int, step_ns: int, **fields: object) -> RunSummary:
@@ -96,7 +115,8 @@ class RunFailure(SimError, RuntimeError):
 
     def __init__(self, reason: str, summary: RunSummary | None = None) -> None:
         self.reason = reason
-        self.summary = summary
+        # What the bag holds, as bag info reads it: the one count a user can check afterwards.
+        self.summary = summary.counted_from_bag() if summary is not None else None
         super().__init__(reason if summary is None else f"{reason}; {summary.describe_completed()}")
 
     def with_summary(self, summary: RunSummary) -> RunFailure:
@@ -114,32 +134,6 @@ def failure_reason(exc: BaseException) -> str:
     if isinstance(exc, RuntimeError):
         return text
     return f"{type(exc).__name__} in a node (SCANNER_DEBUG=1 shows where): {text}"
-
-
-class _StopRequest:
-    """Turns SIGINT/SIGTERM/SIGHUP into a flag the step loop checks."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-
-    def __call__(self, signum: int, frame: object) -> None:
-        self.signal = signum
-
-
-@contextmanager
-def _stop_on_signals() -> Iterator[_StopRequest]:
-    stop = _StopRequest()
-    previous = {}
-    try:
-        for sig in STOP_SIGNALS:
-            previous[sig] = signal.signal(sig, stop)
-    except ValueError:  # not the main thread: leave signals alone
-        pass
-    try:
-        yield stop
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def build_nodes(
@@ -255,7 +249,7 @@ def run_in_process(
     recorder = None
     stepping = False  # a failure before (a bad parameter, no domain) is raised as it is
     try:
-        with _stop_on_signals() as stop, graph_in_process(spec, bag_path=bag_path, domain_id=domain_id) as (executor, nodes):
+        with stop_on_signals() as stop, graph_in_process(spec, bag_path=bag_path, domain_id=domain_id) as (executor, nodes):
             recorder = nodes.get("recorder")
             stepping = True
             start = time.perf_counter()

@@ -19,10 +19,15 @@ batches as they complete and written to the results table at once (see
 - a point fails: its row says so (``status: failed``), the others go on;
 - a worker dies: Dask re-runs its tasks on the other workers (its ``allowed-failures``); a
   point that kills its worker every time ends as a failed row (``KilledWorker``);
-- SIGINT (Ctrl-C): the points running are cancelled and not recorded; the table holds every
-  finished point; ``--resume`` runs the rest;
-- the scheduler is lost: the client cancels every future; the study stops with what it has,
-  and ``--resume`` (with a scheduler again) runs the rest.
+- SIGINT (Ctrl-C), SIGTERM, SIGHUP: a flag the wait for points checks
+  (:mod:`scan_nodes.sim.signals`, whatever the process inherited); the points running are
+  cancelled and not recorded; the table holds every finished point; ``--resume`` runs the rest;
+- the scheduler is lost, or the cluster has had no worker for ``worker_timeout_s`` (all died,
+  or none ever joined): the study stops with one line naming it and what it has; ``--resume``
+  (with a cluster again) runs the rest.
+
+One study per results directory: :func:`hold_study_dir` takes an ``flock`` on the directory
+for the whole study; a second study on it is refused before any point runs.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+from scan_nodes.sim.signals import StopRequest, stop_on_signals
 from scan_nodes.study.check import Plan
 from scan_nodes.study.errors import StudyError
 from scan_nodes.study.results import ResultsTable
@@ -45,6 +51,9 @@ from scan_nodes.study.run import PointTask, run_point
 
 CONNECT_TIMEOUT_S = 10.0
 POLL_S = 0.1
+WATCH_S = 1.0  # between two looks at the cluster (one small RPC to the scheduler)
+# A cluster without a worker for this long (all died, none joined) ends the study (--worker-timeout).
+DEFAULT_WORKER_TIMEOUT_S = 30.0
 
 
 def default_workers() -> int:
@@ -105,7 +114,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     # that several studies (or another Dask cluster on 8787) never collide.
     cluster = None
     try:
-        with _sigint_deferred():  # a half-started cluster cannot be closed cleanly
+        with _sigint_blocked_for_workers():
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
         client = Client(cluster)
@@ -115,40 +124,132 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
             client.close()
     finally:
         if cluster is not None:
-            with _sigint_deferred():
-                cluster.close()
+            cluster.close()
 
 
 @contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Hold a SIGINT that arrives inside the block and raise it (KeyboardInterrupt) after it."""
+def _sigint_blocked_for_workers() -> Iterator[None]:
+    """SIGINT blocked while the local cluster starts: its event-loop thread, and the worker
+    processes it spawns (now and when a nanny restarts one), inherit the mask, so Ctrl-C in a
+    terminal (the whole process group) reaches the study, which stops the cluster itself, and
+    not its workers. A SIGINT meanwhile is delivered to this thread when the block ends."""
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    received: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
-    if received:
-        raise KeyboardInterrupt
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
-def _check_workers(client: Any, scheduler: str | None, stream: TextIO) -> None:
+_held_dirs: dict[Path, tuple[int, int]] = {}  # directory -> (descriptor, holds) in this process
+
+
+@contextmanager
+def hold_study_dir(out_dir: str | Path) -> Iterator[Path]:
+    """An ``flock`` on the results directory for the block: one study per directory.
+
+    Re-entrant within a process (the CLI holds it, :func:`run_plan` again); the kernel drops it
+    when the process ends, however it ends. Raises :class:`StudyError` when another study holds it.
+    """
+    import errno
+    import fcntl
+
+    out = Path(out_dir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    if out in _held_dirs:
+        fd, holds = _held_dirs[out]
+        _held_dirs[out] = (fd, holds + 1)
+    else:
+        fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise StudyError(f"{out} is in use by another study running now; wait for it to end, "
+                                 "or give another --out") from None
+            raise StudyError(f"cannot lock {out}: {exc.strerror}") from None
+        _held_dirs[out] = (fd, 1)
+    try:
+        yield out
+    finally:
+        fd, holds = _held_dirs[out]
+        if holds > 1:
+            _held_dirs[out] = (fd, holds - 1)
+        else:
+            del _held_dirs[out]
+            os.close(fd)  # the only descriptor: the flock goes with it
+
+
+class ClusterWatch:
+    """Looks at the cluster every :data:`WATCH_S`: why the study cannot go on, or None.
+
+    Gone: the client lost its scheduler (closed, or reconnecting for longer than ``timeout_s``),
+    or the cluster has had no worker for ``timeout_s`` (all workers died or left).
+    """
+
+    def __init__(self, client: Any, timeout_s: float, where: str) -> None:
+        self.client, self.timeout_s, self.where = client, timeout_s, where
+        self._next = 0.0
+        self._no_workers_since: float | None = None
+        self._unreachable_since: float | None = None
+        self.seen_workers = 0
+
+    def problem(self) -> str | None:
+        now = time.monotonic()
+        if now < self._next:
+            return None
+        self._next = now + WATCH_S
+        status = self.client.status
+        if status not in ("running", "connecting"):
+            return f"the scheduler of {self.where} is gone (the client is {status})"
+        if status == "connecting":
+            self._unreachable_since = self._unreachable_since or now
+            if now - self._unreachable_since >= self.timeout_s:
+                return f"the scheduler of {self.where} has not answered for {self.timeout_s:g} s"
+            return None
+        self._unreachable_since = None
+        try:
+            n = int(self.client.scheduler_info(n_workers=0).get("n_workers", 0))
+        except (OSError, TimeoutError):
+            return None  # a broken connection shows in the status at the next look
+        if n:
+            self.seen_workers = max(self.seen_workers, n)
+            self._no_workers_since = None
+            return None
+        self._no_workers_since = self._no_workers_since or now
+        if now - self._no_workers_since < self.timeout_s:
+            return None
+        gone = f" (all {self.seen_workers} died or left)" if self.seen_workers else ""
+        return f"{self.where} has had no worker for {self.timeout_s:g} s{gone} (--worker-timeout)"
+
+
+def _check_workers(client: Any, scheduler: str | None, stream: TextIO, stop: StopRequest,
+                   timeout_s: float) -> bool:
+    """Wait for a worker (at most ``timeout_s``) and prepare every one; False when a signal came first."""
     if scheduler is not None and not client.scheduler_info().get("workers"):
         print(f"waiting for a worker to join {scheduler} (start one with: ./scanner dask worker {scheduler})",
               file=stream, flush=True)
-        client.wait_for_workers(1)
+        deadline = time.monotonic() + timeout_s
+        while not client.scheduler_info(n_workers=0).get("n_workers"):
+            if stop.requested:
+                return False
+            if time.monotonic() > deadline:
+                raise StudyError(f"no worker joined {scheduler} within {timeout_s:g} s (--worker-timeout); "
+                                 f"start one with: ./scanner dask worker {scheduler}")
+            time.sleep(POLL_S * 5)
     answers = client.run(_prepare_worker, scheduler is None, on_error="return")
     bad = {w: a for w, a in answers.items() if a != "ok"}
     if bad:
         worker, error = next(iter(bad.items()))
         raise StudyError(f"worker {worker} cannot run study points ({type(error).__name__}: {error}); "
                          "start workers in the project's environment: ./scanner dask worker ADDRESS")
+    return not stop.requested
 
 
 class Progress:
@@ -227,71 +328,89 @@ def _leading_values(plan: Plan) -> dict[str, dict[str, Any]]:
 
 def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, workers: int | None = None,
              resume: bool = False, stream: TextIO | None = None,
-             on_row: Callable[[dict[str, Any]], None] | None = None) -> Outcome:
+             on_row: Callable[[dict[str, Any]], None] | None = None,
+             worker_timeout_s: float = DEFAULT_WORKER_TIMEOUT_S) -> Outcome:
     """Run every point of ``plan`` not yet in ``out_dir/results.parquet``; see the module docstring."""
     stream = sys.stderr if stream is None else stream
-    out = Path(out_dir).resolve()
-    out.mkdir(parents=True, exist_ok=True)
+    if not worker_timeout_s > 0:
+        raise StudyError(f"--worker-timeout must be > 0 s, got {worker_timeout_s:g}")
     start = time.monotonic()
-    with results_table(plan, out, resume) as table:
+    with stop_on_signals() as stop, hold_study_dir(out_dir) as out, results_table(plan, out, resume) as table:
         done = table.done_ids
         todo = [p for p in plan.points if p.id not in done]
         failed = sum(1 for r in table.rows() if r.get("status") != "ok")
         outcome = Outcome(len(plan.points), len(done), 0, failed, 0.0)
-        if not todo:
+        if not todo or stop.requested:
+            outcome.interrupted = bool(todo)
             outcome.wall_s = time.monotonic() - start
             return outcome
         leading = _leading_values(plan)
         bags = str(out / "bags") if plan.engine == "graph" else None
         tag = hashlib.sha256(f"{plan.fingerprint}{out}".encode()).hexdigest()[:10]
         with dask_client(scheduler, workers) as client:
-            from distributed import as_completed
-
-            _check_workers(client, scheduler, stream)
-            progress = Progress(len(plan.points), len(done), stream)
-            progress.update(len(done), failed, force=True)
-            futures = {}
-            for p in todo:
-                task = PointTask(p.id, plan.study.base, p.overrides(plan.study.fixed), plan.study.duration_s, plan.engine, bags)
-                futures[client.submit(run_point, task, key=f"scanner-study-{tag}-{p.id}")] = p
-            submitted = time.monotonic()
-            pending = as_completed(list(futures))
-            try:
-                while not pending.is_empty():
-                    batch = pending.next_batch(block=False)
-                    if not batch:
-                        time.sleep(POLL_S)
-                        continue
-                    rows = []
-                    try:
-                        for future in batch:
-                            point = futures.pop(future)
-                            row = _row_of(future, point)
-                            if row is None:  # the cluster is gone: stop with what is recorded
-                                outcome.lost = "the scheduler connection was lost"
-                                break
-                            rows.append({**row, **leading[point.id]})
-                    finally:  # the batch's finished points are kept whatever comes next
-                        outcome.ran += table.add(rows)
-                    outcome.failed = sum(1 for r in table.rows() if r.get("status") != "ok")
-                    for r in rows:
-                        if on_row is not None:
-                            on_row(r)
-                    progress.update(outcome.before + outcome.ran, outcome.failed)
-                    outcome.points_wall_s = time.monotonic() - submitted
-                    if outcome.lost:
-                        break
-            except KeyboardInterrupt:
+            if not _check_workers(client, scheduler, stream, stop, worker_timeout_s):
                 outcome.interrupted = True
-            finally:
-                progress.close()
-                if futures and client.status == "running":
-                    try:
-                        client.cancel(list(futures))
-                    except (OSError, TimeoutError):
-                        pass  # the scheduler went away meanwhile: nothing left to cancel
+            else:
+                where = scheduler or "the local cluster"
+                _run_points(plan, todo, client, table, outcome, stop, ClusterWatch(client, worker_timeout_s, where),
+                            leading, bags, tag, stream, on_row)
     outcome.wall_s = time.monotonic() - start
     return outcome
+
+
+def _run_points(plan: Plan, todo: list[Any], client: Any, table: ResultsTable, outcome: Outcome, stop: StopRequest,
+                watch: ClusterWatch, leading: dict[str, dict[str, Any]], bags: str | None, tag: str, stream: TextIO,
+                on_row: Callable[[dict[str, Any]], None] | None) -> None:
+    """Submit ``todo``, record each batch of finished points at once, until all are in, a signal
+    comes (``outcome.interrupted``) or the cluster is lost (``outcome.lost``)."""
+    from distributed import as_completed
+
+    progress = Progress(len(plan.points), outcome.before, stream)
+    progress.update(outcome.before, outcome.failed, force=True)
+    futures = {}
+    for p in todo:
+        task = PointTask(p.id, plan.study.base, p.overrides(plan.study.fixed), plan.study.duration_s, plan.engine, bags)
+        futures[client.submit(run_point, task, key=f"scanner-study-{tag}-{p.id}")] = p
+    submitted = time.monotonic()
+    pending = as_completed(list(futures))
+    try:
+        while not pending.is_empty():
+            if stop.requested:
+                outcome.interrupted = True
+                break
+            batch = pending.next_batch(block=False)
+            if not batch:
+                outcome.lost = watch.problem()
+                if outcome.lost:
+                    break
+                time.sleep(POLL_S)
+                continue
+            rows = []
+            try:
+                for future in batch:
+                    point = futures.pop(future)
+                    row = _row_of(future, point)
+                    if row is None:  # the cluster is gone: stop with what is recorded
+                        outcome.lost = "the scheduler connection was lost"
+                        break
+                    rows.append({**row, **leading[point.id]})
+            finally:  # the batch's finished points are kept whatever comes next
+                outcome.ran += table.add(rows)
+            outcome.failed = sum(1 for r in table.rows() if r.get("status") != "ok")
+            for r in rows:
+                if on_row is not None:
+                    on_row(r)
+            progress.update(outcome.before + outcome.ran, outcome.failed)
+            outcome.points_wall_s = time.monotonic() - submitted
+            if outcome.lost:
+                break
+    finally:
+        progress.close()
+        if futures and client.status == "running":
+            try:
+                client.cancel(list(futures))
+            except (OSError, TimeoutError):
+                pass  # the scheduler went away meanwhile: nothing left to cancel
 
 
 def _row_of(future: Any, point: Any) -> dict[str, Any] | None:
