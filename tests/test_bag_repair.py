@@ -243,3 +243,14 @@ def test_cli_repair(written, tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert f"recovered {flushed[1]} messages" in out and "original kept as run.mcap.orig" in out
     assert main(["repair", str(bag)]) == 0
     assert "nothing to repair" in capsys.readouterr().out
+
+
+def test_cli_repair_that_recovers_no_message_exits_1(written, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from scan_nodes.cli.bag import main
+
+    source, _, chunk_ends, _ = written
+    bag = damaged_copy(source, tmp_path, chunk_ends[0] - 10)  # cut inside the first chunk: nothing whole
+    assert main(["repair", str(bag)]) == 1
+    captured = capsys.readouterr()
+    assert "recovered 0 messages" in captured.out
+    assert captured.err.strip() == f"scanner bag repair: recovered no message from {bag}"

@@ -278,14 +278,14 @@ def test_unreachable_equilibrium_does_not_crash():
         (dict(mirror="medium"), "mirror must be one of large, small"),
         (dict(mirror="large", design="nominal"), "design must be one of c0, damped"),
         (dict(mirror="large", order=4), "order must be one of 2, 3"),
-        (dict(mirror="large", u0_v=-3), "u0_v must be a finite number > 0 V, got -3"),
-        (dict(mirror="large", control_period_s=0.0), "control_period_s must be a finite number > 0 s"),
+        (dict(mirror="large", u0_v=-3), "u0_v must be a number in \\(0, 100\\] V, got -3"),
+        (dict(mirror="large", control_period_s=0.0), "control_period_s must be a number in \\[1e-05, 0.1\\] s, got 0.0"),
         (dict(mirror="large", aim="previous"), "aim must be one of latest, next"),
         (dict(mirror="large", output_rule="pwm"), "output_rule must be one of bang, average, rounded"),
         (dict(mirror="large", target_mode="moving"), "target_mode must be one of auto, static, equilibrium"),
-        (dict(mirror="large", prediction="yes"), "prediction must be True or False"),
+        (dict(mirror="large", prediction="yes"), "prediction must be true or false"),
         (dict(mirror="large", computation_delay=False), "prediction must be False when computation_delay is False"),
-        (dict(mirror="large", tie_s=-1e-6), "tie_s must be a finite number in \\[0, control_period_s\\)"),
+        (dict(mirror="large", tie_s=-1e-6), "tie_s must be a number in \\[0, 0.1\\) s, got -1e-06"),
     ],
 )
 def test_config_validation(kwargs, message):

@@ -89,12 +89,12 @@ def test_zero_order_hold_sampling():
     ("args", "message"),
     [
         (("triangle", 1.0, 1.0), "waveform must be one of sine, cosine, square, constant"),
-        (("sine", float("nan"), 1.0), "amplitude_deg must be a finite number"),
-        (("sine", 45.0, 1.0), "amplitude_deg must be in \\(-45, 45\\) deg"),
+        (("sine", float("nan"), 1.0), "amplitude_deg must be a number in \\[-30, 30\\] deg, got nan"),
+        (("sine", 45.0, 1.0), "amplitude_deg must be a number in \\[-30, 30\\] deg, got 45.0"),
         (("sine", 3.0, 0.0), "frequency_hz must be > 0 Hz for a sine demand"),
-        (("constant", 3.0, -1.0), "frequency_hz must be >= 0 Hz"),
-        (("cosine", 3.0, 1.0, float("inf")), "phase_shift_deg must be a finite number"),
-        (("cosine", 3.0, 1.0, 0.0, 0.0), "sample_period_s must be > 0 s"),
+        (("constant", 3.0, -1.0), "frequency_hz must be a number in \\[0, 500\\] Hz, got -1.0"),
+        (("cosine", 3.0, 1.0, float("inf")), "phase_shift_deg must be a number in \\[-360, 360\\] deg"),
+        (("cosine", 3.0, 1.0, 0.0, 0.0), "sample_period_s must be a number in \\[1e-05, 1\\] s, got 0.0"),
     ],
 )
 def test_validation(args, message):

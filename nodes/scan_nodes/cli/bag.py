@@ -22,6 +22,7 @@ from scan_nodes.bag import BagError, bag_info, format_bag_info, repair_bag
 
 EXIT_OK = 0
 EXIT_NEEDS_REPAIR = 1
+EXIT_NOTHING_RECOVERED = 1  # bag repair that kept no message
 EXIT_USAGE = 2
 LABEL_WIDTH = 19  # as format_bag_info aligns its values
 
@@ -83,7 +84,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"scanner bag params: error: {err}", file=sys.stderr)
                 return EXIT_USAGE
             return EXIT_OK
-        print(repair_bag(args.bag).summary())
+        report = repair_bag(args.bag)
+        print(report.summary())
+        if report.repaired and report.total_recovered == 0:
+            # A "repair" that keeps no message is a failure, whatever was rewritten.
+            print(f"scanner bag repair: recovered no message from {args.bag}", file=sys.stderr)
+            return EXIT_NOTHING_RECOVERED
     except BagError as err:
         print(f"scanner bag {args.command}: error: {err}", file=sys.stderr)
         return EXIT_USAGE

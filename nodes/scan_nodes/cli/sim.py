@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+from scan_nodes.core.params import shorten
 from scan_nodes.sim.graph import GraphError
 from scan_nodes.sim.run import DEFAULT_SCENARIO, resolve_run, scenario_names
 
@@ -133,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"scanner sim: {problem}", file=sys.stderr)
         return 2
     bag.parent.mkdir(parents=True, exist_ok=True)
-    print(f"run {run.name}: {run.description}", file=sys.stderr)
+    print(f"run {shorten(run.name)}: {shorten(run.description)}", file=sys.stderr)
     for mirror, lead in run.auto_leads_deg.items():
         print(f"  {mirror} mirror: automatic phase lead {lead:.4f} deg", file=sys.stderr)
     print(f"  {spec.duration_s:g} s simulated in steps of {spec.step_ns() * 1e-6:g} ms, recording to {bag}", file=sys.stderr)

@@ -111,14 +111,14 @@ def _run(args: argparse.Namespace, study: Any, plan: Any, out: Path, worker_time
 
     if not args.resume and (out / "results.parquet").exists():
         return fail(f"{out / 'results.parquet'} exists: --resume continues that study, or give another --out")
-    where = args.scheduler or ("a local cluster of " + (f"{args.workers} workers" if args.workers else "one worker per core"))
-    print(f"study {study.name}: {len(plan.points)} points, engine {plan.engine}, on {where}; results in {out}",
-          file=sys.stderr, flush=True)
 
     def recorded_rows() -> list[dict]:
         return results_table(plan, out, resume=True).rows() if (out / "results.parquet").exists() else []
 
-    before = len(recorded_rows()) if args.resume else 0
+    before = len(recorded_rows()) if args.resume else 0  # a table that cannot be read: one line, before the header
+    where = args.scheduler or ("a local cluster of " + (f"{args.workers} workers" if args.workers else "one worker per core"))
+    print(f"study {study.name}: {len(plan.points)} points, engine {plan.engine}, on {where}; results in {out}",
+          file=sys.stderr, flush=True)
     try:
         outcome = run_plan(plan, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
                            worker_timeout_s=worker_timeout_s)

@@ -49,8 +49,8 @@ import numpy as np
 from . import _controller_kernel as _ck
 from . import _timeoptimal_kernel as _solver_kernel
 from . import timeoptimal
-from .actuator import MIRRORS, ORDERS, check_choice, linear_model
-from .params import param
+from .actuator import MIRRORS, ORDERS, linear_model
+from .params import ParameterError, check_declared, param
 from .timeoptimal import TimeOptimalSolver
 
 __all__ = [
@@ -75,11 +75,6 @@ CONTROLLER_DESIGNS = ("c0", "damped")  # real eigenvalues: the time-optimal meth
 BANG_TIE_S = 0.5e-6
 
 
-def _finite_positive(name: str, value: object, unit: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0 {unit}, got {value!r}")
-
-
 @dataclass(frozen=True)
 class ControllerConfig:
     """Configuration of one mirror's tracking controller (see the module docstring).
@@ -102,23 +97,11 @@ class ControllerConfig:
     warm_start: bool = param(True, "warm-start the solver from the previous plan (same plans as cold, faster)")
 
     def __post_init__(self) -> None:
-        check_choice("mirror", self.mirror, MIRRORS)
-        check_choice("design", self.design, CONTROLLER_DESIGNS)
-        check_choice("order", self.order, ORDERS)
-        _finite_positive("u0_v", self.u0_v, "V")
-        _finite_positive("control_period_s", self.control_period_s, "s")
-        check_choice("aim", self.aim, AIMS)
-        check_choice("output_rule", self.output_rule, OUTPUT_RULES)
-        check_choice("target_mode", self.target_mode, TARGET_MODES)
-        for name in ("prediction", "computation_delay", "warm_start"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        check_declared(self)  # the bounds are the parameter table's
         if self.prediction and not self.computation_delay:
-            raise ValueError("prediction must be False when computation_delay is False (nothing to predict)")
-        if isinstance(self.tie_s, bool) or not isinstance(self.tie_s, (int, float)) or not (
-            math.isfinite(self.tie_s) and 0.0 <= self.tie_s < self.control_period_s
-        ):
-            raise ValueError(f"tie_s must be a finite number in [0, control_period_s) s, got {self.tie_s!r}")
+            raise ParameterError("prediction must be False when computation_delay is False (nothing to predict)")
+        if not self.tie_s < self.control_period_s:
+            raise ParameterError(f"tie_s must be < control_period_s ({self.control_period_s:g} s), got {self.tie_s!r}")
 
     @property
     def resolved_target_mode(self) -> str:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import FLOAT, STRING, param
+from .params import FLOAT, STRING, ParameterError, check_declared, param
 
 __all__ = ["DEMAND_SAMPLE_PERIOD_S", "REPORT_DEMANDS", "WAVEFORMS", "DemandConfig", "default_demand", "SAMPLE_INSTANT_TOLERANCE"]
 
@@ -62,22 +62,9 @@ class DemandConfig:
     sample_period_s: float = param(DEMAND_SAMPLE_PERIOD_S, "demand sampling period (zero-order hold)", unit="s", low=1e-5, high=1.0)
 
     def __post_init__(self) -> None:
-        if self.waveform not in WAVEFORMS:
-            raise ValueError(f"waveform must be one of {', '.join(WAVEFORMS)}, got {self.waveform!r}")
-        for name in ("amplitude_deg", "frequency_hz", "phase_shift_deg", "sample_period_s"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{name} must be a finite number, got {value!r}")
-        if abs(self.amplitude_deg) >= 45.0:
-            # Each mirror turns the beam by twice its angle: 45 deg would send it along the plane.
-            raise ValueError(f"amplitude_deg must be in (-45, 45) deg, got {self.amplitude_deg}")
-        if self.waveform == "constant":
-            if self.frequency_hz < 0.0:
-                raise ValueError(f"frequency_hz must be >= 0 Hz, got {self.frequency_hz}")
-        elif not self.frequency_hz > 0.0:
-            raise ValueError(f"frequency_hz must be > 0 Hz for a {self.waveform} demand, got {self.frequency_hz}")
-        if not self.sample_period_s > 0.0:
-            raise ValueError(f"sample_period_s must be > 0 s, got {self.sample_period_s}")
+        check_declared(self)  # the bounds are the parameter table's
+        if self.waveform != "constant" and not self.frequency_hz > 0.0:
+            raise ParameterError(f"frequency_hz must be > 0 Hz for a {self.waveform} demand, got {self.frequency_hz}")
 
     @property
     def amplitude_rad(self) -> float:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .demand import DEMAND_SAMPLE_PERIOD_S, default_demand
-from .params import declared, param
+from .params import check_declared, param
 
 __all__ = ["scan_point", "ideal_scan_pattern", "DEFAULT_RANGE_M", "DEFAULT_MIRROR_DISTANCE_M", "GeometryConfig"]
 
@@ -93,5 +93,4 @@ class GeometryConfig:
     )
 
     def __post_init__(self) -> None:
-        for p in declared(GeometryConfig):
-            p.check(getattr(self, p.name))
+        check_declared(self)  # the bounds are the parameter table's

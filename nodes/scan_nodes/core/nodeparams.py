@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from .actuator import MIRRORS
-from .params import STRING_LIST, Param, ParameterError, declared, param, parse_scalar
+from .params import STRING_LIST, Param, ParameterError, check_declared, declared, param, parse_scalar
 
 # Each kind's configuration module is imported when that kind is asked for: a node loads only
 # its own (the controller's brings numba, the plant's scipy: seconds per process under load).
@@ -71,6 +71,9 @@ class RecorderConfig:
     compression: str = param(DEFAULT_BAG_COMPRESSION, "chunk compression of the bag (none as rosbag2, zstd, lz4)", choices=BAG_COMPRESSIONS)
     run_description: str = param("", f"the resolved run (a parameter file's text), stored in the bag: an MCAP metadata record "
                                      f"and metadata.yaml custom_data, both {RUN_CUSTOM_DATA_KEY!r}", set_by_runner=True)
+
+    def __post_init__(self) -> None:
+        check_declared(self)  # the bounds are the parameter table's
 
 
 # Scheduled changes of a node's runtime parameters, each "T_S name=value" (from the run

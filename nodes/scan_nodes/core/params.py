@@ -32,11 +32,14 @@ __all__ = [
     "STRING_LIST",
     "Param",
     "ParameterError",
+    "check_declared",
     "declared",
     "did_you_mean",
+    "echo",
     "format_value",
     "param",
     "parse_scalar",
+    "shorten",
 ]
 
 FLOAT, INT, BOOL, STRING, STRING_LIST = "double", "integer", "bool", "string", "string_array"
@@ -112,7 +115,7 @@ class Param:
             return value
         ok, out = _convert(self, value)
         if not ok:
-            raise ParameterError(f"{label or 'parameter ' + self.name} must be {self.allowed()}, got {value!r}")
+            raise ParameterError(f"{label or 'parameter ' + self.name} must be {self.allowed()}, got {echo(value)}")
         return out
 
 
@@ -156,6 +159,36 @@ def declared(cls: type, names: Iterable[str] | None = None) -> tuple[Param, ...]
     if names is None:
         return tuple(found.values())
     return tuple(found[n] for n in names)
+
+
+# Longest text of a value a message repeats: a value of a megabyte is not echoed whole.
+ECHO_LIMIT = 80
+
+
+def echo(value: Any, limit: int = ECHO_LIMIT) -> str:
+    """``repr(value)`` for a message, cut to ``limit`` characters (saying how long it was)."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters)"
+
+
+def shorten(text: str, limit: int = ECHO_LIMIT) -> str:
+    """``text`` (a name, a description) for a message, cut to ``limit`` characters."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def check_declared(config: Any, *, optional: Iterable[str] = ()) -> None:
+    """Check every field of dataclass instance ``config`` that declares a parameter against its
+    declaration: the table's bound is the configuration's bound, refused in the table's words
+    (:class:`ParameterError`). Fields named in ``optional`` may also be None (a default taken
+    elsewhere). A configuration keeps only its rules between fields."""
+    may_be_none = set(optional)
+    for p in declared(type(config)):
+        value = getattr(config, p.name)
+        if value is None and p.name in may_be_none:
+            continue
+        p.check(value, label=p.name)
 
 
 def did_you_mean(name: str, known: Iterable[str]) -> str:

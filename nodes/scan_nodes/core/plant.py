@@ -29,7 +29,7 @@ import math
 from dataclasses import dataclass
 
 from .actuator import DESIGNS, MIRRORS, NOMINAL_PARAMS, ORDERS, ActuatorParams, LinearModel, check_choice, linear_model
-from .params import FLOAT, declared, param
+from .params import FLOAT, check_declared, param
 from .stickslip import DEFAULT_FRICTION_TC_NM, StickSlipPlant
 
 __all__ = ["PHYSICS_FIELDS", "PlantConfig"]
@@ -65,13 +65,7 @@ class PlantConfig:
     inductance_h: float | None = param(None, "LAT winding inductance Lm (default: the report's)", type=FLOAT, unit="H", low=0.0, high=10.0, low_open=True)
 
     def __post_init__(self) -> None:
-        check_choice("mirror", self.mirror, MIRRORS)
-        check_choice("design", self.design, DESIGNS)
-        check_choice("order", self.order, ORDERS)
-        for p in declared(PlantConfig):
-            value = getattr(self, p.name)
-            if value is not None or p.name not in PHYSICS_FIELDS:
-                p.check(value)
+        check_declared(self, optional=PHYSICS_FIELDS)  # the bounds are the parameter table's
         nominal_c = NOMINAL_PARAMS[self.mirror].c
         if self.design == "c0" and self.stiffness_nm_per_rad is not None and self.stiffness_nm_per_rad != nominal_c:
             raise ValueError(

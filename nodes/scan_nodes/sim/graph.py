@@ -21,9 +21,9 @@ from typing import Any
 
 from scan_nodes.core.actuator import MIRRORS
 from scan_nodes.core.nodeparams import TIMER_PERIOD, build_config, node_params, parse_change, runtime_params
-from scan_nodes.core.params import Param, ParameterError, did_you_mean, format_value
+from scan_nodes.core.params import Param, ParameterError, did_you_mean, echo, format_value, shorten
 from scan_nodes.sim.errors import GraphError
-from scan_nodes.sim.paramfile import ParamFileError, parse_value
+from scan_nodes.sim.paramfile import WILDCARD, ParamFileError, parse_value
 from scan_nodes.sim.reference import closedloop_config
 
 # (node name, executable in scan_nodes)
@@ -253,13 +253,16 @@ class GraphSpec:
 def parse_override(text: str) -> tuple[str, str, Any]:
     """``node.param=value`` (``value`` typed as rcl types it: ``1e1`` is 10.0) -> ``(node, param, value)``."""
     key, sep, raw = text.partition("=")
-    node, dot, param = key.strip().partition(".")
+    if key.strip().startswith(WILDCARD + "."):  # every node that has the parameter, as in a parameter file
+        node, dot, param = WILDCARD, ".", key.strip()[len(WILDCARD) + 1:]
+    else:
+        node, dot, param = key.strip().removeprefix("/").partition(".")
     if not sep or not dot or not param:
-        raise GraphError(f"-p takes node.param=value (e.g. large_controller.u0_v=10), got {text!r}")
-    if node != RUN_NODE:
+        raise GraphError(f"-p takes node.param=value (e.g. large_controller.u0_v=10, or /**.u0_v=10), got {echo(text)}")
+    if node not in (RUN_NODE, WILDCARD):
         node_kind(node)
     try:
-        value = parse_value(raw.strip(), f"-p {key.strip()}")
+        value = parse_value(raw.strip(), f"-p {shorten(key.strip())}")
     except ParamFileError as exc:
         raise GraphError(str(exc)) from None
     return node, param, value

@@ -24,7 +24,7 @@ import yaml
 from scan_nodes.core.params import format_value, parse_scalar
 from scan_nodes.sim.errors import SimError
 
-__all__ = ["ParamFileError", "dump_param_yaml", "load_param_file", "parse_param_yaml", "parse_value"]
+__all__ = ["ParamFileError", "RclTypedLoader", "dump_param_yaml", "load_param_file", "parse_param_yaml", "parse_value"]
 
 ROS_PARAMETERS = "ros__parameters"
 WILDCARD = "/**"
@@ -101,7 +101,27 @@ def load_param_file(path: str | Path) -> dict[str, dict[str, Any]]:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise ParamFileError(f"cannot read parameter file {str(path)!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ParamFileError(f"parameter file {str(path)!r} is not UTF-8 text (byte {exc.start}: "
+                             f"{exc.object[exc.start:exc.start + 1]!r}); ROS 2 parameter files are UTF-8 YAML") from None
     return parse_param_yaml(text, str(path))
+
+
+class RclTypedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with every plain scalar typed as rcl types it (:func:`parse_scalar`:
+    ``1e1`` and ``5e-2`` are doubles, where YAML 1.1 reads strings); quoted scalars stay strings.
+    For YAML files that hold parameter values beside other structure (study files), so that a
+    value reads the same there as in a parameter file or after ``-p``."""
+
+
+def _rcl_scalar(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> Any:
+    if node.style is None:  # plain
+        return parse_scalar(node.value)
+    return loader.construct_scalar(node)
+
+
+for _tag in ("str", "int", "float", "bool"):
+    RclTypedLoader.add_constructor(f"tag:yaml.org,2002:{_tag}", _rcl_scalar)
 
 
 def parse_value(text: str, where: str) -> Any:

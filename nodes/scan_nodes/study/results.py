@@ -30,6 +30,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from scan_nodes.core.params import shorten
 from scan_nodes.study.errors import StudyError
 
 METADATA_KEY = b"scanner.study"
@@ -83,9 +84,13 @@ class ResultsTable:
 
         try:
             table = pq.read_table(self.path)
-        except (OSError, ValueError) as exc:
-            raise StudyError(f"{self.path} is not a readable results table: {exc}") from None
-        meta = json.loads((table.schema.metadata or {}).get(METADATA_KEY, b"{}"))
+            meta = json.loads((table.schema.metadata or {}).get(METADATA_KEY, b"{}"))
+        except (OSError, ValueError) as exc:  # pyarrow's ArrowInvalid is a ValueError
+            why = shorten(" ".join(str(exc).split()), 200)
+            raise StudyError(f"{self.path} is not a readable results table ({why}); "
+                             "give another --out, or remove it to run the study again") from None
+        if not isinstance(meta, dict):
+            meta = {}
         if meta.get("fingerprint") != self._metadata.get("fingerprint"):
             raise StudyError(f"{self.path} holds the results of another study, engine or parameters "
                              f"({meta.get('source', 'unknown')}, engine {meta.get('engine', '?')}); "

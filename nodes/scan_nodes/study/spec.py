@@ -465,8 +465,13 @@ def load_study(ref: str) -> Study:
             raise StudyError(f"unknown study {ref!r}: not a file, and not a shipped study ({names}; --list lists them)")
         path = shipped[ref]
     source = path.name
+    from scan_nodes.sim.paramfile import RclTypedLoader
+
     try:
-        data = yaml.safe_load(path.read_text())
+        # Values typed as rcl types them, as in parameter files and -p (1e1 is 10.0).
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=RclTypedLoader)
+    except UnicodeDecodeError as exc:
+        raise StudyError(f"study file {ref} is not UTF-8 text (byte {exc.start}); study files are UTF-8 YAML") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark is not None else ""
