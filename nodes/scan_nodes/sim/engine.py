@@ -40,18 +40,18 @@ the engine's nodes have is a foreign publisher. Either ends the run with an
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import rclpy
 from rclpy.clock import ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
-from rclpy.subscription import Subscription
-from rclpy.time import Time
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 
 from scan_nodes.nodes.common import GRAPH_QOS
 from scan_nodes.nodes.fastcdr import codec
+from scan_nodes.sim.rclpy_internals import Inbox, clock_subscription, deliver, ros_time_point
 
 CLOCK = codec(Clock)
 
@@ -65,13 +65,14 @@ GRAPH_CHECK_EVERY = 256  # steps between two looks at the ROS graph (about 10 us
 
 @dataclass
 class _SubEntry:
-    sub: Subscription
-    topic: str
+    box: Inbox  # the subscription, and what was taken from it
     seen: int = -1  # publications on the topic when last drained (-1: never)
     tracked: bool = False  # every publisher of the topic is counted by the engine
     single: bool = False  # the topic has exactly one publisher of the engine's: sequence numbers increase
-    taken: int = 0  # messages taken so far
-    last_sequence: int = 0  # publication sequence number of the last message taken (single only)
+
+    @property
+    def topic(self) -> str:
+        return self.box.topic
 
 
 @dataclass
@@ -88,42 +89,25 @@ class _NodeEntry:
     next_ns: int = 0  # earliest next call of its timers
 
 
+@dataclass(frozen=True)
+class Traffic:
+    """The rclpy traffic of the engine's nodes over ``steps`` steps: messages published per
+    topic, every publisher ``(topic, type, QoS)`` and every subscription ``(topic, type, QoS,
+    messages taken)``: what :mod:`scan_nodes.sim.floor` replays to measure rclpy's own cost."""
+
+    steps: int
+    published: dict[str, int]
+    publishers: tuple[tuple[str, type, Any], ...]
+    takes: tuple[tuple[str, type, Any, int], ...]
+
+
 def _deliver(se: _SubEntry, published: int, limit: int = -1) -> int:
     """Take the waiting messages of ``se`` (at most ``limit`` if >= 0), run its callback on each;
     ``published`` is how many messages the engine's nodes have published on the topic.
 
     Raises EngineError, before the callback sees it, for a message the engine's nodes cannot
     have published (see the module docstring)."""
-    sub = se.sub
-    handle = sub.handle
-    message_only = sub._callback_type is Subscription.CallbackType.MessageOnly
-    taken = 0
-    with handle:
-        while taken != limit:
-            item = handle.take_message(sub.msg_type, sub.raw)
-            if item is None:
-                break
-            taken += 1
-            if se.taken + taken > published:
-                raise EngineError(
-                    f"unexpected message on {se.topic}: a subscription took {se.taken + taken} messages, "
-                    f"the engine's nodes published {published} (another publisher is on the topic)"
-                )
-            if se.single:
-                sequence = item[1].get("publication_sequence_number") or 0
-                if sequence:  # 0: this rmw does not number publications
-                    if sequence <= se.last_sequence:
-                        raise EngineError(
-                            f"unexpected message on {se.topic}: publication {sequence} after {se.last_sequence} "
-                            f"(the topic has one publisher in the engine; another publisher is on it)"
-                        )
-                    se.last_sequence = sequence
-            if message_only:
-                sub.callback(item[0])
-            else:
-                sub.callback(*item)
-    se.taken += taken
-    return taken
+    return deliver(se.box, EngineError, limit=limit, published=published, single=se.single)
 
 
 def count_publications(pub, counts: dict[str, int]) -> None:
@@ -193,11 +177,10 @@ class LockstepExecutor(Executor):
                 self._track(pub)
             # The engine sets every clock itself, so the TimeSource's own /clock subscription
             # would only repeat that (at a cost per node and step): it is left undrained.
-            time_source = getattr(e.node, "_time_source", None)
-            clock_sub = getattr(time_source, "_clock_sub", None)
-            old = {id(se.sub): se for se in e.subscriptions}
+            clock_sub = clock_subscription(e.node)
+            old = {id(se.box.sub): se for se in e.subscriptions}
             e.subscriptions = [
-                old.get(id(s)) or _SubEntry(s, s.topic_name) for s in e.node.subscriptions if s is not clock_sub
+                old.get(id(s)) or _SubEntry(Inbox(s)) for s in e.node.subscriptions if s is not clock_sub
             ]
             old_timers = {id(te.timer): te for te in e.timers}
             e.timers = [
@@ -209,9 +192,9 @@ class LockstepExecutor(Executor):
         for e in self._entries:
             for se in e.subscriptions:
                 tracked = len(self._tracked_publishers.get(se.topic, ()))
-                se.tracked = tracked > 0 and se.sub.get_publisher_count() == tracked
+                se.tracked = tracked > 0 and se.box.sub.get_publisher_count() == tracked
                 if not se.single and tracked == 1:  # from now on its sequence numbers increase
-                    se.last_sequence = 0
+                    se.box.last_sequence = 0
                 se.single = tracked == 1
 
     def _next_call_ns(self, timer: Timer) -> int:
@@ -263,7 +246,7 @@ class LockstepExecutor(Executor):
         if self.graph_check_every and self.steps % self.graph_check_every == 0:
             self.check_graph()
         self.now_ns = t_ns
-        now = Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
+        now = ros_time_point(t_ns)
         if self._publish_clock and self._clock_pub is not None:
             self._clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
         published = self._published
@@ -278,7 +261,7 @@ class LockstepExecutor(Executor):
                 continue
             clock = entry.node.get_clock().handle
             with clock:
-                clock.set_ros_time_override(now._time_handle)
+                clock.set_ros_time_override(now)
             for se in pending:
                 count = published.get(se.topic, 0)
                 # A tracked topic got exactly count - seen messages: take no more than that
@@ -306,6 +289,23 @@ class LockstepExecutor(Executor):
                     next_ns = te.next_ns
             entry.next_ns = 0 if next_ns is None else next_ns
         self.steps += 1
+
+    def traffic(self) -> Traffic:
+        """What the engine's nodes published and took so far (see :class:`Traffic`)."""
+        publishers = []
+        for entry in self._entries:
+            for pub in entry.node.publishers:
+                if id(pub) in self._tracked_publishers.get(pub.topic_name, ()):
+                    publishers.append((pub.topic_name, pub.msg_type, pub.qos_profile))
+        return Traffic(
+            steps=self.steps,
+            published=dict(self._published),
+            publishers=tuple(publishers),
+            takes=tuple(
+                (se.topic, se.box.msg_type, se.box.sub.qos_profile, se.box.taken)
+                for entry in self._entries for se in entry.subscriptions
+            ),
+        )
 
     def drain(self) -> None:
         """Deliver every waiting message without running timers (at the end of a run), after a

@@ -55,12 +55,11 @@ import time
 
 import rclpy
 from rclpy.clock import ClockType
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.subscription import Subscription
 from rclpy.time import Time
 
 from scan_nodes.sim.engine import count_publications
+from scan_nodes.sim.rclpy_internals import Inbox, WaitSet, deliver, drop_clock_subscription
 
 LOCKSTEP_ENV = "SCANNER_LOCKSTEP"
 DELIVERY_TIMEOUT_S = 5.0
@@ -176,22 +175,6 @@ class LineChannel:
         return self._buffer.startswith(b"A ") or b"\nA " in self._buffer
 
 
-class _Inbox:
-    """One subscription, with what delivering its messages needs read once (rclpy's
-    properties cost a call into the C layer each time, and this runs for every message)."""
-
-    __slots__ = ("sub", "topic", "handle", "msg_type", "raw", "callback", "message_only")
-
-    def __init__(self, sub: Subscription) -> None:
-        self.sub = sub
-        self.topic = sub.topic_name
-        self.handle = sub.handle
-        self.msg_type = sub.msg_type
-        self.raw = sub.raw
-        self.callback = sub.callback
-        self.message_only = sub._callback_type is Subscription.CallbackType.MessageOnly
-
-
 class LockstepWorker:
     """Runs one node under the coordinator's steps."""
 
@@ -202,16 +185,12 @@ class LockstepWorker:
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         sock.connect(channel)
         self.channel = LineChannel(sock, wait_for_input=True)
-        time_source = getattr(node, "_time_source", None)
-        clock_sub = getattr(time_source, "_clock_sub", None)
-        if clock_sub is not None:
-            # The coordinator sets this node's clock itself: /clock delivered to the time
-            # source would only wake this process once more per step, for nothing.
-            node.destroy_subscription(clock_sub)
-            time_source._clock_sub = None
-        self.subscriptions = [s for s in node.subscriptions if s is not clock_sub]
+        # The coordinator sets this node's clock itself: /clock delivered to the time source
+        # would only wake this process once more per step, for nothing.
+        drop_clock_subscription(node)
+        self.subscriptions = list(node.subscriptions)
         self.timers = [t for t in node.timers if t.clock.clock_type == ClockType.ROS_TIME]
-        self.inboxes = [_Inbox(s) for s in self.subscriptions]
+        self.inboxes = [Inbox(s) for s in self.subscriptions]
         self.received = {box.topic: 0 for box in self.inboxes}  # messages taken
         self.seen = {box.topic: 0 for box in self.inboxes}  # last publication delivered
         self.published: dict[str, int] = {}
@@ -220,37 +199,16 @@ class LockstepWorker:
                 continue
             count_publications(pub, self.published)
         self.steps = 0
-        self._wait_set = _rclpy.WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, node.context.handle)
+        self._wait_set = WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, node.context.handle)
         self._clock = node.get_clock()
 
-    def _take(self, box: _Inbox, upto: int | None) -> bool:
+    def _take(self, box: Inbox, upto: int | None) -> bool:
         """Deliver ``box``'s waiting messages up to publication ``upto`` (all when None);
         True when that publication has been delivered."""
-        handle, topic, msg_type, raw = box.handle, box.topic, box.msg_type, box.raw
-        seen = self.seen
-        received = self.received
-        with handle:
-            while upto is None or seen[topic] < upto:
-                item = handle.take_message(msg_type, raw)
-                if item is None:
-                    return upto is None
-                received[topic] += 1
-                sequence = item[1].get("publication_sequence_number")
-                if sequence:
-                    if sequence <= seen[topic] or (upto is not None and sequence > upto):
-                        expected = f"after {seen[topic]}" + ("" if upto is None else f", at most {upto}")
-                        raise LockstepError(
-                            f"unexpected message on {topic}: publication {sequence}, expected one {expected} "
-                            "from the topic's one publisher (another publisher is on the topic)"
-                        )
-                    seen[topic] = sequence
-                else:  # without sequence numbers (another rmw) count takes; fine for deep queues
-                    seen[topic] += 1
-                if box.message_only:
-                    box.callback(item[0])
-                else:
-                    box.callback(*item)
-        return True
+        deliver(box, LockstepError, upto=upto)
+        self.received[box.topic] = box.taken
+        self.seen[box.topic] = box.last_sequence
+        return upto is None or box.last_sequence >= upto
 
     def _deliver_until(self, expected: dict[str, int]) -> None:
         waiting = [box for box in self.inboxes if not self._take(box, expected.get(box.topic))]

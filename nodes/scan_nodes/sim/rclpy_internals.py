@@ -1,0 +1,212 @@
+"""The one place where the simulation engines touch rclpy's private parts.
+
+Both engines (the in-process :class:`~scan_nodes.sim.engine.LockstepExecutor` and the
+multi-process :class:`~scan_nodes.sim.lockstep.LockstepWorker`) drive nodes below rclpy's public
+API: they take messages from a subscription's rcl handle, call timers through theirs, set ROS
+clocks through the clock handle, skip the time source's ``/clock`` subscription and build
+their own wait sets. What they rely on is listed in :data:`REQUIRED` and checked when this
+module is imported: an rclpy that renamed or dropped one of these attributes fails at once,
+with an :class:`RclpyInternalsError` naming it, instead of silently running a different
+engine (``getattr(..., None)`` would).
+
+rclpy's instance attributes (``Subscription._callback_type``, ``Node._time_source``,
+``TimeSource._clock_sub``, ``Time._time_handle``) exist only on objects; they are checked on
+the code that assigns them (the attribute names the methods' bytecode stores), which is where
+a rename would show.
+
+:func:`deliver` is the message delivery of both engines: take, check the DDS publication
+sequence number against the publications the engine counted, run the callback.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from functools import partial
+from types import FunctionType
+from typing import Any
+
+from rclpy.clock import ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.subscription import Subscription
+from rclpy.time import Time
+from rclpy.time_source import TimeSource
+
+
+class RclpyInternalsError(ImportError):
+    """The installed rclpy lacks an internal attribute the simulation engines rely on."""
+
+
+# (module, object path, attribute): the attribute must exist on the object; when the object is a
+# function or property, the attribute must be one its code assigns or reads (co_names).
+REQUIRED: tuple[tuple[str, str, str], ...] = (
+    ("rclpy.impl.implementation_singleton", "", "rclpy_implementation"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation", "WaitSet"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation", "rcl_time_point_t"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.Subscription", "take_message"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.Timer", "is_timer_ready"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.Timer", "is_timer_canceled"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.Timer", "call_timer"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.Timer", "time_until_next_call"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.Clock", "set_ros_time_override"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.Clock", "get_now"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.WaitSet", "clear_entities"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.WaitSet", "add_subscription"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.WaitSet", "wait"),
+    ("rclpy.subscription", "Subscription.CallbackType", "MessageOnly"),
+    ("rclpy.subscription", "Subscription.callback.fset", "_callback_type"),
+    ("rclpy.node", "Node.__init__", "_time_source"),
+    ("rclpy.time_source", "TimeSource.__init__", "_clock_sub"),
+    ("rclpy.time", "Time.__init__", "_time_handle"),
+)
+
+
+def missing_internals(required: tuple[tuple[str, str, str], ...] = REQUIRED) -> list[str]:
+    """The entries of ``required`` that the installed rclpy does not have, as ``module:path.attr``."""
+    missing = []
+    for module_name, path, attribute in required:
+        where = f"{module_name}:{path + '.' if path else ''}{attribute}"
+        try:
+            obj: Any = importlib.import_module(module_name)
+            for part in filter(None, path.split(".")):
+                obj = getattr(obj, part)
+        except (ImportError, AttributeError):
+            missing.append(where)
+            continue
+        code = obj.__code__ if isinstance(obj, FunctionType) else None
+        if code is not None:
+            if attribute not in code.co_names:
+                missing.append(where)
+        elif not hasattr(obj, attribute):
+            missing.append(where)
+    return missing
+
+
+def _check() -> None:
+    missing = missing_internals()
+    if missing:
+        raise RclpyInternalsError(
+            "the installed rclpy lacks internals the simulation engines use: " + ", ".join(missing)
+            + " (scan_nodes.sim.rclpy_internals is written for rclpy 7.1 of ROS 2 Jazzy)"
+        )
+
+
+_check()
+
+WaitSet = _rclpy.WaitSet
+_TimePoint = _rclpy.rcl_time_point_t
+_ROS_TIME = ClockType.ROS_TIME
+_MESSAGE_ONLY = Subscription.CallbackType.MessageOnly
+
+
+def ros_time_point(t_ns: int) -> Any:
+    """The rcl time point of ``t_ns`` on the ROS clock (what ``Time(...)._time_handle`` is, without
+    the ``Time`` object)."""
+    return _TimePoint(t_ns, _ROS_TIME)
+
+
+def time_point_of(time: Time) -> Any:
+    """The rcl time point inside an rclpy ``Time``."""
+    return time._time_handle
+
+
+def clock_subscription(node: Node) -> Subscription | None:
+    """The ``/clock`` subscription of ``node``'s time source (None when ``use_sim_time`` is off)."""
+    return node._time_source._clock_sub
+
+
+def drop_clock_subscription(node: Node) -> Subscription | None:
+    """Destroy ``node``'s time-source ``/clock`` subscription (the engine sets the clock itself);
+    returns the subscription that was destroyed, if any."""
+    time_source: TimeSource = node._time_source
+    clock_sub = time_source._clock_sub
+    if clock_sub is not None:
+        node.destroy_subscription(clock_sub)
+        time_source._clock_sub = None
+    return clock_sub
+
+
+def message_only(sub: Subscription) -> bool:
+    """``sub``'s callback takes the message alone (not the message and its info)."""
+    return sub._callback_type is _MESSAGE_ONLY
+
+
+def raw_take(sub: Subscription) -> Callable[[], Any]:
+    """A call taking one message of ``sub`` as CDR bytes (``(bytes, info)``, None when none
+    waits): rcl's take alone, without rclpy's executor around it."""
+    return partial(sub.handle.take_message, sub.msg_type, True)
+
+
+class Inbox:
+    """One subscription as the engines deliver to it: what delivery needs, read once (rclpy's
+    properties cost a call into the C layer each time, and this runs for every message), and
+    what was delivered so far."""
+
+    __slots__ = ("sub", "topic", "handle", "msg_type", "raw", "callback", "message_only", "taken", "last_sequence")
+
+    def __init__(self, sub: Subscription) -> None:
+        self.sub = sub
+        self.topic: str = sub.topic_name
+        self.handle = sub.handle
+        self.msg_type = sub.msg_type
+        self.raw: bool = sub.raw
+        self.callback: Callable[..., None] = sub.callback
+        self.message_only = message_only(sub)
+        self.taken = 0  # messages taken so far
+        self.last_sequence = 0  # publication sequence number of the last message taken
+
+
+def deliver(
+    box: Inbox,
+    error: type[Exception],
+    *,
+    limit: int = -1,
+    upto: int | None = None,
+    published: int | None = None,
+    single: bool = True,
+) -> int:
+    """Take ``box``'s waiting messages and run its callback on each; return how many were taken.
+
+    Stops when no message waits, after ``limit`` messages (when >= 0), or once publication
+    ``upto`` (a DDS publication sequence number) has been delivered. Before the callback sees a
+    message it is checked, and ``error(reason)`` raised for one the engine's nodes cannot have
+    published:
+
+    - ``published``: the topic got that many messages from the engine's nodes; a subscription
+      cannot have taken more;
+    - ``single``: the topic has one publisher, whose sequence numbers increase (and do not pass
+      ``upto``); an rmw that does not number publications (0) counts the messages taken instead.
+    """
+    handle, msg_type, raw, callback = box.handle, box.msg_type, box.raw, box.callback
+    only = box.message_only
+    taken = 0
+    with handle:
+        while taken != limit and (upto is None or box.last_sequence < upto):
+            item = handle.take_message(msg_type, raw)
+            if item is None:
+                break
+            taken += 1
+            box.taken += 1
+            if published is not None and box.taken > published:
+                raise error(
+                    f"unexpected message on {box.topic}: a subscription took {box.taken} messages, "
+                    f"the engine's nodes published {published} (another publisher is on the topic)"
+                )
+            if single:
+                sequence = item[1]["publication_sequence_number"]
+                if sequence:
+                    if sequence <= box.last_sequence or (upto is not None and sequence > upto):
+                        bound = "" if upto is None else f", at most {upto}"
+                        raise error(
+                            f"unexpected message on {box.topic}: publication {sequence}, expected one after "
+                            f"{box.last_sequence}{bound} from the topic's one publisher (another publisher is on the topic)"
+                        )
+                    box.last_sequence = sequence
+                else:
+                    box.last_sequence += 1
+            if only:
+                callback(item[0])
+            else:
+                callback(*item)
+    return taken
