@@ -9,13 +9,23 @@ recording to a temporary bag:
 - the project's lockstep over separate processes (``processes=true``), unless ``--no-processes``;
 - the pure core closed loop that the graph equals value for value
   (:func:`scan_nodes.core.closedloop.simulate`, ``engine=core``), without ROS and without a bag:
-  after a short warm-up run, the median of ``--core-repeats`` runs.
+  after a short warm-up run, the median of ``--core-repeats`` runs;
+- the ROS floor of the scenario's graph (``engine=floor``, :mod:`scan_nodes.sim.floor`): the
+  publishes and raw takes that the graph makes, counted by the engine over ``--floor-steps``
+  steps of the graph, replayed with the same QoS and message sizes and nothing else, run right
+  after the in-process run (side by side on a busy machine); the median of ``--floor-repeats``;
+- the start-up: the time from starting ``./scanner sim`` (a new process, as a user does) to its
+  first step, read from the progress line that the run prints at its first step (``startup_s``
+  of the in-process row), unless ``--no-startup``.
 
-It prints a table with each figure's ratio to the stock one; ``--json`` prints a list of rows
-with the keys ``scenario``, ``engine``, ``processes``, ``real_time_factor``, ``wall_s``,
-``steps_per_s`` (engine steps per wall-clock second) and ``cpu_s`` (this process's CPU seconds
-for the core loop, which is all computation: beside ``wall_s`` it shows what a busy machine took
-away; null for the graph engines, whose work spreads over threads and processes).
+It prints a table with each figure's ratio to the stock one and each time per step over the
+floor's (``x floor``); ``--json`` prints a list of rows with the keys ``scenario``, ``engine``,
+``processes``, ``real_time_factor``, ``wall_s``, ``steps_per_s`` (engine steps per wall-clock
+second), ``us_per_step`` (wall-clock microseconds per step), ``x_floor`` (``us_per_step`` over
+the floor's, null without a floor row) and ``cpu_s`` (this process's CPU seconds for the core
+loop, which is all computation: beside ``wall_s`` it shows what a busy machine took away; null
+for the graph engines, whose work spreads over threads and processes); the floor rows add
+``publishes_per_step`` and ``takes_per_step``, the in-process project rows ``startup_s``.
 """
 
 from __future__ import annotations
@@ -31,7 +41,7 @@ from pathlib import Path
 from scan_nodes.sim.scenarios import scenario
 
 SCENARIOS = ("section7.2", "section6")
-ENGINES = ("project", "stock", "core")
+ENGINES = ("project", "stock", "core", "floor")
 WARM_UP_S = 0.01  # a short core run first: numba's cache is loaded before the timed runs
 
 
@@ -43,7 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--process-duration", type=float, default=0.2, metavar="S", help="simulated seconds per multi-process run (default 0.2)")
     parser.add_argument("--core-duration", type=float, default=2.0, metavar="S", help="simulated seconds per core run (default 2)")
     parser.add_argument("--core-repeats", type=int, default=3, metavar="N", help="core runs, the median is shown (default 3)")
+    parser.add_argument("--floor-steps", type=int, default=2000, metavar="N", help="steps of the graph counted for the floor, and of the floor (default 2000)")
+    parser.add_argument("--floor-repeats", type=int, default=3, metavar="N", help="floor runs, the median is shown (default 3)")
     parser.add_argument("--no-processes", action="store_true", help="skip the multi-process runs")
+    parser.add_argument("--no-startup", action="store_true", help="skip the start-up measurement")
     parser.add_argument("--scenario", action="append", choices=SCENARIOS, help="only this scenario (repeatable)")
     parser.add_argument("--engine", action="append", choices=ENGINES, help="only this engine (repeatable)")
     return parser
@@ -59,8 +72,52 @@ def _row(
         "real_time_factor": simulated_s / wall_s if wall_s > 0 else float("inf"),
         "wall_s": wall_s,
         "steps_per_s": steps / wall_s if wall_s > 0 else float("inf"),
+        "us_per_step": wall_s / steps * 1e6 if steps else None,
+        "x_floor": None,
         "cpu_s": cpu_s,
     }
+
+
+def _run_floor(name: str, spec, tmp: str, steps: int, repeats: int) -> dict[str, object]:
+    from scan_nodes.sim.floor import graph_traffic, measure_floor
+
+    traffic, samples = graph_traffic(spec, str(Path(tmp) / f"{name}-floor-count"), steps)
+    floor = measure_floor(traffic, samples, repeats=repeats)
+    wall_s = floor.us_per_step * 1e-6 * floor.steps
+    row = _row(name, "floor", False, floor.steps, (floor.steps - 1) * spec.step_ns() * 1e-9, wall_s)
+    row["publishes_per_step"] = floor.publishes_per_step
+    row["takes_per_step"] = floor.takes_per_step
+    return row
+
+
+FIRST_STEP_MARK = " s simulated, "  # in the progress line ./scanner sim prints from its first step on
+
+
+def measure_startup(name: str, tmp: str) -> float:
+    """Seconds from starting ``./scanner sim --scenario name`` to the progress line of its first step."""
+    import os
+    import subprocess
+
+    root = Path(os.environ.get("SCANNER_ROOT", "."))  # set by ./scanner
+    command = [str(root / "scanner"), "sim", "--scenario", name, "--duration", "0.01", "--no-analysis",
+               "--bag", str(Path(tmp) / f"{name}-startup")]
+    start = time.perf_counter()
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    assert proc.stderr is not None
+    seen = b""
+    first = None
+    while first is None:
+        chunk = proc.stderr.read1(4096)
+        if not chunk:
+            break
+        seen += chunk
+        if FIRST_STEP_MARK.encode() in seen:
+            first = time.perf_counter() - start
+    proc.stderr.read()
+    code = proc.wait()
+    if first is None or code != 0:
+        raise RuntimeError(f"./scanner sim --scenario {name} did not reach its first step (exit {code}): {seen.decode()[-300:]}")
+    return first
 
 
 def _run_core(name: str, duration_s: float, repeats: int) -> dict[str, object]:
@@ -85,6 +142,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.core_repeats < 1:
         print(f"scanner bench graph: --core-repeats must be an integer >= 1, got {args.core_repeats}", file=sys.stderr)
         return 2
+    for option, value in (("--floor-steps", args.floor_steps), ("--floor-repeats", args.floor_repeats)):
+        if value < 1:
+            print(f"scanner bench graph: {option} must be an integer >= 1, got {value}", file=sys.stderr)
+            return 2
     if not (math.isfinite(args.core_duration) and args.core_duration > 0.0):
         print(f"scanner bench graph: --core-duration must be a number of seconds > 0, got {args.core_duration:g}", file=sys.stderr)
         return 2
@@ -98,6 +159,10 @@ def main(argv: list[str] | None = None) -> int:
 
                 run = run_in_process(base.with_overrides({}, args.duration), str(Path(tmp) / f"{name}-project"))
                 rows.append(_row(name, "project", False, run.steps, run.simulated_s, run.wall_s))
+                if not args.no_startup:
+                    rows[-1]["startup_s"] = measure_startup(name, tmp)
+            if "floor" in engines:
+                rows.append(_run_floor(name, base, tmp, args.floor_steps, args.floor_repeats))
             if "stock" in engines:
                 from scan_nodes.sim.stock import run_stock
 
@@ -112,18 +177,29 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(_run_core(name, args.core_duration, args.core_repeats))
             if not args.json:
                 print(f"  {name} done", file=sys.stderr)
+    floor_us = {r["scenario"]: r["us_per_step"] for r in rows if r["engine"] == "floor"}
+    for r in rows:
+        floor = floor_us.get(r["scenario"])
+        if floor:
+            r["x_floor"] = r["us_per_step"] / floor
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
     stock_rtf = {r["scenario"]: r["real_time_factor"] for r in rows if r["engine"] == "stock"}
     print(f"{'scenario':<12} {'engine':<8} {'processes':<10} {'real-time factor':>17} {'wall s':>8} {'steps/s':>10} "
-          f"{'cpu s':>7} {'x stock':>8}")
+          f"{'us/step':>9} {'cpu s':>7} {'x stock':>8} {'x floor':>8}")
     for r in rows:
         stock = stock_rtf.get(r["scenario"])
         ratio = f"{r['real_time_factor'] / stock:>7.1f}x" if stock else f"{'-':>8}"
         cpu = f"{r['cpu_s']:>7.2f}" if r["cpu_s"] is not None else f"{'-':>7}"
+        x_floor = f"{r['x_floor']:>7.2f}x" if r["x_floor"] is not None else f"{'-':>8}"
         print(f"{r['scenario']:<12} {r['engine']:<8} {str(r['processes']).lower():<10} {r['real_time_factor']:>16.3f}x "
-              f"{r['wall_s']:>8.2f} {r['steps_per_s']:>10.0f} {cpu} {ratio}")
+              f"{r['wall_s']:>8.2f} {r['steps_per_s']:>10.0f} {r['us_per_step']:>9.1f} {cpu} {ratio} {x_floor}")
+    for r in rows:
+        if r["engine"] == "floor":
+            print(f"{r['scenario']}: floor = {r['publishes_per_step']:.2f} publishes and {r['takes_per_step']:.2f} raw takes per step")
+        if "startup_s" in r:
+            print(f"{r['scenario']}: ./scanner sim to the first step: {r['startup_s']:.2f} s")
     return 0
 
 

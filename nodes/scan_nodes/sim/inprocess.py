@@ -258,7 +258,7 @@ def run_in_process(
             recorder = nodes.get("recorder")
             stepping = True
             start = time.perf_counter()
-            next_report = start + progress_every_s
+            next_report = start  # the first report at the first step: the run has started
             for k in range(n_steps):
                 if stop.signal is not None:
                     break
