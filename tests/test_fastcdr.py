@@ -111,3 +111,18 @@ def test_codec_refuses_truncated_and_foreign_bytes() -> None:
         c.decode(b"\x00\x00\x00\x00" + data[4:])
     with pytest.raises(CdrError, match="takes 9 values"):
         c.encode([1, 2, "large"])
+
+
+@pytest.mark.parametrize("cls_index", range(6))
+def test_compiled_encoder_writes_the_bytes_of_the_generic_one(cls_index: int) -> None:
+    """Each codec's compiled ``encode`` gives byte for byte what the loop over the fields gives
+    (frame ids of every length mod 8 move the offsets of the fields after them)."""
+    from scan_nodes.nodes.fastcdr import codec
+
+    c = codec(message_classes()[cls_index])
+    rng = random.Random(100 + cls_index)
+    for _ in range(300):
+        values = random_values(c, rng)
+        assert c.encode(values) == c.encode_generic(values), values
+    with pytest.raises(ValueError, match="takes"):
+        c.encode([0] * (len(c.names) + 1))

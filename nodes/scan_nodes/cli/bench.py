@@ -3,6 +3,7 @@
 - ``solver``: time-optimal solve times per design, cold and inside the closed loop;
 - ``graph``: real-time factors of the node graph, the project's engine beside rclpy's stock
   executor;
+- ``profile``: where the time of one in-process graph step goes, per part (cProfile);
 - ``study``: points per second of a design study on the local Dask cluster, 1 and 2 workers.
 """
 
@@ -12,6 +13,7 @@ import importlib
 import sys
 
 BENCHMARKS = {"solver": "scan_nodes.cli.bench_solver", "graph": "scan_nodes.cli.bench_graph",
+              "profile": "scan_nodes.cli.bench_profile",
               "study": "scan_nodes.cli.bench_study"}
 
 

@@ -12,8 +12,10 @@ recording to a temporary bag:
   after a short warm-up run, the median of ``--core-repeats`` runs;
 - the ROS floor of the scenario's graph (``engine=floor``, :mod:`scan_nodes.sim.floor`): the
   publishes and raw takes that the graph makes, counted by the engine over ``--floor-steps``
-  steps of the graph, replayed with the same QoS and message sizes and nothing else, run right
-  after the in-process run (side by side on a busy machine); the median of ``--floor-repeats``;
+  steps of the graph, replayed with the same QoS and message sizes and nothing else. The
+  in-process project run and the floor are then timed side by side, in alternating slices of
+  ``--floor-slice`` steps (the same load for both on a busy machine); without the floor
+  engine the in-process row is a plain :func:`~scan_nodes.sim.inprocess.run_in_process`;
 - the start-up: the time from starting ``./scanner sim`` (a new process, as a user does) to its
   first step, read from the progress line that the run prints at its first step (``startup_s``
   of the in-process row), unless ``--no-startup``.
@@ -22,10 +24,12 @@ It prints a table with each figure's ratio to the stock one and each time per st
 floor's (``x floor``); ``--json`` prints a list of rows with the keys ``scenario``, ``engine``,
 ``processes``, ``real_time_factor``, ``wall_s``, ``steps_per_s`` (engine steps per wall-clock
 second), ``us_per_step`` (wall-clock microseconds per step), ``x_floor`` (``us_per_step`` over
-the floor's, null without a floor row) and ``cpu_s`` (this process's CPU seconds for the core
-loop, which is all computation: beside ``wall_s`` it shows what a busy machine took away; null
-for the graph engines, whose work spreads over threads and processes); the floor rows add
-``publishes_per_step`` and ``takes_per_step``, the in-process project rows ``startup_s``.
+the floor's, null without a floor row) and ``cpu_s`` (this process's CPU seconds, all its
+threads, for the core loop and for the in-process graph and floor timed side by side: beside
+``wall_s`` it shows what a busy machine took away, and ``x_floor_cpu`` is the ratio of the CPU
+times; null for the other graph runs, whose work spreads over processes); the floor rows add
+``publishes_per_step`` and ``takes_per_step``, the in-process project rows ``startup_s`` and
+``startup_cpu_s`` (the CPU seconds the command used by its first step).
 """
 
 from __future__ import annotations
@@ -54,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--core-duration", type=float, default=2.0, metavar="S", help="simulated seconds per core run (default 2)")
     parser.add_argument("--core-repeats", type=int, default=3, metavar="N", help="core runs, the median is shown (default 3)")
     parser.add_argument("--floor-steps", type=int, default=2000, metavar="N", help="steps of the graph counted for the floor, and of the floor (default 2000)")
-    parser.add_argument("--floor-repeats", type=int, default=3, metavar="N", help="floor runs, the median is shown (default 3)")
+    parser.add_argument("--floor-slice", type=int, default=250, metavar="N",
+                        help="steps of the graph, then of the floor, in each slice of the side-by-side run (default 250)")
     parser.add_argument("--no-processes", action="store_true", help="skip the multi-process runs")
     parser.add_argument("--no-startup", action="store_true", help="skip the start-up measurement")
     parser.add_argument("--scenario", action="append", choices=SCENARIOS, help="only this scenario (repeatable)")
@@ -78,23 +83,38 @@ def _row(
     }
 
 
-def _run_floor(name: str, spec, tmp: str, steps: int, repeats: int) -> dict[str, object]:
-    from scan_nodes.sim.floor import graph_traffic, measure_floor
+def _run_beside_floor(name: str, spec, tmp: str, args) -> list[dict[str, object]]:
+    """The in-process project row and the floor row, timed in alternating slices."""
+    from scan_nodes.sim.floor import graph_beside_floor, graph_traffic
 
-    traffic, samples = graph_traffic(spec, str(Path(tmp) / f"{name}-floor-count"), steps)
-    floor = measure_floor(traffic, samples, repeats=repeats)
-    wall_s = floor.us_per_step * 1e-6 * floor.steps
-    row = _row(name, "floor", False, floor.steps, (floor.steps - 1) * spec.step_ns() * 1e-9, wall_s)
-    row["publishes_per_step"] = floor.publishes_per_step
-    row["takes_per_step"] = floor.takes_per_step
-    return row
+    traffic, samples = graph_traffic(spec, str(Path(tmp) / f"{name}-floor-count"), args.floor_steps)
+    run = graph_beside_floor(spec, str(Path(tmp) / f"{name}-project"), traffic, samples, slice_steps=args.floor_slice)
+    simulated_s = (run.steps - 1) * spec.step_ns() * 1e-9
+    floor = _row(name, "floor", False, run.steps, simulated_s, run.floor_s, run.floor_cpu_s)
+    floor["publishes_per_step"] = run.publishes_per_step
+    floor["takes_per_step"] = run.takes_per_step
+    return [_row(name, "project", False, run.steps, simulated_s, run.graph_s, run.graph_cpu_s), floor]
 
 
 FIRST_STEP_MARK = " s simulated, "  # in the progress line ./scanner sim prints from its first step on
 
 
-def measure_startup(name: str, tmp: str) -> float:
-    """Seconds from starting ``./scanner sim --scenario name`` to the progress line of its first step."""
+def _cpu_s(pid: int) -> float | None:
+    """CPU seconds of process ``pid`` and its waited-for children so far (Linux ``/proc``)."""
+    import os
+
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    except OSError:
+        return None
+    # utime, stime, cutime, cstime: fields 14-17 of stat, 12-15 after the command name
+    return sum(int(v) for v in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+
+
+def measure_startup(name: str, tmp: str) -> tuple[float, float | None]:
+    """Seconds from starting ``./scanner sim --scenario name`` to the progress line of its first
+    step: wall-clock, and the CPU time the command used by then (on a busy machine the wall time
+    is mostly waiting for a core; the CPU time is what the start-up itself costs)."""
     import os
     import subprocess
 
@@ -105,7 +125,7 @@ def measure_startup(name: str, tmp: str) -> float:
     proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     assert proc.stderr is not None
     seen = b""
-    first = None
+    first = cpu = None
     while first is None:
         chunk = proc.stderr.read1(4096)
         if not chunk:
@@ -113,11 +133,12 @@ def measure_startup(name: str, tmp: str) -> float:
         seen += chunk
         if FIRST_STEP_MARK.encode() in seen:
             first = time.perf_counter() - start
+            cpu = _cpu_s(proc.pid)  # ./scanner execs its Python: the same process
     proc.stderr.read()
     code = proc.wait()
     if first is None or code != 0:
         raise RuntimeError(f"./scanner sim --scenario {name} did not reach its first step (exit {code}): {seen.decode()[-300:]}")
-    return first
+    return first, cpu
 
 
 def _run_core(name: str, duration_s: float, repeats: int) -> dict[str, object]:
@@ -142,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.core_repeats < 1:
         print(f"scanner bench graph: --core-repeats must be an integer >= 1, got {args.core_repeats}", file=sys.stderr)
         return 2
-    for option, value in (("--floor-steps", args.floor_steps), ("--floor-repeats", args.floor_repeats)):
+    for option, value in (("--floor-steps", args.floor_steps), ("--floor-slice", args.floor_slice)):
         if value < 1:
             print(f"scanner bench graph: {option} must be an integer >= 1, got {value}", file=sys.stderr)
             return 2
@@ -154,15 +175,18 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="scanner-bench-") as tmp:
         for name in args.scenario or SCENARIOS:
             base = scenario(name).spec
-            if "project" in engines:
+            spec = base.with_overrides({}, args.duration)
+            if "floor" in engines:
+                beside = _run_beside_floor(name, spec, tmp, args)
+                rows += beside if "project" in engines else beside[1:]
+            elif "project" in engines:
                 from scan_nodes.sim.inprocess import run_in_process
 
-                run = run_in_process(base.with_overrides({}, args.duration), str(Path(tmp) / f"{name}-project"))
+                run = run_in_process(spec, str(Path(tmp) / f"{name}-project"))
                 rows.append(_row(name, "project", False, run.steps, run.simulated_s, run.wall_s))
-                if not args.no_startup:
-                    rows[-1]["startup_s"] = measure_startup(name, tmp)
-            if "floor" in engines:
-                rows.append(_run_floor(name, base, tmp, args.floor_steps, args.floor_repeats))
+            if "project" in engines and not args.no_startup:
+                in_process = next(r for r in rows if r["scenario"] == name and r["engine"] == "project")
+                in_process["startup_s"], in_process["startup_cpu_s"] = measure_startup(name, tmp)
             if "stock" in engines:
                 from scan_nodes.sim.stock import run_stock
 
@@ -177,11 +201,13 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(_run_core(name, args.core_duration, args.core_repeats))
             if not args.json:
                 print(f"  {name} done", file=sys.stderr)
-    floor_us = {r["scenario"]: r["us_per_step"] for r in rows if r["engine"] == "floor"}
+    floors = {r["scenario"]: r for r in rows if r["engine"] == "floor"}
     for r in rows:
-        floor = floor_us.get(r["scenario"])
+        floor = floors.get(r["scenario"])
         if floor:
-            r["x_floor"] = r["us_per_step"] / floor
+            r["x_floor"] = r["us_per_step"] / floor["us_per_step"]
+            if r["cpu_s"] is not None and r["engine"] != "core":
+                r["x_floor_cpu"] = r["cpu_s"] / floor["cpu_s"] if floor["cpu_s"] else None
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
@@ -198,8 +224,12 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         if r["engine"] == "floor":
             print(f"{r['scenario']}: floor = {r['publishes_per_step']:.2f} publishes and {r['takes_per_step']:.2f} raw takes per step")
+        if r.get("x_floor_cpu") is not None:
+            print(f"{r['scenario']}: {r['engine']} in one process: {r['x_floor_cpu']:.2f}x the floor's CPU time")
         if "startup_s" in r:
-            print(f"{r['scenario']}: ./scanner sim to the first step: {r['startup_s']:.2f} s")
+            cpu = r.get("startup_cpu_s")
+            print(f"{r['scenario']}: ./scanner sim to the first step: {r['startup_s']:.2f} s"
+                  + (f" ({cpu:.2f} s CPU)" if cpu is not None else ""))
     return 0
 
 

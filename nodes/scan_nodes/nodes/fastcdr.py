@@ -19,7 +19,7 @@ sequence as ``uint32`` count followed by its elements, the first aligned to the 
 from __future__ import annotations
 
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 ENCAPSULATION_LE = b"\x00\x01\x00\x00"
@@ -108,6 +108,77 @@ class CdrCodec:
                 raise CdrError(f"{msg_class.__name__}.{name}: field type {kind!r} is not supported by the fast codec")
         if run:
             self._ops.append(("fixed", _FixedRun(run)))
+        self.encode = self._compile_encoder()  # type: ignore[method-assign]  # same bytes, fewer steps
+
+    def _compile_encoder(self) -> Callable[[Sequence[Any]], bytes]:
+        """:meth:`encode` written out for this type (offsets known up to the first string or
+        sequence are constants, the struct of each run is picked once): the same bytes as the
+        generic loop (a test holds them equal), in about half the time, for a message published
+        10,000 times per simulated second."""
+        env: dict[str, Any] = {"_ENC": ENCAPSULATION_LE, "_strings": self._strings, "_string": self._string_bytes,
+                               "_sequence": _sequence_bytes, "_length_error": self._length_error,
+                               "_PADS": (b"", b"\x00", b"\x00\x00", b"\x00\x00\x00")}
+        n = len(self.names)
+        args = ", ".join(f"v{i}" for i in range(n))
+        lines = [
+            "def encode(values):",
+            f"    if len(values) != {n}:",
+            "        _length_error(values)",
+            f"    {args}{',' if n == 1 else ''} = values",
+        ]
+        parts = ["_ENC"]
+        static: int | None = 0  # the offset while it is known without the values
+        i = 0
+        for k, (op, arg) in enumerate(self._ops):
+            if op == "fixed":
+                values = ", ".join(f"v{j}" for j in range(i, i + arg.count))
+                if static is not None:
+                    env[f"_F{k}"] = arg.structs[static & 7]
+                    lines.append(f"    b{k} = _F{k}.pack({values})")
+                    static += arg.structs[static & 7].size
+                else:
+                    env[f"_F{k}"] = arg.structs
+                    env[f"_Z{k}"] = tuple(st.size for st in arg.structs)
+                    lines.append(f"    b{k} = _F{k}[off & 7].pack({values})")
+                    lines.append(f"    off += _Z{k}[off & 7]")
+                parts.append(f"b{k}")
+                i += arg.count
+            elif op == "string":
+                lines.append(f"    b{k} = _strings.get(v{i})")
+                lines.append(f"    if b{k} is None:")
+                lines.append(f"        b{k} = _string(v{i})")
+                if static is not None:
+                    pad = -static % 4
+                    parts.append(f"_PADS[{pad}]")
+                    lines.append(f"    off = {static + pad} + len(b{k})")
+                    static = None
+                else:
+                    lines.append(f"    p{k} = -off & 3")
+                    lines.append(f"    off += p{k} + len(b{k})")
+                    parts.append(f"_PADS[p{k}]")
+                parts.append(f"b{k}")
+                i += 1
+            else:
+                env[f"_S{k}"] = arg
+                if static is not None:
+                    lines.append(f"    off = {static}")
+                    static = None
+                lines.append(f"    b{k}, off = _sequence(_S{k}, off, v{i})")
+                parts.append(f"b{k}")
+                i += 1
+        lines.append(f"    return b''.join(({', '.join(parts)},))")
+        exec("\n".join(lines), env)  # noqa: S102 - code generated from the message's own field list
+        return env["encode"]
+
+    def _length_error(self, values: Sequence[Any]) -> None:
+        raise CdrError(f"{self.msg_class.__name__} takes {len(self.names)} values ({', '.join(self.names)}), got {len(values)}")
+
+    def _string_bytes(self, text: str) -> bytes:
+        raw = text.encode() + b"\x00"
+        data = struct.pack("<I", len(raw)) + raw
+        if len(self._strings) < 64:  # frame ids and waveform names: a handful of values
+            self._strings[text] = data
+        return data
 
     def require_fields(self, names: Sequence[str], *, start: int = 0, complete: bool = False, user: str) -> None:
         """Raise CdrError unless the flat fields from ``start`` on begin with ``names`` (with
@@ -122,7 +193,14 @@ class CdrCodec:
             )
 
     def encode(self, values: Sequence[Any]) -> bytes:
-        """The CDR bytes (with encapsulation header) of the flat ``values``."""
+        """The CDR bytes (with encapsulation header) of the flat ``values``.
+
+        Each codec replaces this with its compiled form (:meth:`_compile_encoder`); this loop
+        over the fields is the reference it is tested against (:meth:`encode_generic`)."""
+        return self.encode_generic(values)
+
+    def encode_generic(self, values: Sequence[Any]) -> bytes:
+        """The CDR bytes of the flat ``values``, by the generic loop over the fields."""
         if len(values) != len(self.names):
             raise CdrError(f"{self.msg_class.__name__} takes {len(self.names)} values ({', '.join(self.names)}), got {len(values)}")
         parts = [ENCAPSULATION_LE]
@@ -200,6 +278,21 @@ class CdrCodec:
         except struct.error as exc:
             raise CdrError(f"{self.msg_class.__name__}: truncated or malformed CDR ({exc})") from None
         return tuple(out)
+
+
+def _sequence_bytes(arg: dict[Any, Any], offset: int, items: Sequence[Any]) -> tuple[bytes, int]:
+    """A sequence field at ``offset`` (with its alignment padding) and the offset after it."""
+    n = len(items)
+    pad = -offset % 4
+    if not n:
+        return b"\x00" * pad + b"\x00\x00\x00\x00", offset + pad + 4
+    key = (offset & 7, n)
+    st = arg.get(key)
+    if st is None:
+        code, size = arg["element"]
+        start = offset + pad + 4
+        st = arg[key] = struct.Struct(f"<{pad}xI{-start % size}x{n}{code}")
+    return st.pack(n, *items), offset + st.size
 
 
 _CODECS: dict[type, CdrCodec] = {}

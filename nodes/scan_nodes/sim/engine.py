@@ -51,7 +51,13 @@ from rosgraph_msgs.msg import Clock
 
 from scan_nodes.nodes.common import GRAPH_QOS
 from scan_nodes.nodes.fastcdr import codec
-from scan_nodes.sim.rclpy_internals import Inbox, clock_subscription, deliver, ros_time_point
+from scan_nodes.sim.rclpy_internals import (
+    Inbox,
+    counting_publish,
+    deliver,
+    drop_clock_subscription,
+    ros_time_point,
+)
 
 CLOCK = codec(Clock)
 
@@ -63,30 +69,39 @@ class EngineError(RuntimeError):
 GRAPH_CHECK_EVERY = 256  # steps between two looks at the ROS graph (about 10 us per topic)
 
 
-@dataclass
+# The entries are read at every step: slots, and rclpy's properties (each a call) read once.
+@dataclass(slots=True)
 class _SubEntry:
     box: Inbox  # the subscription, and what was taken from it
+    topic: str = ""
     seen: int = -1  # publications on the topic when last drained (-1: never)
     tracked: bool = False  # every publisher of the topic is counted by the engine
     single: bool = False  # the topic has exactly one publisher of the engine's: sequence numbers increase
 
-    @property
-    def topic(self) -> str:
-        return self.box.topic
+    def __post_init__(self) -> None:
+        self.topic = self.box.topic
 
 
-@dataclass
+@dataclass(slots=True)
 class _TimerEntry:
     timer: Timer
     next_ns: int = 0  # next call time on the simulated clock
+    handle: Any = None  # the timer's rcl handle
+
+    def __post_init__(self) -> None:
+        self.handle = self.timer.handle
 
 
-@dataclass
+@dataclass(slots=True)
 class _NodeEntry:
     node: Node
     subscriptions: list[_SubEntry] = field(default_factory=list)
     timers: list[_TimerEntry] = field(default_factory=list)
     next_ns: int = 0  # earliest next call of its timers
+    clock: Any = None  # the rcl handle of the node's ROS clock
+
+    def __post_init__(self) -> None:
+        self.clock = self.node.get_clock().handle
 
 
 @dataclass(frozen=True)
@@ -112,15 +127,7 @@ def _deliver(se: _SubEntry, published: int, limit: int = -1) -> int:
 
 def count_publications(pub, counts: dict[str, int]) -> None:
     """Make ``pub.publish`` count every message it publishes in ``counts[topic]``."""
-    topic = pub.topic_name
-    counts.setdefault(topic, 0)
-    publish = pub.publish
-
-    def counted(msg) -> None:
-        publish(msg)
-        counts[topic] += 1
-
-    pub.publish = counted
+    pub.publish = counting_publish(pub, counts)
 
 
 class LockstepExecutor(Executor):
@@ -176,12 +183,11 @@ class LockstepExecutor(Executor):
             for pub in e.node.publishers:
                 self._track(pub)
             # The engine sets every clock itself, so the TimeSource's own /clock subscription
-            # would only repeat that (at a cost per node and step): it is left undrained.
-            clock_sub = clock_subscription(e.node)
+            # would only repeat that; undrained, it would still cost DDS a delivery per node and
+            # step: it goes.
+            drop_clock_subscription(e.node)
             old = {id(se.box.sub): se for se in e.subscriptions}
-            e.subscriptions = [
-                old.get(id(s)) or _SubEntry(Inbox(s)) for s in e.node.subscriptions if s is not clock_sub
-            ]
+            e.subscriptions = [old.get(id(s)) or _SubEntry(Inbox(s)) for s in e.node.subscriptions]
             old_timers = {id(te.timer): te for te in e.timers}
             e.timers = [
                 old_timers.get(id(t)) or _TimerEntry(t, self._next_call_ns(t))
@@ -254,25 +260,23 @@ class LockstepExecutor(Executor):
             timers = entry.timers
             if timers and entry.next_ns > t_ns:
                 continue  # lazy delivery: nothing of this node runs in this step
-            pending = [
-                se for se in entry.subscriptions if not se.tracked or published[se.topic] != se.seen
-            ]
+            pending = [se for se in entry.subscriptions if not se.tracked or published[se.topic] != se.seen]
             if not timers and not pending:
                 continue
-            clock = entry.node.get_clock().handle
+            clock = entry.clock
             with clock:
                 clock.set_ros_time_override(now)
             for se in pending:
                 count = published.get(se.topic, 0)
                 # A tracked topic got exactly count - seen messages: take no more than that
                 # (saves the empty take that would end the loop).
-                _deliver(se, count, count - se.seen if se.tracked and se.seen >= 0 else -1)
+                deliver(se.box, EngineError, limit=count - se.seen if se.tracked and se.seen >= 0 else -1,
+                        published=count, single=se.single)
                 se.seen = count
             next_ns = None
             for te in timers:
                 if te.next_ns <= t_ns:
-                    timer = te.timer
-                    handle = timer.handle
+                    handle = te.handle
                     # By convention a timer also fires at the instant the run starts (its creation
                     # instant on the simulated clock), so that t = 0 is a control instant like any other.
                     if not first:
@@ -282,7 +286,7 @@ class LockstepExecutor(Executor):
                                     f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
                                 )
                             handle.call_timer()
-                    timer.callback()
+                    te.timer.callback()
                     with handle:
                         te.next_ns = t_ns + max(int(handle.time_until_next_call()), 1)
                 if next_ns is None or te.next_ns < next_ns:

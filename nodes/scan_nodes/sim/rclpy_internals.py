@@ -29,6 +29,7 @@ from typing import Any
 from rclpy.clock import ClockType
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 from rclpy.time import Time
 from rclpy.time_source import TimeSource
@@ -45,6 +46,8 @@ REQUIRED: tuple[tuple[str, str, str], ...] = (
     ("rclpy.impl.implementation_singleton", "rclpy_implementation", "WaitSet"),
     ("rclpy.impl.implementation_singleton", "rclpy_implementation", "rcl_time_point_t"),
     ("rclpy.impl.implementation_singleton", "rclpy_implementation.Subscription", "take_message"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.Publisher", "publish"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation.Publisher", "publish_raw"),
     ("rclpy.impl.implementation_singleton", "rclpy_implementation.Timer", "is_timer_ready"),
     ("rclpy.impl.implementation_singleton", "rclpy_implementation.Timer", "is_timer_canceled"),
     ("rclpy.impl.implementation_singleton", "rclpy_implementation.Timer", "call_timer"),
@@ -132,6 +135,31 @@ def message_only(sub: Subscription) -> bool:
     return sub._callback_type is _MESSAGE_ONLY
 
 
+def counting_publish(pub: Publisher, counts: dict[str, int]) -> Callable[[Any], None]:
+    """A ``publish`` for ``pub`` that also counts each message in ``counts[topic]``.
+
+    It does what ``Publisher.publish`` does (bytes are published as serialised CDR, a message
+    of the publisher's type as a message, anything else is a TypeError), in one Python frame
+    instead of three: the engines count every publication of the graph, 7 per 0.1 ms step."""
+    topic = pub.topic_name
+    counts.setdefault(topic, 0)
+    handle = pub.handle
+    publish_raw, publish_message = handle.publish_raw, handle.publish
+    msg_type = pub.msg_type
+
+    def publish(msg: Any) -> None:
+        with handle:
+            if type(msg) is bytes:
+                publish_raw(msg)
+            elif isinstance(msg, msg_type):
+                publish_message(msg)
+            else:
+                raise TypeError(f"Expected {msg_type}, got {type(msg)}")
+        counts[topic] += 1
+
+    return publish
+
+
 def raw_take(sub: Subscription) -> Callable[[], Any]:
     """A call taking one message of ``sub`` as CDR bytes (``(bytes, info)``, None when none
     waits): rcl's take alone, without rclpy's executor around it."""
@@ -180,31 +208,39 @@ def deliver(
     """
     handle, msg_type, raw, callback = box.handle, box.msg_type, box.raw, box.callback
     only = box.message_only
+    take = handle.take_message
+    before = box.taken
+    last = box.last_sequence
     taken = 0
+    # Locals in the loop, written back at the end (and before an error): this runs for every
+    # message of the graph.
     with handle:
-        while taken != limit and (upto is None or box.last_sequence < upto):
-            item = handle.take_message(msg_type, raw)
+        while taken != limit and (upto is None or last < upto):
+            item = take(msg_type, raw)
             if item is None:
                 break
             taken += 1
-            box.taken += 1
-            if published is not None and box.taken > published:
+            if published is not None and before + taken > published:
+                box.taken, box.last_sequence = before + taken, last
                 raise error(
-                    f"unexpected message on {box.topic}: a subscription took {box.taken} messages, "
+                    f"unexpected message on {box.topic}: a subscription took {before + taken} messages, "
                     f"the engine's nodes published {published} (another publisher is on the topic)"
                 )
             if single:
                 sequence = item[1]["publication_sequence_number"]
                 if sequence:
-                    if sequence <= box.last_sequence or (upto is not None and sequence > upto):
+                    if sequence <= last or (upto is not None and sequence > upto):
+                        box.taken, box.last_sequence = before + taken, last
                         bound = "" if upto is None else f", at most {upto}"
                         raise error(
                             f"unexpected message on {box.topic}: publication {sequence}, expected one after "
-                            f"{box.last_sequence}{bound} from the topic's one publisher (another publisher is on the topic)"
+                            f"{last}{bound} from the topic's one publisher (another publisher is on the topic)"
                         )
-                    box.last_sequence = sequence
+                    last = sequence
                 else:
-                    box.last_sequence += 1
+                    last += 1
+            # What was taken is recorded before the callback runs (a callback may raise).
+            box.taken, box.last_sequence = before + taken, last
             if only:
                 callback(item[0])
             else:
