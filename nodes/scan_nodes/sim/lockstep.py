@@ -5,24 +5,9 @@ When a node executable is started by ``./scanner sim --processes``, the environm
 hands the node to :class:`LockstepWorker` instead of ``rclpy.spin``. Started any other way
 (``ros2 run``), the node spins normally on ``/clock``.
 
-The protocol is one text line per message:
-
-- worker -> coordinator on connect: ``H <node> <subscribed topics> <published topics>``;
-- ``R <topic>=<n>,...`` (coordinator): wait until each subscription sees that many publishers
-  and each publisher that many subscribers; answer ``OK``;
-- ``S <k> <t_ns> <topic>=<count>,...``: set the clock to ``t_ns``, deliver each subscribed
-  topic's messages up to its ``count``-th publication (the coordinator knows what the
-  publishers published, or predicts it), run the timers due at ``t_ns`` (all of them at the
-  first step), then answer ``D <topic>=<published count>,... <next due ns>`` (``-`` when the
-  node has no timer), so that the coordinator steps the node again only when it has work;
-- ``Q <t_ns>``: close the node (the recorder closes its bag; messages of steps the run did not
-  complete are left untaken) and answer ``B <topic>=<received>,...``;
-- ``A <t_ns>`` (to the nodes other than sinks): the same, but a step still waiting for its
-  messages is given up at once, and the steps sent before it are not run (a node died: its
-  messages will never come).
-
-Several ``S`` lines may come at once (a window of steps): each is handled in turn, as soon as
-its messages are in.
+The protocol (what is asked, what is answered, in which order) is :mod:`scan_nodes.sim.protocol`;
+this module is its worker side. A window's ``Step`` lines come at once: each is handled in turn,
+as soon as its messages are in.
 
 A topic's publications are counted by the DDS publication sequence number of each message
 (one publisher per topic, which the coordinator checks), not by the messages taken, so
@@ -48,7 +33,6 @@ from __future__ import annotations
 
 import ctypes
 import os
-import select
 import socket
 import sys
 import time
@@ -61,6 +45,24 @@ from rclpy.subscription import Subscription
 from rclpy.time import Time
 
 from scan_nodes.sim.engine import count_publications
+from scan_nodes.sim.protocol import (
+    Abort,
+    Close,
+    Closed,
+    Done,
+    Failed,
+    Hello,
+    LineChannel,
+    LockstepError,
+    Match,
+    Matched,
+    Step,
+    WindowEnd,
+    decode,
+    encode,
+)
+
+__all__ = ["LOCKSTEP_ENV", "LockstepError", "LockstepWorker", "lockstep_channel_from_env", "reduce_timer_slack"]
 
 LOCKSTEP_ENV = "SCANNER_LOCKSTEP"
 DELIVERY_TIMEOUT_S = 5.0
@@ -91,11 +93,6 @@ def batch_scheduling() -> None:
         pass
 
 
-class LockstepError(RuntimeError):
-    """The lockstep protocol broke (a message never arrived or was not the graph's, the
-    coordinator went away)."""
-
-
 class _AbortRequested(Exception):
     """The coordinator aborted the run (or went away) while this node waited for a step's
     messages: the step is given up."""
@@ -104,76 +101,6 @@ class _AbortRequested(Exception):
 def lockstep_channel_from_env() -> str | None:
     """The coordinator's socket path when this process is stepped by one, else None."""
     return os.environ.get(LOCKSTEP_ENV) or None
-
-
-def format_counts(counts: dict[str, int]) -> str:
-    return ",".join(f"{t}={n}" for t, n in counts.items()) or "-"
-
-
-def parse_counts(text: str) -> dict[str, int]:
-    if text in ("", "-"):
-        return {}
-    out = {}
-    for item in text.split(","):
-        topic, _, n = item.rpartition("=")
-        out[topic] = int(n)
-    return out
-
-
-class LineChannel:
-    """Line-oriented messages over a connected stream socket."""
-
-    def __init__(self, sock: socket.socket, *, wait_for_input: bool = False) -> None:
-        self.sock = sock
-        self._buffer = b""
-        self._poll = None
-        if wait_for_input:
-            self._poll = select.poll()
-            self._poll.register(sock, select.POLLIN)
-
-    def send(self, line: str) -> None:
-        self.sock.sendall(line.encode() + b"\n")
-
-    def send_raw(self, data: bytes) -> None:
-        """Send complete lines at once (each ending in a newline)."""
-        self.sock.sendall(data)
-
-    def has_line(self) -> bool:
-        """A complete line has been read and waits in the buffer."""
-        return b"\n" in self._buffer
-
-    def fill(self) -> None:
-        """Read what the socket has (one ``recv``; blocks only if it has nothing).
-
-        A blocking ``recv`` on a Unix stream socket is also woken, for nothing, each time the
-        peer reads what this side sent (the socket becomes writable and both wait on one
-        queue): a worker would be switched in and out once more per step. A wait in ``poll``
-        for input only is woken by input only."""
-        if self._poll is not None:
-            self._poll.poll()
-        chunk = self.sock.recv(65536)
-        if not chunk:
-            raise LockstepError("connection closed")
-        self._buffer += chunk
-
-    def recv(self) -> str:
-        while b"\n" not in self._buffer:
-            self.fill()
-        line, _, self._buffer = self._buffer.partition(b"\n")
-        return line.decode()
-
-    def abort_requested(self) -> bool:
-        """Without blocking: an abort (``A``) has come in, or the peer went away."""
-        if self._poll is not None:
-            ready = self._poll.poll(0)
-        else:
-            ready = select.select([self.sock], [], [], 0)[0]
-        if ready:
-            try:
-                self.fill()
-            except (LockstepError, OSError):
-                return True
-        return self._buffer.startswith(b"A ") or b"\nA " in self._buffer
 
 
 class _Inbox:
@@ -220,6 +147,7 @@ class LockstepWorker:
                 continue
             count_publications(pub, self.published)
         self.steps = 0
+        self._answers: list[bytes] = []  # of the steps run since the last window end
         self._wait_set = _rclpy.WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, node.context.handle)
         self._clock = node.get_clock()
 
@@ -288,8 +216,8 @@ class LockstepWorker:
                 raise LockstepError("discovery incomplete after 30 s: " + "; ".join(missing))
             time.sleep(0.005)
 
-    def _step(self, t_ns: int, expected: dict[str, int]) -> str:
-        """Run the step at ``t_ns``; return when this node is next due ("-": no timer)."""
+    def _step(self, t_ns: int, expected: dict[str, int]) -> int | None:
+        """Run the step at ``t_ns``; return when this node is next due (None: no timer)."""
         self._clock.set_ros_time_override(Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))
         self._deliver_until(expected)
         first = self.steps == 0
@@ -309,60 +237,70 @@ class LockstepWorker:
             if wait_ns is not None:
                 due_ns = t_ns + wait_ns
                 next_due = due_ns if next_due is None else min(next_due, due_ns)
-        return "-" if next_due is None else str(next_due)
+        return next_due
 
     def run(self, *, exit_when_closed: bool = True) -> None:
         """Serve the coordinator's requests until it closes the node (or goes away).
 
         On a close request the node is closed (the recorder closes its bag), destroyed and its
         context shut down (its participant leaves the domain, its shared-memory files go), and
-        only then is ``B`` answered; with ``exit_when_closed`` the process then ends at once
+        only then is ``Closed`` answered; with ``exit_when_closed`` the process then ends at once
         (``os._exit(0)``): the interpreter's own teardown (hundreds of ms with numba and scipy
         loaded on a busy machine) would only delay the end of the run."""
         ch = self.channel
-        subs = ",".join(sorted(self.received)) or "-"
-        pubs = ",".join(sorted(self.published)) or "-"
-        ch.send(f"H {self.node.get_name()} {subs} {pubs}")
-        abandoned = False  # a step was given up on a close request: only the Q is left to do
+        ch.send(Hello(self.node.get_name(), tuple(sorted(self.received)), tuple(sorted(self.published))))
+        abandoned = False  # a step was given up on a close request: only the close is left to do
         while True:
             try:
-                line = ch.recv()
+                line = ch.recv_line()
             except (LockstepError, OSError):
                 return  # the coordinator went away: stop like on SIGINT
-            kind, _, rest = line.partition(" ")
             try:
-                if kind == "S" and abandoned:
-                    continue  # steps after the one given up: the run ends, they are not run
-                if kind == "S":
-                    _k, t_text, counts = rest.split(" ")
+                request = decode(line)
+                if isinstance(request, Step):
+                    if abandoned:
+                        continue  # steps after the one given up: the run ends, they are not run
                     try:
-                        next_due = self._step(int(t_text), parse_counts(counts))
+                        next_due = self._step(request.t_ns, request.expected)
                     except _AbortRequested:
-                        abandoned = True  # the A is read next (after any S sent before it)
+                        abandoned = True  # the abort is read next (after any step sent before it)
                         continue
-                    ch.send(f"D {format_counts(self.published)} {next_due}")
-                elif kind == "R":
-                    self._wait_matched(parse_counts(rest))
-                    ch.send("OK")
-                elif kind in ("Q", "A"):
-                    # Every step the run completed has been sent (and handled) before this; what
-                    # still waits was published in steps the run did not complete (a node
-                    # failed): it is not part of the run, and is left untaken.
-                    close = getattr(self.node, "close", None)
-                    if close is not None:
-                        close()
-                    received = format_counts(self.received)
-                    context = self.node.context
-                    self.node.destroy_node()
-                    rclpy.try_shutdown(context=context)
-                    ch.send(f"B {received}")
-                    if exit_when_closed:
-                        sys.stdout.flush()
-                        sys.stderr.flush()
-                        os._exit(0)
+                    self._answers.append(encode(Done(self.published, next_due)))
+                elif isinstance(request, WindowEnd):
+                    self._send_answers()
+                elif isinstance(request, Match):
+                    self._wait_matched(request.counts)
+                    ch.send(Matched())
+                elif isinstance(request, Close | Abort):
+                    self._send_answers()
+                    self._close(exit_when_closed)
                     return
                 else:
-                    raise LockstepError(f"unknown request {line!r}")
+                    raise LockstepError(f"unexpected request {request!r}")
             except Exception as exc:  # reported to the coordinator, which names this node
-                ch.send(f"E {type(exc).__name__}: {exc}".replace("\n", " "))
+                self._send_answers()  # the steps run before the failure count as done
+                ch.send(Failed(f"{type(exc).__name__}: {exc}"))
                 return
+
+    def _send_answers(self) -> None:
+        """The answers of the steps run since the last window end, in one send."""
+        if self._answers:
+            data, self._answers = b"".join(self._answers), []
+            self.channel.send_raw(data)
+
+    def _close(self, exit_when_closed: bool) -> None:
+        # Every step the run completed has been sent (and handled) before this; what still
+        # waits was published in steps the run did not complete (a node failed): it is not
+        # part of the run, and is left untaken.
+        close = getattr(self.node, "close", None)
+        if close is not None:
+            close()
+        received = dict(self.received)
+        context = self.node.context
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        self.channel.send(Closed(received))
+        if exit_when_closed:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(0)

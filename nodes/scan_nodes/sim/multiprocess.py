@@ -5,7 +5,7 @@ executable found through ``ament_index_python``), on a ROS domain reserved for t
 other run on the machine holds it at the same time), discovery limited to this host, and the
 user's discovery settings removed from the nodes' environment (:mod:`scan_nodes.sim.isolation`);
 a run meant to be seen from outside names its domain (``domain_id``). The coordinator (this process) publishes ``/clock`` and steps the nodes through the
-protocol of :mod:`scan_nodes.sim.lockstep` so that the recorded values equal the in-process
+protocol of :mod:`scan_nodes.sim.protocol` so that the recorded values equal the in-process
 run's (:mod:`scan_nodes.sim.engine`): in a step, a node sees what the nodes before it in
 :data:`~scan_nodes.sim.graph.NODE_ORDER` published in that step, and the rest one step later.
 
@@ -20,7 +20,7 @@ What makes it fast, each without changing what a node sees:
   controller once it has a state and a demand, which it has from t = 0). A node starts a
   step as soon as its inputs are in, so plants and controllers pipeline through the window
   without a round trip to this process per step. The answers are checked against the
-  prediction step by step (:func:`commit`), and a mismatch ends the run naming the node.
+  prediction step by step (:meth:`Coordinator.commit`), and a mismatch ends the run naming the node.
 - A sink (a node whose output nobody subscribes to: the recorder) is given the steps of a
   window once every other node has answered them, with exact counts, and may still be
   working on them while the graph runs the next window: it records on the other core. It
@@ -31,7 +31,7 @@ What makes it fast, each without changing what a node sees:
   their steps): when only sinks do, a batch's ``/clock`` messages are published together
   just before the batch is sent, off the critical path.
 - The stepped nodes are pinned to the CPUs in turn (:func:`spread_over_cpus`); workers wait
-  for the coordinator in ``poll`` (see :meth:`LineChannel.fill`), and the coordinator reads
+  for the coordinator in ``poll`` (see :meth:`~scan_nodes.sim.protocol.LineChannel.fill`), and the coordinator reads
   every answer that is in once it wakes.
 
 Defence in depth: the coordinator knows how many messages each topic gets in each step and
@@ -59,25 +59,39 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from scan_nodes.sim.graph import NODE_NAMES, NODE_ORDER, GraphSpec
-from scan_nodes.sim.inprocess import RunFailure, RunSummary, _stop_on_signals, completed_summary
+from scan_nodes.sim.inprocess import RunFailure, RunSummary, _stop_on_signals, _StopRequest, completed_summary
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment, user_domain_id
-from scan_nodes.sim.lockstep import (
-    LOCKSTEP_ENV,
+from scan_nodes.sim.lockstep import LOCKSTEP_ENV, reduce_timer_slack
+from scan_nodes.sim.protocol import (
+    Abort,
+    Close,
+    Closed,
+    Done,
+    Failed,
+    Hello,
     LineChannel,
     LockstepError,
-    format_counts,
-    parse_counts,
-    reduce_timer_slack,
+    Match,
+    Message,
+    ProtocolError,
+    Step,
+    WindowEnd,
+    decode,
+    encode,
 )
 
 # A sink (the recorder) is sent its steps in batches, one wake-up each, and may still be working
 # on one batch while the graph runs the next: the messages wait in its DDS queue (1000 deep).
-PIPELINE_STEPS = 32  # steps sent to the graph's nodes at once; with the recorder up to two windows
-# behind, a topic has at most 3 x 32 messages unacknowledged, well inside the history of 1000
+PIPELINE_STEPS = 32  # steps sent to the graph's nodes at once (a window)
+WINDOWS_IN_FLIGHT = 2  # windows sent ahead of the answers; with the recorder up to two windows
+# behind, a topic has at most 5 x 32 messages unacknowledged, well inside the history of 1000
+_WINDOW_END = encode(WindowEnd())
 _SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
 _CLOSE_TIMEOUT_S = 5.0  # a node asked to close that has not exited by then is interrupted
 
@@ -120,24 +134,57 @@ def executable_path(exe: str) -> Path:
     return Path(get_package_prefix("scan_nodes")) / "lib" / "scan_nodes" / exe
 
 
+def node_command(spec: GraphSpec, name: str, exe: str, bag_path: str | None) -> list[str]:
+    """The command line that starts node ``name`` (executable ``exe``) of ``spec``, as
+    ``ros2 run scan_nodes <exe> --ros-args ...`` would."""
+    extra = {"bag_path": bag_path} if exe == "recorder" else None
+    return [str(executable_path(exe)), *spec.ros_args(name, extra=extra), "--disable-external-lib-logs"]
+
+
 class _Worker:
+    """One node process, as the coordinator sees it: its connection, topics and open steps."""
+
     def __init__(self, name: str, proc: subprocess.Popen) -> None:
         self.name = name
         self.proc = proc
         self.channel: LineChannel | None = None
-        self.subscribes: list[str] = []
-        self.publishes: list[str] = []
+        self.subscribes: tuple[str, ...] = ()
+        self.publishes: tuple[str, ...] = ()
         self.sink = False
-        self.next_due_ns: int | None = 0  # every node runs at the first step; None: every step
-        self.outstanding = 0  # steps sent and not yet answered
-        self.reply: str | None = None
-        self.replies: list[str] = []  # answers to steps not yet committed (graph nodes)
-        self.batch: list[str] = []  # steps not sent yet
+        self.outstanding = 0  # steps (or requests) sent and not yet answered
+        self.reply: Message | None = None  # the last answer
+        self.replies: deque[Done] = deque()  # answers to steps not yet committed (graph nodes)
+        self.batch: list[bytes] = []  # encoded steps not sent yet
         self.last_heard = 0.0  # time.monotonic() of the last answer (or of the first pending step)
         try:  # readable once the process has ended: a death wakes the coordinator's select
             self.pidfd: int | None = os.pidfd_open(proc.pid)
         except (AttributeError, OSError):  # not Linux >= 5.3: the wait slices find it
             self.pidfd = None
+
+    @property
+    def sock(self) -> socket.socket:
+        assert self.channel is not None, "a worker is stepped only once connected"
+        return self.channel.sock
+
+    def failure(self, what: str) -> NodeFailure:
+        return NodeFailure(f"node {self.name} {what} ({self.describe_exit()})")
+
+    def ask(self, message: Message) -> None:
+        self.send_raw(encode(message))
+
+    def send_raw(self, data: bytes) -> None:
+        assert self.channel is not None
+        try:
+            self.channel.send_raw(data)
+        except OSError:
+            raise self.failure("is gone") from None
+
+    def fill(self) -> None:
+        assert self.channel is not None
+        try:
+            self.channel.fill()
+        except (LockstepError, OSError):
+            raise self.failure("died") from None
 
     def close_pidfd(self) -> None:
         fd, self.pidfd = self.pidfd, None
@@ -154,11 +201,27 @@ class _Worker:
         err = ""
         if self.proc.stderr is not None:
             try:
-                err = self.proc.stderr.read().decode(errors="replace").strip().splitlines()[-1:]
-                err = f": {err[0]}" if err else ""
+                lines = self.proc.stderr.read().decode(errors="replace").strip().splitlines()[-1:]
+                err = f": {lines[0]}" if lines else ""
             except Exception:
                 err = ""
         return f"exited with code {code}{err}"
+
+    def stop(self) -> int | None:
+        """Wait for the process to exit (interrupt it, then kill it, if it does not); its code."""
+        try:
+            self.proc.wait(timeout=_CLOSE_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=_CLOSE_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.close_pidfd()
+        if self.proc.stderr is not None:
+            self.proc.stderr.close()
+        return self.proc.returncode
 
 
 def run_in_processes(
@@ -181,438 +244,506 @@ def run_in_processes(
     # Held for the whole run: no other run of this project on the machine takes this domain.
     reservation = DomainReservation(domain_id, avoid=user_domain_id(os.environ))
     domain = reservation.acquire()
-    exit_codes: dict[str, int | None] = {}  # of the nodes, filled as they exit
+    coordinator: Coordinator | None = None
     try:
         env = run_environment(os.environ, domain_id=domain, explicit=domain_id is not None, discovery_range="LOCALHOST")
         # The coordinator's own participant is on the same domain with the same settings.
         with process_environment(env):
-            return _run(spec, bag_path, domain, env, progress=progress, answer_timeout_s=answer_timeout_s,
-                        start_timeout_s=start_timeout_s, progress_every_s=progress_every_s,
-                        keepalive=reservation.touch, exit_codes=exit_codes)
+            coordinator = Coordinator(spec, bag_path, domain, env, progress=progress, answer_timeout_s=answer_timeout_s,
+                                      start_timeout_s=start_timeout_s, progress_every_s=progress_every_s,
+                                      keepalive=reservation.touch)
+            return coordinator.run()
     finally:
         # A node that did not exit by itself with 0 (killed) may still be announced on the domain.
-        reservation.release(clean=all(code == 0 for code in exit_codes.values()))
+        codes = coordinator.exit_codes.values() if coordinator is not None else ()
+        reservation.release(clean=all(code == 0 for code in codes))
 
 
-def _run(
-    spec: GraphSpec,
-    bag_path: str | None,
-    domain: int,
-    env: dict[str, str],
-    *,
-    progress: Callable[[float, float, float], None] | None,
-    answer_timeout_s: float,
-    start_timeout_s: float,
-    progress_every_s: float,
-    keepalive: Callable[[], None],
-    exit_codes: dict[str, int | None],
-) -> RunSummary:
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
-    from rosgraph_msgs.msg import Clock
+def _decoded(line: bytes) -> Message | None:
+    try:
+        return decode(line)
+    except ProtocolError:
+        return None
 
-    from scan_nodes.nodes.common import GRAPH_QOS
-    from scan_nodes.nodes.fastcdr import codec
 
-    CLOCK = codec(Clock)
+class Coordinator:
+    """One ``--processes`` run: starts the node processes, steps them window by window through
+    :mod:`scan_nodes.sim.protocol`, checks every answer against the schedule, closes them.
 
-    step_ns, n_steps = spec.step_ns(), spec.n_steps()
-    reduce_timer_slack()
-    env = dict(env)
-    sock_dir = tempfile.mkdtemp(prefix="scanner-lockstep-")
-    sock_path = os.path.join(sock_dir, "coordinator.sock")
-    env[LOCKSTEP_ENV] = sock_path
-    workers: dict[str, _Worker] = {}
-    server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    context = Context()
-    clock_node = None
-    summary = RunSummary(steps=0, simulated_s=0.0, wall_s=0.0, bag_path=bag_path)
-    sinks: list[_Worker] = []
-    totals: dict[str, int] = {"/clock": 0}
-    publishers: dict[str, int] = {}  # topic -> publishers in the graph (one each, checked)
-    current_ns = 0
-    completed = 0  # steps every node answered (committed)
-    start = time.perf_counter()
-    commit: Callable[[], None] | None = None  # counts the answered steps (set once stepping starts)
+    :meth:`run` does it all once; ``exit_codes`` holds each node's exit code afterwards."""
 
-    def fail(worker: _Worker, what: str) -> NodeFailure:
-        return NodeFailure(f"node {worker.name} {what} ({worker.describe_exit()})")
+    def __init__(
+        self,
+        spec: GraphSpec,
+        bag_path: str | None,
+        domain: int,
+        env: dict[str, str],
+        *,
+        progress: Callable[[float, float, float], None] | None,
+        answer_timeout_s: float,
+        start_timeout_s: float,
+        progress_every_s: float,
+        keepalive: Callable[[], None],
+    ) -> None:
+        self.spec, self.bag_path, self.domain = spec, bag_path, domain
+        self.progress, self.progress_every_s, self.keepalive = progress, progress_every_s, keepalive
+        self.answer_timeout_s, self.start_timeout_s = answer_timeout_s, start_timeout_s
+        self.step_ns, self.n_steps = spec.step_ns(), spec.n_steps()
+        self.sock_dir = tempfile.mkdtemp(prefix="scanner-lockstep-")
+        self.sock_path = os.path.join(self.sock_dir, "coordinator.sock")
+        self.env = {**env, LOCKSTEP_ENV: self.sock_path}
+        self.server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.context: Any = None  # rclpy's, with the /clock publisher's node (made by _open)
+        self.clock_node: Any = None
+        self.clock_pub: Any = None
+        self.clock_codec: Any = None
+        self.workers: dict[str, _Worker] = {}  # in graph order once connected
+        self.exit_codes: dict[str, int | None] = {}  # of the nodes, filled as they exit
+        self.pidfds: list[int] = []  # of every node: readable when it has ended
+        self.graph: list[_Worker] = []  # the nodes another node waits for, in graph order
+        self.sinks: list[_Worker] = []  # the nodes whose output nobody waits for (the recorder)
+        self.publishers: dict[str, int] = {}  # topic -> publishers in the graph (one each, checked)
+        self.subscribers: dict[str, int] = {}
+        self.totals: dict[str, int] = {"/clock": 0}  # publications of the committed steps
+        self.predicted: dict[str, int] = {}  # publications of the steps sent
+        self.node_period: dict[str, int | None] = {}  # of the graph's nodes (None: every step)
+        self.relied: set[str] = set()  # topics a graph node waits for
+        self.scheduled: deque[tuple[int, int, list[_Worker]]] = deque()  # (k, t_ns, nodes due) not committed
+        self.windows: deque[dict[_Worker, int]] = deque()  # steps of each node per window sent, not committed
+        self.clock_first = False  # a graph node subscribes to /clock: it is published before the steps
+        self.clock_pending: list[int] = []  # /clock stamps counted in ``totals`` but not yet published
+        self.summary = RunSummary(steps=0, simulated_s=0.0, wall_s=0.0, bag_path=bag_path)
+        self.completed = 0  # steps every node answered (committed)
+        self.current_ns = 0
+        self.start = time.perf_counter()
+        self._next_report = self._next_keepalive = 0.0
 
-    def ask(worker: _Worker, line: str) -> None:
+    def run(self) -> RunSummary:
+        """Run the graph; the summary of what completed (raises :class:`NodeFailure` with it)."""
+        reduce_timer_slack()
+        failure: BaseException | None = None
         try:
-            worker.channel.send(line)
-        except OSError:
-            raise fail(worker, "is gone") from None
+            self._open()
+            with _stop_on_signals() as stop:
+                self.start_nodes()
+                self.connect()
+                self.discover()
+                self.step_all(stop)
+                self.finish()
+        except BaseException as exc:
+            failure = exc
+        finally:
+            unclosed = self.close()
+            self._release()
+        return self._outcome(failure, unclosed)
 
-    clock_pending: list[int] = []  # /clock stamps counted in ``totals`` but not yet published
+    # -- starting ---------------------------------------------------------------------------
 
-    def publish_clock(t_ns: int, *, now: bool) -> None:
-        totals["/clock"] += 1
-        clock_pending.append(t_ns)
+    def _open(self) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.node import Node
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+
+        from scan_nodes.nodes.common import GRAPH_QOS
+        from scan_nodes.nodes.fastcdr import codec
+
+        self.clock_codec = codec(Clock)
+        self.server.bind(self.sock_path)
+        self.server.listen(len(NODE_ORDER))
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=self.domain, signal_handler_options=SignalHandlerOptions.NO)
+        self.clock_node = Node("sim_clock", context=self.context)
+        self.clock_pub = self.clock_node.create_publisher(Clock, "/clock", GRAPH_QOS)
+
+    def start_nodes(self) -> None:
+        """Start every node's executable (the recorder only with a bag)."""
+        for name, exe in NODE_ORDER:
+            if exe == "recorder" and self.bag_path is None:
+                continue
+            proc = subprocess.Popen(node_command(self.spec, name, exe, self.bag_path), env=self.env,
+                                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                    start_new_session=True)
+            self.workers[name] = _Worker(name, proc)
+        self.pidfds = [w.pidfd for w in self.workers.values() if w.pidfd is not None]
+
+    def connect(self) -> None:
+        """Each worker connects and says who it is."""
+        self.server.settimeout(0.2)
+        deadline = time.monotonic() + self.start_timeout_s
+        pending = set(self.workers)
+        while pending:
+            for name in list(pending):
+                if self.workers[name].proc.poll() is not None:
+                    raise self.workers[name].failure("did not start")
+            if time.monotonic() > deadline:
+                raise NodeFailure(f"node(s) {', '.join(sorted(pending))} did not connect within {self.start_timeout_s:g} s")
+            try:
+                conn, _ = self.server.accept()
+            except TimeoutError:
+                continue
+            channel = LineChannel(conn)
+            conn.settimeout(self.start_timeout_s)
+            hello = channel.recv()
+            if not isinstance(hello, Hello) or hello.node not in pending:
+                raise NodeFailure(f"a node connected saying {hello!r}, not the hello of one of {', '.join(sorted(pending))}")
+            worker = self.workers[hello.node]
+            worker.channel, worker.subscribes, worker.publishes = channel, hello.subscribes, hello.publishes
+            pending.discard(hello.node)
+
+    def discover(self) -> None:
+        """Wait for discovery (every subscription matched by every publisher of its topic),
+        then plan the steps."""
+        self.publishers["/clock"] = 1
+        for w in self.workers.values():
+            for t in w.publishes:
+                self.publishers[t] = self.publishers.get(t, 0) + 1
+            for t in w.subscribes:
+                self.subscribers[t] = self.subscribers.get(t, 0) + 1
+        crowded = sorted(t for t, n in self.publishers.items() if n > 1)
+        if crowded:
+            raise NodeFailure(f"lockstep counts one publisher per topic; {', '.join(crowded)} have more")
+        for w in self.workers.values():
+            need = {t: self.publishers[t] for t in w.subscribes if t in self.publishers}
+            need.update({t: self.subscribers[t] for t in w.publishes if t in self.subscribers})
+            w.ask(Match(need))
+        for w in self.workers.values():
+            self.answer(w, self.start_timeout_s)
+            # From here every wait is a select (sliced); a socket timeout would only add
+            # a poll to every send and receive.
+            w.sock.settimeout(None)
+        while self.clock_pub.get_subscription_count() < self.subscribers.get("/clock", 0):
+            time.sleep(0.005)
+        self.check_graph()
+        self._plan()
+
+    def _plan(self) -> None:
+        """Sinks and graph nodes, pinned; each graph node's period and the predicted counts."""
+        for w in self.workers.values():
+            for t in w.publishes:
+                self.totals.setdefault(t, 0)
+        order = [self.workers[n] for n in NODE_NAMES if n in self.workers]
+        for w in order:
+            # Nobody waits for a sink's output, so nothing need wait for it.
+            w.sink = not any(t in self.subscribers for t in w.publishes)
+        self.sinks = [w for w in order if w.sink]
+        self.graph = [w for w in order if not w.sink]
+        spread_over_cpus(self.graph)
+        # Schedule: a node with timers runs at the multiples of its period (timers are
+        # created before t = 0; the engine fires them at t = 0 too), checked against the
+        # next call each node reports from rcl.
+        periods = self.spec.periods_ns()
+        self.node_period = {w.name: periods.get(w.name) for w in self.graph}
+        self.relied = {t for w in self.graph for t in w.subscribes}
+        self.predicted = dict(self.totals)
+        # Workers' clocks are set by their steps; /clock is data only for the nodes that
+        # subscribe to it. When only sinks do, it is published with their batch of steps,
+        # in one burst: off the critical path, and one wake-up of the readers per batch.
+        self.clock_first = any("/clock" in w.subscribes for w in self.graph)
+
+    # -- stepping ---------------------------------------------------------------------------
+
+    def step_all(self, stop: _StopRequest) -> None:
+        """Step the graph window by window until the end, or a signal (at a window's end).
+
+        ``WINDOWS_IN_FLIGHT`` windows are sent ahead: while this process checks one window's
+        answers and hands its steps to the sinks, the graph's nodes already run the next."""
+        self.start = time.perf_counter()
+        self._next_report = self.start + self.progress_every_s
+        self._next_keepalive = time.monotonic()
+        k = 0
+        while True:
+            if stop.signal is not None and k < self.n_steps:
+                self.summary.interrupted = True
+            while k < self.n_steps and not self.summary.interrupted and len(self.windows) < WINDOWS_IN_FLIGHT:
+                k = self.send_window(k)
+            if not self.windows:
+                return
+            self.complete_window()
+            self._tick()
+
+    def _tick(self) -> None:
+        if time.monotonic() >= self._next_keepalive:
+            self.keepalive()  # the domain is in use (for the case this process is killed)
+            self._next_keepalive = time.monotonic() + 1.0
+        if self.progress is not None:
+            now = time.perf_counter()
+            if now >= self._next_report:
+                self._next_report = now + self.progress_every_s
+                t_s = (self.completed - 1) * self.step_ns * 1e-9
+                self.progress(t_s, self.spec.duration_s, t_s / (now - self.start))
+
+    def send_window(self, k: int) -> int:
+        """Send the graph's nodes the steps from ``k`` on, one window; the first step after it."""
+        # A window of steps is sent at once, each node's wait counts predicted (one message
+        # per topic and tick): a node starts a step as soon as its inputs are in, so the
+        # steps of a window pipeline without this process in the loop.
+        window_end = min(k + PIPELINE_STEPS, self.n_steps)
+        for kk in range(k, window_end):
+            self.schedule_step(kk)
+        self.predicted["/clock"] = window_end
+        self.windows.append({w: len(w.batch) for w in self.graph})
+        for w in self.graph:
+            self.send_batch(w)
+        return window_end
+
+    def complete_window(self) -> None:
+        """Wait for the answers of the oldest window sent, commit its steps and give them to
+        the sinks."""
+        self.windows.popleft()
+        later = {w: sum(window[w] for window in self.windows) for w in self.graph}  # steps sent after it
+        self.pump([(w, later[w]) for w in self.graph], self.answer_timeout_s)
+        self.commit()
+        self.check_graph()  # every window, off the nodes' critical path (they run the next one)
+        for w in self.sinks:
+            self.send_batch(w)
+        self.pump([], self.answer_timeout_s, sink_lag=2 * PIPELINE_STEPS)
+
+    def schedule_step(self, k: int) -> None:
+        """Queue step ``k`` for the graph nodes due then, with the counts predicted for it."""
+        t_ns = k * self.step_ns
+        self.publish_clock(t_ns, now=self.clock_first)
+        due_nodes = [w for w in self.graph if (p := self.node_period[w.name]) is None or t_ns % p == 0]
+        for w in due_nodes:
+            expected = {t: self.predicted[t] for t in w.subscribes if t in self.predicted}
+            w.batch.append(encode(Step(k, t_ns, expected)))
+            for t in w.publishes:
+                self.predicted[t] += 1
+        self.scheduled.append((k, t_ns, due_nodes))
+
+    def publish_clock(self, t_ns: int, *, now: bool) -> None:
+        self.totals["/clock"] += 1
+        self.clock_pending.append(t_ns)
         if now:
-            flush_clock()
+            self.flush_clock()
 
-    def flush_clock() -> None:
-        for t_ns in clock_pending:
-            clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
-        clock_pending.clear()
+    def flush_clock(self) -> None:
+        for t_ns in self.clock_pending:
+            self.clock_pub.publish(self.clock_codec.encode(divmod(t_ns, 1_000_000_000)))
+        self.clock_pending.clear()
 
-    def send_batch(worker: _Worker) -> None:
-        flush_clock()  # a sink's steps count on the /clock messages of those steps
+    def send_batch(self, worker: _Worker) -> None:
+        self.flush_clock()  # a sink's steps count on the /clock messages of those steps
         if not worker.batch:
             return
         if worker.outstanding == 0:
             worker.last_heard = time.monotonic()
         worker.outstanding += len(worker.batch)
-        lines, worker.batch = "".join(worker.batch), []
-        try:
-            worker.channel.send_raw(lines.encode())
-        except OSError:
-            raise fail(worker, "is gone") from None
+        worker.batch.append(_WINDOW_END)  # answer the steps now, all at once
+        data, worker.batch = b"".join(worker.batch), []
+        worker.send_raw(data)
 
-    def check_alive() -> None:
-        for w in workers.values():
+    def commit(self) -> None:
+        """Check and count the answers of every step all of whose nodes answered, in order;
+        give the sinks those steps with their exact counts."""
+        while self.scheduled:
+            k_done, t_done, due_nodes = self.scheduled[0]
+            if any(not w.replies for w in due_nodes):
+                return
+            for w in due_nodes:
+                self._check_answer(w, w.replies.popleft(), k_done, t_done)
+            self.totals["/clock"] = k_done + 1
+            for w in self.sinks:
+                expected = {t: self.totals[t] for t in w.subscribes if t in self.totals}
+                w.batch.append(encode(Step(k_done, t_done, expected)))
+            self.current_ns = t_done
+            self.completed = k_done + 1
+            self.scheduled.popleft()
+
+    def _check_answer(self, w: _Worker, done: Done, k_done: int, t_done: int) -> None:
+        published = done.published
+        for t in w.publishes:
+            if t in self.relied and published.get(t) != self.totals[t] + 1:
+                raise NodeFailure(
+                    f"node {w.name} published {published.get(t, 0) - self.totals[t]} message(s) on {t} "
+                    f"at step {k_done} (t = {t_done * 1e-9:.9g} s); the lockstep counts on one "
+                    "per topic and tick from a node whose output another node waits for"
+                )
+        self.totals.update(published)
+        period = self.node_period[w.name]
+        if period is not None and done.next_due_ns is not None and done.next_due_ns != t_done + period:
+            raise NodeFailure(f"node {w.name} reports its next call at {done.next_due_ns} ns, not at {t_done + period} ns")
+
+    def finish(self) -> None:
+        """The sinks finish every step before they are asked to close (a failure is named)."""
+        for w in self.sinks:
+            self.send_batch(w)
+        self.pump([], self.answer_timeout_s, sink_lag=0)
+        self.check_graph()  # never "done" over a graph that had a stranger in it
+        if self.progress is not None:
+            done = max(self.completed - 1, 0) * self.step_ns * 1e-9
+            self.progress(done, self.spec.duration_s, done / max(time.perf_counter() - self.start, 1e-9))
+            print(file=sys.stderr)
+
+    # -- answers ----------------------------------------------------------------------------
+
+    def check_alive(self) -> None:
+        for w in self.workers.values():
             if w.proc.poll() is not None:
-                raise fail(w, "died")
+                raise w.failure("died")
 
-    def check_graph() -> None:
+    def check_graph(self) -> None:
         """A publisher on a topic of the graph that is not the graph's own: fail, naming it."""
-        for topic, ours in publishers.items():
-            found = clock_node.count_publishers(topic)
+        for topic, ours in self.publishers.items():
+            found = self.clock_node.count_publishers(topic)
             if found > ours:
                 raise NodeFailure(
-                    f"foreign publisher on {topic}: the ROS graph of domain {domain} shows {found} "
+                    f"foreign publisher on {topic}: the ROS graph of domain {self.domain} shows {found} "
                     f"publisher(s), the run has {ours}"
                 )
 
-    def handle(worker: _Worker, reply: str) -> None:
-        if reply.startswith("E "):
-            raise fail(worker, f"failed: {reply[2:]}")
+    def receive(self, worker: _Worker) -> None:
+        """Take ``worker``'s next answer (a complete line is in its buffer)."""
+        assert worker.channel is not None
+        try:
+            message = worker.channel.recv()
+        except ProtocolError as exc:
+            raise worker.failure(f"broke the lockstep protocol: {exc}") from None
+        if isinstance(message, Failed):
+            raise worker.failure(f"failed: {message.reason}")
         worker.outstanding -= 1
         worker.last_heard = time.monotonic()
-        worker.reply = reply
-        if not worker.sink:
-            worker.replies.append(reply)
+        worker.reply = message
+        if isinstance(message, Done) and not worker.sink:
+            worker.replies.append(message)
 
-    def fill(worker: _Worker) -> None:
-        try:
-            worker.channel.fill()
-        except (LockstepError, OSError):
-            raise fail(worker, "died") from None
+    def answer(self, worker: _Worker, timeout: float) -> Message | None:
+        """Wait for ``worker``'s answer to the one request just sent."""
+        worker.outstanding += 1
+        self.pump([(worker, 0)], timeout)
+        return worker.reply
 
-    pidfds: list[int] = []  # of every node: readable when it has ended
-
-    def pump(waiting: list[_Worker], timeout: float, *, sink_lag: int | None = None) -> None:
-        """Read answers until every worker of ``waiting`` has answered (and, with ``sink_lag``,
-        until no sink is more than that many steps behind); answers of sinks are taken as
-        they come.
+    def pump(self, waiting: list[tuple[_Worker, int]], timeout: float, *, sink_lag: int | None = None) -> None:
+        """Read answers until every worker of ``waiting`` has at most its number of steps
+        unanswered (and, with ``sink_lag``, until no sink is more than that many steps behind);
+        answers of sinks are taken as they come.
 
         It sleeps on the socket of the node expected to answer last (the last in graph order:
-        the earlier ones have answered by then), so that a step costs this process one
+        the earlier ones have answered by then), so that a window costs this process one
         wake-up, not one per node, and on every node's pidfd, so that a node that dies while
         another one waits for its messages is named at once. Every slice it also hears the
         others (a node that failed says so)."""
         started = time.monotonic()
         while True:
-            for w in (*waiting, *sinks):  # complete lines already read
-                while w.outstanding > 0 and w.channel.has_line():
-                    handle(w, w.channel.recv())
-            waiting = [w for w in waiting if w.outstanding > 0]
-            lagging = [w for w in sinks if sink_lag is not None and w.outstanding > sink_lag]
+            for w in (*(w for w, _ in waiting), *self.sinks):  # complete lines already read
+                while w.outstanding > 0 and w.channel is not None and w.channel.has_line():
+                    self.receive(w)
+            waiting = [(w, allowed) for w, allowed in waiting if w.outstanding > allowed]
+            lagging = [w for w in self.sinks if sink_lag is not None and w.outstanding > sink_lag]
             if not waiting and not lagging:
                 return
-            target = (waiting or lagging)[-1]
-            ready, _, _ = select.select([target.channel.sock, *pidfds], [], [], _SLICE_S)
-            if len(ready) > (target.channel.sock in ready):  # a node ended
-                check_alive()
-            others = {w.channel.sock: w for w in (*waiting, *sinks) if w.outstanding > 0 and w is not target}
+            target = waiting[-1][0] if waiting else lagging[-1]
+            watched: list[Any] = [target.sock, *self.pidfds]
+            ready, _, _ = select.select(watched, [], [], _SLICE_S)
+            if len(ready) > (target.sock in ready):  # a node ended
+                self.check_alive()
+            others = {w.sock: w for w in (*(w for w, _ in waiting), *self.sinks) if w.outstanding > 0 and w is not target}
             if others:  # the earlier nodes have mostly answered by now: read them all at once
                 for sock in select.select(list(others), [], [], 0)[0]:
-                    fill(others[sock])
-            if target.channel.sock in ready:
-                fill(target)
+                    others[sock].fill()
+            if target.sock in ready:
+                target.fill()
                 continue
-            check_alive()
+            self.check_alive()
             now = time.monotonic()
-            for w in (*waiting, *lagging):
+            for w in (*(w for w, _ in waiting), *lagging):
                 if w.outstanding > 0 and now - max(started, w.last_heard) > timeout:
-                    raise fail(w, f"did not answer within {timeout:g} s") from None
+                    raise w.failure(f"did not answer within {timeout:g} s") from None
 
-    def answer(worker: _Worker, timeout: float) -> str:
-        worker.outstanding += 1
-        pump([worker], timeout)
-        return worker.reply
+    # -- closing ----------------------------------------------------------------------------
 
-    failure: BaseException | None = None
-    try:
-        server.bind(sock_path)
-        server.listen(len(NODE_ORDER))
-        rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-        clock_node = Node("sim_clock", context=context)
-        clock_pub = clock_node.create_publisher(Clock, "/clock", GRAPH_QOS)
-        with _stop_on_signals() as stop:
-            for name, exe in NODE_ORDER:
-                if exe == "recorder" and bag_path is None:
-                    continue
-                extra = {"bag_path": bag_path} if exe == "recorder" else None
-                cmd = [str(executable_path(exe)), *spec.ros_args(name, extra=extra), "--disable-external-lib-logs"]
-                proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                        stderr=subprocess.PIPE, start_new_session=True)
-                workers[name] = _Worker(name, proc)
-            pidfds[:] = [w.pidfd for w in workers.values() if w.pidfd is not None]
-            # Each worker connects and says who it is.
-            server.settimeout(0.2)
-            deadline = time.monotonic() + start_timeout_s
-            pending = set(workers)
-            while pending:
-                for name in list(pending):
-                    if workers[name].proc.poll() is not None:
-                        raise fail(workers[name], "did not start")
-                if time.monotonic() > deadline:
-                    raise NodeFailure(f"node(s) {', '.join(sorted(pending))} did not connect within {start_timeout_s:g} s")
-                try:
-                    conn, _ = server.accept()
-                except socket.timeout:
-                    continue
-                channel = LineChannel(conn)
-                conn.settimeout(start_timeout_s)
-                hello = channel.recv().split(" ")
-                _, name, subs, pubs = hello
-                worker = workers[name]
-                worker.channel = channel
-                worker.subscribes = [] if subs == "-" else subs.split(",")
-                worker.publishes = [] if pubs == "-" else pubs.split(",")
-                pending.discard(name)
-            # Wait for discovery: every subscription matched by every publisher of its topic.
-            publishers["/clock"] = 1
-            subscribers: dict[str, int] = {}
-            for w in workers.values():
-                for t in w.publishes:
-                    publishers[t] = publishers.get(t, 0) + 1
-                for t in w.subscribes:
-                    subscribers[t] = subscribers.get(t, 0) + 1
-            crowded = sorted(t for t, n in publishers.items() if n > 1)
-            if crowded:
-                raise NodeFailure(f"lockstep counts one publisher per topic; {', '.join(crowded)} have more")
-            for w in workers.values():
-                need = {t: publishers[t] for t in w.subscribes if t in publishers}
-                need.update({t: subscribers[t] for t in w.publishes if t in subscribers})
-                ask(w, f"R {format_counts(need)}")
-            for w in workers.values():
-                answer(w, start_timeout_s)
-                # From here every wait is a select (sliced); a socket timeout would only add
-                # a poll to every send and receive.
-                w.channel.sock.settimeout(None)
-            while clock_pub.get_subscription_count() < subscribers.get("/clock", 0):
-                time.sleep(0.005)
-            check_graph()
-            for w in workers.values():
-                for t in w.publishes:
-                    totals.setdefault(t, 0)
-            order = [workers[n] for n in NODE_NAMES if n in workers]
-            for w in order:
-                # Nobody waits for a sink's output, so nothing need wait for it.
-                w.sink = not any(t in subscribers for t in w.publishes)
-            sinks[:] = [w for w in order if w.sink]
-            for w in order:
-                w.replies.clear()  # the discovery answers
-            graph = [w for w in order if not w.sink]
-            spread_over_cpus(graph)
-            # Schedule: a node with timers runs at the multiples of its period (timers are
-            # created before t = 0; the engine fires them at t = 0 too), checked against the
-            # next call each node reports from rcl.
-            periods = spec.periods_ns()
-            node_period = {w.name: periods.get(w.name) for w in graph}
-            relied = {t for w in graph for t in w.subscribes}  # topics a graph node waits for
-            predicted = dict(totals)
-            scheduled: list[tuple[int, int, list[_Worker]]] = []  # (k, t_ns, nodes due) not committed
-            # Workers' clocks are set by their steps; /clock is data only for the nodes that
-            # subscribe to it. When only sinks do, it is published with their batch of steps,
-            # in one burst: off the critical path, and one wake-up of the readers per batch.
-            clock_first = any("/clock" in w.subscribes for w in graph)
-
-            def commit() -> None:
-                """Check and count the answers of every step all of whose nodes answered, in
-                order; give the sinks those steps with their exact counts."""
-                nonlocal current_ns, completed
-                while scheduled:
-                    k_done, t_done, due_nodes = scheduled[0]
-                    if any(not w.replies for w in due_nodes):
-                        return
-                    for w in due_nodes:
-                        _, counts, due = w.replies.pop(0).split(" ")
-                        published = parse_counts(counts)
-                        for t in w.publishes:
-                            if t in relied and published.get(t) != totals[t] + 1:
-                                raise NodeFailure(
-                                    f"node {w.name} published {published.get(t, 0) - totals[t]} message(s) on {t} "
-                                    f"at step {k_done} (t = {t_done * 1e-9:.9g} s); the lockstep counts on one "
-                                    "per topic and tick from a node whose output another node waits for"
-                                )
-                        totals.update(published)
-                        period = node_period[w.name]
-                        if period is not None and due != "-" and int(due) != t_done + period:
-                            raise NodeFailure(f"node {w.name} reports its next call at {due} ns, not at {t_done + period} ns")
-                    totals["/clock"] = k_done + 1
-                    for w in sinks:
-                        expected = {t: totals[t] for t in w.subscribes if t in totals}
-                        w.batch.append(f"S {k_done} {t_done} {format_counts(expected)}\n")
-                    current_ns = t_done
-                    completed = k_done + 1
-                    scheduled.pop(0)
-
-            start = time.perf_counter()
-            next_report = start + progress_every_s
-            next_keepalive = time.monotonic()
-            k = 0
-            while k < n_steps:
-                if stop.signal is not None:
-                    summary.interrupted = True
-                    break
-                # A window of steps is sent at once, each node's wait counts predicted (one
-                # message per topic and tick): a node starts a step as soon as its inputs are
-                # in, so the steps of a window pipeline without this process in the loop.
-                window_end = min(k + PIPELINE_STEPS, n_steps)
-                for kk in range(k, window_end):
-                    t_ns = kk * step_ns
-                    publish_clock(t_ns, now=clock_first)
-                    due_nodes = [w for w in graph if node_period[w.name] is None or t_ns % node_period[w.name] == 0]
-                    for w in due_nodes:
-                        expected = {t: predicted[t] for t in w.subscribes if t in predicted}
-                        w.batch.append(f"S {kk} {t_ns} {format_counts(expected)}\n")
-                        for t in w.publishes:
-                            predicted[t] += 1
-                    scheduled.append((kk, t_ns, due_nodes))
-                predicted["/clock"] = window_end
-                for w in graph:
-                    send_batch(w)
-                pump(graph, answer_timeout_s)
-                commit()
-                check_graph()  # every window, off the nodes' critical path (they run the next one)
-                for w in sinks:
-                    send_batch(w)
-                pump([], answer_timeout_s, sink_lag=2 * PIPELINE_STEPS)
-                k = window_end
-                if time.monotonic() >= next_keepalive:
-                    keepalive()  # the domain is in use (for the case this process is killed)
-                    next_keepalive = time.monotonic() + 1.0
-                if progress is not None:
-                    now = time.perf_counter()
-                    if now >= next_report:
-                        next_report = now + progress_every_s
-                        t_s = (k - 1) * step_ns * 1e-9
-                        progress(t_s, spec.duration_s, t_s / (now - start))
-            # The sinks finish every step before they are asked to close (a failure is named).
-            for w in sinks:
-                send_batch(w)
-            pump([], answer_timeout_s, sink_lag=0)
-            check_graph()  # never "done" over a graph that had a stranger in it
-            if progress is not None:
-                done = max(completed - 1, 0) * step_ns * 1e-9
-                progress(done, spec.duration_s, done / max(time.perf_counter() - start, 1e-9))
-                print(file=sys.stderr)
-    except BaseException as exc:
-        failure = exc
-    finally:
-        unclosed = _close(workers, sinks, commit, send_batch, ask, summary, current_ns, exit_codes)
-        server.close()
-        try:
-            os.unlink(sock_path)
-        except OSError:
-            pass
-        try:
-            os.rmdir(sock_dir)
-        except OSError:
-            pass
-        if clock_node is not None:
-            clock_node.destroy_node()
-        if context.ok():
-            rclpy.shutdown(context=context)
-    done = completed_summary(completed, step_ns, wall_s=time.perf_counter() - start, interrupted=summary.interrupted,
-                             received=summary.received, bag_path=bag_path)
-    if failure is None and unclosed is not None:
-        failure = NodeFailure(unclosed)
-    if isinstance(failure, Exception):  # a KeyboardInterrupt or SystemExit goes on as it is
-        if isinstance(failure, RunFailure):
-            raise failure.with_summary(done) from failure.__cause__
-        raise NodeFailure(f"{type(failure).__name__}: {failure}", done) from failure
-    if failure is not None:
-        raise failure
-    return done
-
-
-def _close(
-    workers: dict[str, _Worker],
-    sinks: list[_Worker],
-    commit: Callable[[], None] | None,
-    send_batch: Callable[[_Worker], None],
-    ask: Callable[[_Worker, str], None],
-    summary: RunSummary,
-    current_ns: int,
-    exit_codes: dict[str, int | None],
-) -> str | None:
-    """Close every node (the recorder its bag, with every step all nodes completed) and wait
-    for each to exit; put the recorder's counts in ``summary.received`` and each node's exit
-    code in ``exit_codes``. Returns why the bag may not be complete (the recorder did not
-    confirm), else None."""
-    if commit is not None:
+    def close(self) -> str | None:
+        """Close every node (the recorder its bag, with every step all nodes completed) and wait
+        for each to exit; put the recorder's counts in ``summary.received`` and each node's exit
+        code in ``exit_codes``. Returns why the bag may not be complete (the recorder did not
+        confirm), else None."""
         try:  # the steps every node answered before a failure still go to the sinks
-            commit()
+            self.commit()
         except NodeFailure:
             pass
-    recorder = workers.get("recorder")
-    # Every node is asked to close at once (the sinks have been sent every completed step); a
-    # node waiting for the messages of a node that died gives up its step when it sees the
-    # abort. Answers to steps still open come first and are skipped.
-    closing = []
-    unclosed = None
-    for w in workers.values():
-        if w.channel is None or w.proc.poll() is not None:
-            continue
-        try:
-            if w.sink:  # it records every completed step, then closes
-                send_batch(w)
-                ask(w, f"Q {current_ns}")
-            else:  # a step it still waits for (a node died) is given up
-                w.batch.clear()
-                ask(w, f"A {current_ns}")
-            closing.append(w)
-        except NodeFailure:
-            pass
-    for w in closing:
-        reply = None
+        unclosed = None
+        for w in self._ask_to_close():
+            line, message = self._closing_answer(w)
+            if w.name != "recorder":
+                continue
+            if isinstance(message, Closed):
+                self.summary.received = message.received
+            else:
+                got = f"it answered {line!r}" if line else w.describe_exit()
+                unclosed = f"node recorder did not confirm closing its bag ({got})"
+        for w in self.workers.values():
+            self.exit_codes[w.name] = w.stop()
+        return unclosed
+
+    def _ask_to_close(self) -> list[_Worker]:
+        """Ask every node to close at once (the sinks have been sent every completed step); a
+        node waiting for the messages of a node that died gives up its step when it sees the
+        abort. The nodes asked."""
+        closing = []
+        for w in self.workers.values():
+            if w.channel is None or w.proc.poll() is not None:
+                continue
+            try:
+                if w.sink:  # it records every completed step, then closes
+                    self.send_batch(w)
+                    w.ask(Close(self.current_ns))
+                else:  # a step it still waits for (a node died) is given up
+                    w.batch.clear()
+                    w.ask(Abort(self.current_ns))
+                closing.append(w)
+            except NodeFailure:
+                pass
+        return closing
+
+    @staticmethod
+    def _closing_answer(w: _Worker) -> tuple[str | None, Message | None]:
+        """The answer to a close request (answers to steps still open come first and are
+        skipped): its line and message (None: no answer, or not one of the protocol's)."""
+        assert w.channel is not None
         try:
             deadline = time.monotonic() + _CLOSE_TIMEOUT_S
-            w.channel.sock.settimeout(_SLICE_S)
-            while reply is None or reply.startswith("D "):  # answers to open steps first
+            w.sock.settimeout(_SLICE_S)
+            while True:
                 try:
-                    reply = w.channel.recv()
-                except socket.timeout:
+                    line = w.channel.recv_line()
+                except TimeoutError:
                     if time.monotonic() > deadline or w.proc.poll() is not None:
-                        reply = None
-                        break
+                        return None, None
+                    continue
+                message = _decoded(line)
+                if not isinstance(message, Done):
+                    return line.decode(errors="replace"), message
         except (LockstepError, OSError):
-            reply = None
-        if w is recorder:
-            if reply is not None and reply.startswith("B "):
-                summary.received = parse_counts(reply[2:])
-            else:
-                got = f"it answered {reply!r}" if reply else w.describe_exit()
-                unclosed = f"node recorder did not confirm closing its bag ({got})"
-    for w in workers.values():
+            return None, None
+
+    def _release(self) -> None:
+        import rclpy
+
+        self.server.close()
         try:
-            w.proc.wait(timeout=_CLOSE_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            w.proc.send_signal(signal.SIGINT)
-            try:
-                w.proc.wait(timeout=_CLOSE_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                w.proc.kill()
-                w.proc.wait()
-        exit_codes[w.name] = w.proc.returncode
-        w.close_pidfd()
-        if w.proc.stderr is not None:
-            w.proc.stderr.close()
-    return unclosed
+            os.unlink(self.sock_path)
+        except OSError:
+            pass
+        try:
+            os.rmdir(self.sock_dir)
+        except OSError:
+            pass
+        if self.clock_node is not None:
+            self.clock_node.destroy_node()
+        if self.context is not None and self.context.ok():
+            rclpy.shutdown(context=self.context)
+
+    def _outcome(self, failure: BaseException | None, unclosed: str | None) -> RunSummary:
+        done = completed_summary(self.completed, self.step_ns, wall_s=time.perf_counter() - self.start,
+                                 interrupted=self.summary.interrupted, received=self.summary.received,
+                                 bag_path=self.bag_path)
+        if failure is None and unclosed is not None:
+            failure = NodeFailure(unclosed)
+        if isinstance(failure, Exception):  # a KeyboardInterrupt or SystemExit goes on as it is
+            if isinstance(failure, RunFailure):
+                raise failure.with_summary(done) from failure.__cause__
+            raise NodeFailure(f"{type(failure).__name__}: {failure}", done) from failure
+        if failure is not None:
+            raise failure
+        return done
