@@ -387,8 +387,8 @@ class BagWriter:
             # Keep whatever reached the file; repair_bag can restore the rest.
             try:
                 writer.abort()
-            except Exception:  # noqa: BLE001 - the close error is the one to report
-                pass
+            except Exception as abort_error:  # noqa: BLE001 - the close error is the one to report; this one goes with it
+                err.add_note(f"aborting the writer failed too: {abort_error}")
             if isinstance(err, Exception):
                 raise BagError(f"cannot close bag {self.path}: {err}") from err
             raise

@@ -156,7 +156,7 @@ class _Worker:
             try:
                 err = self.proc.stderr.read().decode(errors="replace").strip().splitlines()[-1:]
                 err = f": {err[0]}" if err else ""
-            except Exception:
+            except (OSError, ValueError):  # the pipe broke or was closed meanwhile
                 err = ""
         return f"exited with code {code}{err}"
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -25,7 +25,7 @@ def _spin_until_idle(executor: SingleThreadedExecutor) -> None:
     while idle_passes < 2:
         try:
             handler, _entity, _node = executor.wait_for_ready_callbacks(timeout_sec=0)
-        except Exception:  # TimeoutException: nothing ready in this pass
+        except TimeoutException:  # nothing ready in this pass
             idle_passes += 1
             continue
         handler()
