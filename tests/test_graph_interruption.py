@@ -358,3 +358,25 @@ def test_signal_during_scanner_sim_processes_leaves_nothing_behind(repo: Path, t
     assert not folder.exists(), f"{folder} left behind"
     left = sorted(name for name in shm if Path("/dev/shm", name).exists() and not held_by_a_live_process(name))
     assert left == [], f"Fast DDS files of the run left in /dev/shm: {left}"
+
+
+def test_sigkill_of_a_node_leaves_no_fast_dds_file_of_it(repo: Path, tmp_path: Path) -> None:
+    """A SIGKILLed node cannot remove its shared-memory files: the run does, once it has ended."""
+    bag = tmp_path / "bag"
+    proc = start_scanner_sim_processes(repo, bag)
+    try:
+        pids = children_named("large_controller", parent=proc.pid)
+        assert len(pids) == 1, pids
+        files = shm_files_locked_by(set(pids))
+        assert any(name.endswith("_el") for name in files), files
+        os.kill(pids[0], signal.SIGKILL)
+        out, err = proc.communicate(timeout=120)  # a guard against a hang, not a bound of speed
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1 and "node large_controller died" in err, err
+    left = sorted(name for name in files if Path("/dev/shm", name).exists())
+    assert left == [], f"Fast DDS files of the killed node left in /dev/shm: {left}"
+    segments = sorted(name[:-3] for name in files if Path("/dev/shm", name[:-3]).exists())
+    assert segments == [], f"segments of the killed node left in /dev/shm: {segments}"

@@ -107,3 +107,37 @@ def test_scanner_replay_limits_topics_and_refuses_unknown_ones(section6_bag: Pat
     bad = subprocess.run([str(repo / "scanner"), "replay", str(section6_bag), "--topics", "/nope"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "/nope" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@pytest.fixture(scope="module")
+def cut_bag(section6_bag: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The bag as a killed recorder leaves it: no metadata.yaml, the MCAP file cut at 60 %."""
+    import os
+    import shutil
+
+    bag = tmp_path_factory.mktemp("cut") / "section6"
+    shutil.copytree(section6_bag, bag)
+    (bag / "metadata.yaml").unlink()
+    mcap = next(bag.glob("*.mcap"))
+    os.truncate(mcap, mcap.stat().st_size * 6 // 10)
+    return bag
+
+
+def test_scanner_replay_of_an_incomplete_bag_says_so_and_what_it_read(cut_bag: Path, repo: Path) -> None:
+    from scan_nodes.bag import load_bag
+
+    recovered = load_bag(cut_bag, repair=True)
+    expected = sum(recovered.count(t) for t in recovered.topics if t != "/clock")
+    proc = subprocess.run([str(repo / "scanner"), "replay", str(cut_bag), "--rate", "0"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert f"bag {cut_bag} is incomplete" in proc.stderr and "bag repair" in proc.stderr, proc.stderr
+    first = proc.stdout.splitlines()[0]
+    assert first.startswith(f"replayed {expected} messages") and first.endswith("from an incomplete bag (what a repair recovers)")
+
+
+def test_scanner_replay_into_an_incomplete_bag_says_so(cut_bag: Path, repo: Path) -> None:
+    proc = subprocess.run([str(repo / "scanner"), "replay", str(cut_bag), "--into", "scan_geometry"],
+                          capture_output=True, text=True, timeout=300)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert f"bag {cut_bag} is incomplete" in proc.stderr, (proc.stdout, proc.stderr)

@@ -14,7 +14,6 @@ equal; 1: they differ; 2: bad input.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
 
@@ -76,6 +75,23 @@ def _recorded_run(bag: Path, scenario_name: str | None):
         raise GraphError(f"{exc}; give --scenario NAME or FILE to say what it was recorded from") from None
 
 
+def incomplete_note(bag: str | Path) -> str | None:
+    """What is missing from an incomplete bag (recorder killed, file cut), or None for a complete one.
+
+    Readers say so: replay then reads what ``bag repair`` would recover, and says how much that is.
+    """
+    from scan_nodes.bag.errors import BagError
+    from scan_nodes.bag.layout import inspect_layout
+
+    try:
+        layout = inspect_layout(bag)
+    except BagError:
+        return None  # not a bag at all: the reader says why
+    if not layout.needs_repair:
+        return None
+    return f"bag {bag} is incomplete ({'; '.join(layout.problems())}): reading what './scanner bag repair' recovers"
+
+
 def _replay_into_main(args: argparse.Namespace) -> int:
     from scan_nodes.bag.errors import BagError
     from scan_nodes.nodes.common import ParameterError
@@ -91,11 +107,16 @@ def _replay_into_main(args: argparse.Namespace) -> int:
         for text in args.overrides:
             node, param, value = parse_override(text)
             params[f"{node}.{param}"] = value
+        note = incomplete_note(args.bag)
+        if note:
+            print(f"scanner replay: {note}", file=sys.stderr)
         comparison = replay_into(args.bag, args.into, spec, args.out_bag, params=params)
     except (BagError, GraphError, ParameterError) as exc:
         print(f"scanner replay: {exc}", file=sys.stderr)
         return 2
     print(format_comparison(comparison))
+    if note:
+        print(f"(compared against an incomplete bag: {note.split(': reading', 1)[0].removeprefix('bag ')})")
     return 0 if comparison.identical else 1
 # --- end of replay into nodes -----------------------------------------------------------------
 
@@ -132,33 +153,32 @@ def main(argv: list[str] | None = None) -> int:
 
     from scan_nodes.bag.errors import BagError
     from scan_nodes.sim.replay import BagPlayer, replay_realtime
+    from scan_nodes.sim.signals import stop_on_signals
 
-    stop = {"flag": False}
-
-    def on_signal(signum, frame) -> None:
-        stop["flag"] = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    player = None
-    try:
+    with stop_on_signals() as stop:
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        player = None
         try:
-            player = BagPlayer(args.bag, args.topics)
-        except (BagError, ValueError) as exc:
-            print(f"scanner replay: {exc}", file=sys.stderr)
-            return 2
-        span = replay_realtime(player, rate=args.rate, clock_period_s=args.clock_period, should_stop=lambda: stop["flag"])
-        total = sum(player.published.values())
-        print(f"replayed {total} messages over {span:.3f} s of recorded time" + (" (interrupted)" if stop["flag"] else ""))
-        for topic, n in player.published.items():
-            print(f"  {topic:<28} {n:>8}")
-        return 130 if stop["flag"] else 0
-    finally:
-        if player is not None:
-            player.close()
-            player.destroy_node()
-        rclpy.try_shutdown()
+            note = incomplete_note(args.bag)
+            try:
+                player = BagPlayer(args.bag, args.topics)
+            except (BagError, ValueError) as exc:
+                print(f"scanner replay: {exc}", file=sys.stderr)
+                return 2
+            if note:
+                print(f"scanner replay: {note}", file=sys.stderr)
+            span = replay_realtime(player, rate=args.rate, clock_period_s=args.clock_period, should_stop=lambda: stop.requested)
+            total = sum(player.published.values())
+            print(f"replayed {total} messages over {span:.3f} s of recorded time" + (" (interrupted)" if stop.requested else "")
+                  + (" from an incomplete bag (what a repair recovers)" if note else ""))
+            for topic, n in player.published.items():
+                print(f"  {topic:<28} {n:>8}")
+            return stop.exit_code
+        finally:
+            if player is not None:
+                player.close()
+                player.destroy_node()
+            rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

@@ -62,6 +62,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from scan_nodes.sim import shm
 from scan_nodes.sim.graph import NODE_NAMES, NODE_ORDER, GraphSpec
 from scan_nodes.sim.inprocess import RunFailure, RunSummary, _stop_on_signals, completed_summary
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment, user_domain_id
@@ -182,6 +183,7 @@ def run_in_processes(
     reservation = DomainReservation(domain_id, avoid=user_domain_id(os.environ))
     domain = reservation.acquire()
     exit_codes: dict[str, int | None] = {}  # of the nodes, filled as they exit
+    shm_before = shm.snapshot()
     try:
         env = run_environment(os.environ, domain_id=domain, explicit=domain_id is not None, discovery_range="LOCALHOST")
         # The coordinator's own participant is on the same domain with the same settings.
@@ -190,6 +192,7 @@ def run_in_processes(
                         start_timeout_s=start_timeout_s, progress_every_s=progress_every_s,
                         keepalive=reservation.touch, exit_codes=exit_codes)
     finally:
+        shm.remove_left_by_dead_nodes(shm_before, exit_codes)  # a SIGKILLed node could not remove its own
         # A node that did not exit by itself with 0 (killed) may still be announced on the domain.
         reservation.release(clean=all(code == 0 for code in exit_codes.values()))
 
