@@ -722,13 +722,26 @@ def phase_and_transition_rows(quick: bool, out_dir: Path | None) -> tuple[list[R
 # ----------------------------------------------------------------------------------- driver
 
 
-def run_reproduction(quick: bool = False, out_dir: str | Path | None = None) -> tuple[list[Row], dict[str, Any]]:
-    """Every claim; ``quick`` shortens the closed-loop runs (same claims, less settling)."""
+def run_reproduction(quick: bool = False, out_dir: str | Path | None = None,
+                     should_stop: Callable[[], bool] = lambda: False) -> tuple[list[Row], dict[str, Any]]:
+    """Every claim; ``quick`` shortens the closed-loop runs (same claims, less settling).
+
+    ``should_stop`` is asked between the groups of claims (a signal came): the rows so far are returned.
+    """
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    rows = table_2_rows() + model_rows() + friction_rows(quick) + table_rows() + positioning_rows(quick)
-    rows += large_tracking_rows(quick) + small_accuracy_rows(quick)
+    groups: list[Callable[[], list[Row]]] = [
+        table_2_rows, model_rows, lambda: friction_rows(quick), table_rows, lambda: positioning_rows(quick),
+        lambda: large_tracking_rows(quick), lambda: small_accuracy_rows(quick),
+    ]
+    rows: list[Row] = []
+    for group in groups:
+        if should_stop():
+            return rows, {}
+        rows += group()
+    if should_stop():
+        return rows, {}
     more, extras = phase_and_transition_rows(quick, out)
     rows += more
     return rows, extras

@@ -24,7 +24,13 @@ def main(argv: list[str] | None = None) -> int:
     if args[0] not in BENCHMARKS:
         print(f"scanner bench: unknown benchmark {args[0]!r}; choose one of {', '.join(BENCHMARKS)}", file=sys.stderr)
         return 2
-    return int(importlib.import_module(BENCHMARKS[args[0]]).main(args[1:]) or 0)
+    from scan_nodes.sim.signals import stop_on_signals
+
+    # A signal ends the runs a benchmark makes at their next step (the engines check it); the
+    # figures printed then are of interrupted runs, and the status says so (128 + the signal).
+    with stop_on_signals() as stop:
+        code = int(importlib.import_module(BENCHMARKS[args[0]]).main(args[1:]) or 0)
+    return stop.exit_code if stop.requested else code
 
 
 if __name__ == "__main__":

@@ -28,17 +28,23 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from scan_nodes.analysis.reproduce import counts_line, format_markdown, rows_json, run_reproduction
+    from scan_nodes.sim.signals import stop_on_signals
 
     out = Path(args.out)
     started = time.perf_counter()
-    rows, extras = run_reproduction(quick=args.quick, out_dir=out)
-    text = format_markdown(rows, extras, quick=args.quick)
-    (out / "reproduction.md").write_text(text)
-    (out / "reproduction.json").write_text(json.dumps(rows_json(rows), indent=2) + "\n")
-    print(text)
-    print(counts_line(rows))
-    print(f"written {out / 'reproduction.md'} and {out / 'reproduction.json'} in {time.perf_counter() - started:.1f} s")
-    return 0
+    with stop_on_signals() as stop:
+        rows, extras = run_reproduction(quick=args.quick, out_dir=out, should_stop=lambda: stop.requested)
+        # What is done is written, also when a signal stopped it between two groups of claims.
+        text = format_markdown(rows, extras, quick=args.quick)
+        if stop.requested:
+            text = "**Interrupted: the claims below are those reproduced before the signal.**\n\n" + text
+        (out / "reproduction.md").write_text(text)
+        (out / "reproduction.json").write_text(json.dumps(rows_json(rows), indent=2) + "\n")
+        print(text)
+        print(counts_line(rows))
+        print(f"written {out / 'reproduction.md'} and {out / 'reproduction.json'} in {time.perf_counter() - started:.1f} s"
+              + (f" (interrupted by {stop.name})" if stop.requested else ""))
+        return stop.exit_code
 
 
 if __name__ == "__main__":
