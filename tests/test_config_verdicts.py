@@ -49,7 +49,7 @@ def probes(p: Param) -> Iterator[tuple[str, Any]]:
             yield f"choice {choice!r}", (choice,) if p.type == STRING_LIST else choice
         yield "outside the choices", ("nonesuch",) if p.type == STRING_LIST else ("nonesuch" if p.type == STRING else 12345)
     if p.type in (FLOAT, INT) and not p.choices:
-        for bound, open_, side in ((p.low, p.low_open, -1), (p.high, p.high_open, +1)):
+        for bound, side in ((p.low, -1), (p.high, +1)):
             if bound is None:
                 continue
             delta = max(abs(bound), 1.0) * STEP
