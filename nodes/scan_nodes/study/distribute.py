@@ -373,6 +373,10 @@ def _run_points(plan: Plan, todo: list[Any], client: Any, table: ResultsTable, o
         futures[client.submit(run_point, task, key=f"scanner-study-{tag}-{p.id}")] = p
     submitted = time.monotonic()
     pending = as_completed(list(futures))
+
+    def give_up() -> str | None:
+        return "interrupted" if stop.requested else watch.problem()
+
     try:
         while not pending.is_empty():
             if stop.requested:
@@ -388,8 +392,14 @@ def _run_points(plan: Plan, todo: list[Any], client: Any, table: ResultsTable, o
             rows = []
             try:
                 for future in batch:
-                    point = futures.pop(future)
-                    row = _row_of(future, point)
+                    point = futures[future]
+                    try:
+                        row = _row_of(future, point, give_up)
+                    except _GaveUp as exc:
+                        outcome.interrupted = stop.requested
+                        outcome.lost = None if stop.requested else exc.reason
+                        break
+                    del futures[future]
                     if row is None:  # the cluster is gone: stop with what is recorded
                         outcome.lost = "the scheduler connection was lost"
                         break
@@ -402,7 +412,7 @@ def _run_points(plan: Plan, todo: list[Any], client: Any, table: ResultsTable, o
                     on_row(r)
             progress.update(outcome.before + outcome.ran, outcome.failed)
             outcome.points_wall_s = time.monotonic() - submitted
-            if outcome.lost:
+            if outcome.lost or outcome.interrupted:
                 break
     finally:
         progress.close()
@@ -413,8 +423,30 @@ def _run_points(plan: Plan, todo: list[Any], client: Any, table: ResultsTable, o
                 pass  # the scheduler went away meanwhile: nothing left to cancel
 
 
-def _row_of(future: Any, point: Any) -> dict[str, Any] | None:
-    """The row a finished future stands for; ``None`` when its result was lost with the cluster."""
+class _GaveUp(Exception):
+    """Waiting for a result was given up: a signal came, or the cluster is gone (``reason``)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+def _result(future: Any, give_up: Callable[[], str | None]) -> Any:
+    """``future.result()``, looking at ``give_up`` every :data:`WATCH_S` while it waits: a result
+    that lived on a worker that died is computed again, which never happens without workers."""
+    while True:
+        try:
+            return future.result(timeout=WATCH_S)
+        except TimeoutError:  # still computing, or fetching on a busy machine: wait on
+            reason = give_up()
+            if reason:
+                raise _GaveUp(reason) from None
+
+
+def _row_of(future: Any, point: Any, give_up: Callable[[], str | None] = lambda: None) -> dict[str, Any] | None:
+    """The row a finished future stands for; ``None`` when its result was lost with the cluster.
+
+    Raises :class:`_GaveUp` when ``give_up`` says so while the result is computed again."""
     import asyncio
     import concurrent.futures
 
@@ -424,7 +456,9 @@ def _row_of(future: Any, point: Any) -> dict[str, Any] | None:
     if future.cancelled():
         return None
     try:
-        return future.result()
+        return _result(future, give_up)
+    except _GaveUp:
+        raise
     except KilledWorker as exc:
         return {"id": point.id, "status": "failed", "wall_s": None,
                 "error": f"KilledWorker: the point's worker died every time it ran it ({' '.join(str(exc).split())})"}
