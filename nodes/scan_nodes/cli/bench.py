@@ -3,7 +3,9 @@
 - ``solver``: time-optimal solve times per design, cold and inside the closed loop;
 - ``graph``: real-time factors of the node graph, the project's engine beside rclpy's stock
   executor;
-- ``study``: points per second of a design study on the local Dask cluster, 1 and 2 workers.
+- ``study``: points per second of a design study on the local Dask cluster, 1 and 2 workers;
+- ``soak``: a 2,000-point study interrupted three times and resumed against one run straight
+  through: every point once, equal tables, the client's and workers' memory.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import importlib
 import sys
 
 BENCHMARKS = {"solver": "scan_nodes.cli.bench_solver", "graph": "scan_nodes.cli.bench_graph",
-              "study": "scan_nodes.cli.bench_study"}
+              "study": "scan_nodes.cli.bench_study", "soak": "scan_nodes.cli.bench_soak"}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Any
 
 import rclpy
 from rclpy.context import Context
@@ -101,7 +102,7 @@ class RunSummary:
         return dataclasses.replace(self, received=counts, bag_intact=bool(info["intact"]))
 
 
-def completed_summary(steps: int, step_ns: int, **fields: object) -> RunSummary:
+def completed_summary(steps: int, step_ns: int, **fields: Any) -> RunSummary:
     """A summary of ``steps`` completed steps (the last one at ``(steps - 1) * step_ns``)."""
     return RunSummary(steps=steps, simulated_s=max(steps - 1, 0) * step_ns * 1e-9, **fields)
 
