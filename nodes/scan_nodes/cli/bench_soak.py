@@ -2,9 +2,9 @@
 
 A study of ``--points`` short points (default 2,000: a 40 x 50 grid of the two controllers'
 ``u0_v`` over ``sine-4ms-u20``, 0.02 s simulated each, core engine) runs as ``./scanner study``
-on a local cluster of ``--workers`` workers (default 2). Once a quarter of the points is recorded
-(a state the table shows, not a time), SIGINT; then ``--resume``; three interruptions in all,
-then a last ``--resume`` to the end. The same study then runs once straight through. Printed:
+on a local cluster of ``--workers`` workers (default 2). Once it has recorded a quarter of the points
+(a state the table shows, not a time), SIGINT; then ``--resume``, again a quarter, SIGINT; three
+interruptions in all, then a last ``--resume`` to the end. The same study then runs once straight through. Printed:
 each segment's exit status and points; whether the two tables hold every point once and are
 equal (wall-clock columns aside); the resident memory (RSS) of the study's client process and of
 each worker, sampled every 0.5 s, at the first sample after its first points and at its last
@@ -80,11 +80,14 @@ def _workers(pid: int) -> list[int]:
     return found
 
 
-def segment(cmd: list[str], table: Path, stop_at: int | None) -> dict[str, Any]:
-    """One ``./scanner study`` run, SIGINT once ``stop_at`` rows are in; its status and memory."""
+def segment(cmd: list[str], table: Path, stop_after: int | None) -> dict[str, Any]:
+    """One ``./scanner study`` run, SIGINT once it has recorded ``stop_after`` points (it has its
+    handlers by then); its status, and the RSS of its processes from its first points to its last
+    (the summary and plots written after the last point are left out)."""
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     memory: dict[str, list[float]] = {}
     start_rows = rows_done(table)
+    last_rows = start_rows
     sent = False
     from scan_nodes.sim.signals import active_request
 
@@ -94,12 +97,13 @@ def segment(cmd: list[str], table: Path, stop_at: int | None) -> dict[str, Any]:
             proc.send_signal(signal.SIGINT)
             sent = True
         done = rows_done(table)
-        if done > start_rows:  # points are coming: sample
+        if done > last_rows or (done > start_rows and not sent):  # points are coming: sample
+            last_rows = done
             for name, pid in [("client", proc.pid)] + [(f"worker {i + 1}", w) for i, w in enumerate(sorted(_workers(proc.pid)))]:
                 rss = _rss_mb(pid)
                 if rss is not None:
                     memory.setdefault(name, []).append(rss)
-        if stop_at is not None and not sent and done >= stop_at:
+        if stop_after is not None and not sent and done >= start_rows + stop_after:
             proc.send_signal(signal.SIGINT)
             sent = True
         time.sleep(SAMPLE_S)
@@ -130,8 +134,8 @@ def main(argv: list[str] | None = None) -> int:
         started = time.monotonic()
         for k in range(INTERRUPTIONS + 1):
             resume = ["--resume"] if k else []
-            stop_at = total * (k + 1) // (INTERRUPTIONS + 1) if k < INTERRUPTIONS else None
-            segments.append(segment(cli + base + ["--out", str(soaked), *resume], soaked / "results.parquet", stop_at))
+            stop_after = total // (INTERRUPTIONS + 1) if k < INTERRUPTIONS else None
+            segments.append(segment(cli + base + ["--out", str(soaked), *resume], soaked / "results.parquet", stop_after))
             request = active_request()
             if request is not None and request.requested:
                 return request.exit_code
@@ -145,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {label}: exit {s['status']}, {s['rows']} points recorded")
             for name, values in s["memory"].items():
                 if values:
-                    print(f"    {name:<9} RSS {values[0]:7.1f} MB at its first points, {values[-1]:7.1f} MB at the end "
+                    print(f"    {name:<9} RSS {values[0]:7.1f} MB at its first points, {values[-1]:7.1f} MB at its last "
                           f"(max {max(values):.1f}, {len(values)} samples)")
         print(f"  every point once: {once}; equal to the straight run (wall-clock columns aside): {equal}")
         ok = once and equal and [s["status"] for s in segments] == [130] * INTERRUPTIONS + [0] and reference["status"] == 0
