@@ -64,8 +64,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from scan_nodes.sim import shm
 from scan_nodes.sim.graph import NODE_NAMES, NODE_ORDER, GraphSpec
-from scan_nodes.sim.inprocess import RunFailure, RunSummary, _stop_on_signals, _StopRequest, completed_summary
+from scan_nodes.sim.inprocess import RunFailure, RunSummary, completed_summary
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment, user_domain_id
 from scan_nodes.sim.lockstep import LOCKSTEP_ENV, reduce_timer_slack
 from scan_nodes.sim.protocol import (
@@ -85,6 +86,7 @@ from scan_nodes.sim.protocol import (
     decode,
     encode,
 )
+from scan_nodes.sim.signals import StopRequest, stop_on_signals
 
 # A sink (the recorder) is sent its steps in batches, one wake-up each, and may still be working
 # on one batch while the graph runs the next: the messages wait in its DDS queue (1000 deep).
@@ -203,7 +205,7 @@ class _Worker:
             try:
                 lines = self.proc.stderr.read().decode(errors="replace").strip().splitlines()[-1:]
                 err = f": {lines[0]}" if lines else ""
-            except Exception:
+            except (OSError, ValueError):  # the pipe broke or was closed meanwhile
                 err = ""
         return f"exited with code {code}{err}"
 
@@ -245,6 +247,7 @@ def run_in_processes(
     reservation = DomainReservation(domain_id, avoid=user_domain_id(os.environ))
     domain = reservation.acquire()
     coordinator: Coordinator | None = None
+    shm_before = shm.snapshot()
     try:
         env = run_environment(os.environ, domain_id=domain, explicit=domain_id is not None, discovery_range="LOCALHOST")
         # The coordinator's own participant is on the same domain with the same settings.
@@ -254,8 +257,10 @@ def run_in_processes(
                                       keepalive=reservation.touch)
             return coordinator.run()
     finally:
+        exit_codes = coordinator.exit_codes if coordinator is not None else {}
+        shm.remove_left_by_dead_nodes(shm_before, exit_codes)  # a SIGKILLed node could not remove its own
         # A node that did not exit by itself with 0 (killed) may still be announced on the domain.
-        codes = coordinator.exit_codes.values() if coordinator is not None else ()
+        codes = exit_codes.values()
         reservation.release(clean=all(code == 0 for code in codes))
 
 
@@ -324,7 +329,7 @@ class Coordinator:
         failure: BaseException | None = None
         try:
             self._open()
-            with _stop_on_signals() as stop:
+            with stop_on_signals() as stop:
                 self.start_nodes()
                 self.connect()
                 self.discover()
@@ -444,7 +449,7 @@ class Coordinator:
 
     # -- stepping ---------------------------------------------------------------------------
 
-    def step_all(self, stop: _StopRequest) -> None:
+    def step_all(self, stop: StopRequest) -> None:
         """Step the graph window by window until the end, or a signal (at a window's end).
 
         ``WINDOWS_IN_FLIGHT`` windows are sent ahead: while this process checks one window's
