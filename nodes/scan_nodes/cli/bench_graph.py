@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         floor = floors.get(r["scenario"])
         if floor:
             r["x_floor"] = r["us_per_step"] / floor["us_per_step"]
-            if r["cpu_s"] is not None and r["engine"] != "core":
+            if r["cpu_s"] is not None and r["engine"] == "project":
                 r["x_floor_cpu"] = r["cpu_s"] / floor["cpu_s"] if floor["cpu_s"] else None
     if args.json:
         print(json.dumps(rows, indent=2))

@@ -24,7 +24,6 @@ from scan_nodes.core.nodeparams import TIMER_PERIOD, build_config, node_params, 
 from scan_nodes.core.params import Param, ParameterError, did_you_mean, format_value
 from scan_nodes.sim.errors import GraphError
 from scan_nodes.sim.paramfile import ParamFileError, parse_value
-from scan_nodes.sim.reference import closedloop_config
 
 # (node name, executable in scan_nodes)
 NODE_ORDER: tuple[tuple[str, str], ...] = (
@@ -186,7 +185,10 @@ class GraphSpec:
         autos = self.auto_mirrors()
         if not autos:
             return self, {}
+        # Imported here: the closed loop (and its compiled kernel) is needed only for automatic
+        # leads, and ./scanner sim imports this module before every run.
         from scan_nodes.core.phaselead import auto_phase_shift_deg
+        from scan_nodes.sim.reference import closedloop_config
 
         # The lead of each mirror's loop as it runs here (the iteration starts from no lead).
         zero = self.with_overrides({"demand_generator": {f"{m}.phase_shift_deg": 0.0 for m in autos}})
