@@ -158,3 +158,23 @@ def test_bag_stores_the_run_it_was_recorded_from(bags: dict[str, Path]) -> None:
         recorded = recorded_run(bag).spec
         assert recorded.parameters == spec_of(name).parameters, name
         assert recorded.duration_s == DURATION_S
+
+
+def test_the_recorded_bag_is_opened_once(bags: dict[str, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+    """One reader of the input bag serves the recorded /clock, the recorded outputs and every
+    stand-in (five for one replayed controller); the replay's own bag is read once to compare."""
+    from scan_nodes.bag.reader import BagReader
+    from scan_nodes.sim.replay_into import replay_into
+
+    opened: list[Path] = []
+    original_open = BagReader.open
+
+    def counting_open(self: BagReader) -> BagReader:
+        opened.append(Path(self.path).resolve())
+        return original_open(self)
+
+    monkeypatch.setattr(BagReader, "open", counting_open)
+    comparison = replay_into(bags["section6"], "large_controller", spec_of("section6"))
+    assert comparison.identical
+    assert opened.count(bags["section6"].resolve()) == 1, opened
+    assert len(opened) == 2, opened

@@ -15,6 +15,7 @@ Chunk CRCs are checked as the chunks are read (rosbags does).
 from __future__ import annotations
 
 import struct
+from collections import deque
 from collections.abc import Iterable, Iterator
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -273,6 +274,57 @@ class BagReader:
             msgtypes={c.topic: c.msgtype for c in connections},
             topics={topic: builder.finish() for topic, builder in builders.items()},
         )
+
+
+class RawMessageFeed:
+    """One pass over a bag's raw messages, dealt out to several consumers by topic.
+
+    Each consumer asks for a :meth:`lane` of its own topics before the first message is read;
+    a lane yields that consumer's messages in bag-time order, the messages of several topics in
+    the order the bag gives them, as its own :meth:`BagReader.iter_raw` over those topics
+    would. Messages another lane has not taken yet wait in that lane (in lockstep, where every
+    consumer takes each step's messages, no more than a step's worth). The reader stays the
+    caller's: it is not closed here.
+    """
+
+    def __init__(self, reader: BagReader) -> None:
+        self._reader = reader
+        self._lanes: dict[str, deque[RawMessage]] = {}
+        self._messages: Iterator[RawMessage] | None = None
+
+    @property
+    def msgtypes(self) -> dict[str, str]:
+        """Topic -> message type of the bag."""
+        return self._reader.msgtypes
+
+    def lane(self, topics: Iterable[str]) -> Iterator[RawMessage]:
+        """The messages of ``topics`` (each topic in one lane only)."""
+        if self._messages is not None:
+            raise BagError(f"bag {self._reader.path}: a lane is asked for after reading began")
+        wanted = list(dict.fromkeys(topics))
+        taken = [t for t in wanted if t in self._lanes]
+        if taken:
+            raise BagError(f"bag {self._reader.path}: topics {taken} are in another lane already")
+        self._reader._select(wanted)  # every topic is in the bag
+        queue: deque[RawMessage] = deque()
+        self._lanes.update(dict.fromkeys(wanted, queue))
+        return self._drain(queue)
+
+    def _drain(self, queue: deque[RawMessage]) -> Iterator[RawMessage]:
+        while True:
+            while not queue:
+                if not self._read_one():
+                    return
+            yield queue.popleft()
+
+    def _read_one(self) -> bool:
+        if self._messages is None:
+            self._messages = self._reader.iter_raw(list(self._lanes))
+        message = next(self._messages, None)
+        if message is None:
+            return False
+        self._lanes[message.topic].append(message)
+        return True
 
 
 def load_bag(

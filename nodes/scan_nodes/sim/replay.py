@@ -15,34 +15,54 @@ from collections.abc import Callable, Iterable, Iterator
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from scan_nodes.bag.reader import BagReader, RawMessage
+from scan_nodes.bag.reader import BagReader, RawMessage, RawMessageFeed
 from scan_nodes.nodes.common import GRAPH_QOS, now_ns
 from scan_nodes.nodes.recorder import message_class
+
+
+class _NotRead:
+    """A player's next message before its lane was first read."""
+
+
+_NOT_READ = _NotRead()
 
 
 class BagPlayer(Node):
     """Publishes a bag's recorded messages at their recorded times."""
 
-    def __init__(self, bag_path: str, topics: Iterable[str] | None = None, *, name: str = "bag_player", **kwargs) -> None:
+    def __init__(self, bag_path: str, topics: Iterable[str] | None = None, *, name: str = "bag_player",
+                 feed: RawMessageFeed | None = None, **kwargs) -> None:
+        """``feed``: take the messages from that one pass over the bag (shared with other
+        players, see :class:`~scan_nodes.bag.reader.RawMessageFeed`) instead of opening it."""
         super().__init__(name, **kwargs)
-        self._reader = BagReader(bag_path, repair=True).open()
-        msgtypes = self._reader.msgtypes
+        self._reader: BagReader | None = None
+        if feed is None:
+            self._reader = feed_reader = BagReader(bag_path, repair=True).open()
+            feed = RawMessageFeed(feed_reader)
+        msgtypes = feed.msgtypes
         wanted = [t for t in (topics if topics is not None else msgtypes) if t != "/clock"]
         unknown = [t for t in wanted if t not in msgtypes]
         if unknown:
-            self._reader.close()
+            self.close()
             raise ValueError(f"topics {unknown} are not in bag {bag_path}; it has {', '.join(msgtypes)}")
         self.topics = wanted
         self._pubs = {t: self.create_publisher(message_class(msgtypes[t]), t, GRAPH_QOS) for t in wanted}
-        self._messages: Iterator[RawMessage] = self._reader.iter_raw(wanted)
-        self._next: RawMessage | None = next(self._messages, None)
+        self._messages: Iterator[RawMessage] = feed.lane(wanted)
+        # Read on first use: the players sharing a feed all take their lanes before it is read.
+        self._next: RawMessage | None | _NotRead = _NOT_READ
         self.published = dict.fromkeys(wanted, 0)
         # In the lockstep engine a timer at the graph's step drives publish_due().
         self._timer = None
 
+    def _peek(self) -> RawMessage | None:
+        if isinstance(self._next, _NotRead):
+            self._next = next(self._messages, None)
+        return self._next
+
     @property
     def next_time_ns(self) -> int | None:
-        return None if self._next is None else self._next.timestamp_ns
+        message = self._peek()
+        return None if message is None else message.timestamp_ns
 
     def drive_with_timer(self, period_s: float) -> None:
         """Publish what is due at every tick of a timer on the node's (simulated) clock."""
@@ -51,8 +71,7 @@ class BagPlayer(Node):
     def publish_due(self, t_ns: int) -> int:
         """Publish every message recorded at or before ``t_ns`` not yet published."""
         n = 0
-        while self._next is not None and self._next.timestamp_ns <= t_ns:
-            msg = self._next
+        while (msg := self._peek()) is not None and msg.timestamp_ns <= t_ns:
             self._pubs[msg.topic].publish(msg.cdr)
             self.published[msg.topic] += 1
             n += 1

@@ -22,8 +22,6 @@ field with the recorded ones (:class:`ReplayComparison`).
 
 from __future__ import annotations
 
-import math
-import re
 import shutil
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -35,7 +33,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from scan_nodes.bag.columns import Column
-from scan_nodes.bag.reader import BagReader, load_bag
+from scan_nodes.bag.compare import WALL_CLOCK_FIELDS, FieldDifference, TopicComparison, compare_topic
+from scan_nodes.bag.reader import BagReader, RawMessageFeed, load_bag
 from scan_nodes.bag.typesys import SCAN_TOPICS
 from scan_nodes.core.actuator import MIRRORS
 from scan_nodes.core.nodeparams import TIMER_PERIOD
@@ -44,8 +43,6 @@ from scan_nodes.sim.graph import EXECUTABLES, NODE_NAMES, NODE_ORDER, GraphError
 if TYPE_CHECKING:
     from rclpy.node import Node
 
-# Fields that hold wall-clock measurements, not simulated values: never equal from run to run.
-WALL_CLOCK_FIELDS: frozenset[str] = frozenset({"solve_time"})
 RECORDER = "recorder"
 REPLAYABLE: tuple[str, ...] = tuple(name for name in NODE_NAMES if name != RECORDER)
 # Topics every rclpy node has that are not the graph's data.
@@ -96,45 +93,6 @@ def nested_overrides(params: Mapping[str, Any] | None) -> dict[str, dict[str, An
 
 # --------------------------------------------------------------------------- the comparison
 @dataclass(frozen=True)
-class FieldDifference:
-    """How one field of one output topic differs between the replay and the recording.
-
-    ``differing``: messages (paired by log time) whose value differs; ``largest``: the largest
-    absolute difference of a numeric field (element-wise for numeric sequences; ``inf`` where
-    one side is not finite or a sequence changed length; ``None`` for text fields), at
-    ``largest_at_ns``; ``first_at_ns``: log time of the first differing message.
-    """
-
-    field: str
-    differing: int
-    first_at_ns: int
-    largest: float | None
-    largest_at_ns: int | None
-
-
-@dataclass(frozen=True)
-class TopicComparison:
-    """One output topic of a replayed node: the replay's messages against the recorded ones.
-
-    Messages are paired by log time (the simulated instant of the step they were published
-    in; several in one step by their order). ``equal`` counts pairs equal in every compared
-    field, bit for bit; an unpaired message on either side is a difference at its log time.
-    """
-
-    topic: str
-    node: str
-    recorded: int
-    replayed: int
-    equal: int
-    first_difference_ns: int | None
-    fields: tuple[FieldDifference, ...]
-
-    @property
-    def identical(self) -> bool:
-        return self.first_difference_ns is None
-
-
-@dataclass(frozen=True)
 class ReplayComparison:
     """What replaying a bag into nodes gave, topic by topic (``identical``: every output reproduced)."""
 
@@ -163,134 +121,6 @@ class ReplayComparison:
         """The earliest instant at which any output differs (None: all identical)."""
         instants = [t.first_difference_ns for t in self.topics if t.first_difference_ns is not None]
         return min(instants, default=None)
-
-
-def _pair_by_log_time(a_ns: np.ndarray, b_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    """Indices of paired messages in ``a`` and ``b``, and the log times of the unpaired ones."""
-
-    def keyed(log_ns: np.ndarray) -> dict[tuple[int, int], int]:
-        keys: dict[tuple[int, int], int] = {}
-        rank: dict[int, int] = {}
-        for i, t in enumerate(log_ns.tolist()):
-            r = rank.get(t, 0)
-            rank[t] = r + 1
-            keys[(t, r)] = i
-        return keys
-
-    ka, kb = keyed(a_ns), keyed(b_ns)
-    pairs = [(i, kb[key]) for key, i in ka.items() if key in kb]
-    unpaired = [key[0] for key in ka.keys() - kb.keys()] + [key[0] for key in kb.keys() - ka.keys()]
-    ia = np.asarray([p[0] for p in pairs], dtype=np.intp)
-    ib = np.asarray([p[1] for p in pairs], dtype=np.intp)
-    return ia, ib, unpaired
-
-
-def _bitwise_equal(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Element-wise equality of the stored bits (NaN equals the same NaN; -0.0 differs from 0.0)."""
-    if x.dtype != y.dtype:
-        return np.zeros(len(x), dtype=bool)
-    width = x.dtype.itemsize
-    xb = np.ascontiguousarray(x).view(np.uint8).reshape(len(x), width)
-    yb = np.ascontiguousarray(y).view(np.uint8).reshape(len(y), width)
-    return np.all(xb == yb, axis=1)
-
-
-def _same(p: Any, q: Any) -> bool:
-    if isinstance(p, float) or isinstance(q, float):
-        return isinstance(p, float) and isinstance(q, float) and np.float64(p).tobytes() == np.float64(q).tobytes()
-    if isinstance(p, tuple) and isinstance(q, tuple):
-        return len(p) == len(q) and all(map(_same, p, q))
-    return type(p) is type(q) and p == q
-
-
-def _magnitude(p: Any, q: Any) -> float | None:
-    """|p - q| for numbers, the largest element-wise one for numeric sequences; None for text."""
-    if isinstance(p, tuple) and isinstance(q, tuple):
-        if len(p) != len(q):
-            return math.inf
-        return max((m for m in map(_magnitude, p, q) if m is not None), default=None)
-    if isinstance(p, str) or isinstance(q, str):
-        return None
-    diff = abs(float(p) - float(q))
-    return diff if math.isfinite(diff) else math.inf
-
-
-def _compare_field(name: str, x: Column, y: Column, log_ns: np.ndarray) -> tuple[np.ndarray, FieldDifference | None]:
-    """Per-pair equality of one column (already paired), and its difference summary."""
-    if isinstance(x, np.ndarray) and isinstance(y, np.ndarray):
-        equal = _bitwise_equal(x, y)
-        if equal.all():
-            return equal, None
-        bad = np.flatnonzero(~equal)
-        if x.dtype.kind in "biuf" and y.dtype.kind in "biuf":
-            with np.errstate(invalid="ignore", over="ignore"):
-                diff = np.abs(x[bad].astype(np.float64) - y[bad].astype(np.float64))
-            diff[~np.isfinite(diff)] = math.inf
-            k = int(np.argmax(diff))
-            largest, at = float(diff[k]), int(log_ns[bad[k]])
-        else:
-            largest, at = None, None
-    else:
-        equal = np.fromiter((_same(p, q) for p, q in zip(x, y)), dtype=bool, count=len(x))
-        if equal.all():
-            return equal, None
-        bad = np.flatnonzero(~equal)
-        largest, at = None, None
-        for i in bad:
-            m = _magnitude(x[i], y[i])
-            if m is not None and (largest is None or m > largest):
-                largest, at = m, int(log_ns[i])
-    return equal, FieldDifference(name, len(bad), int(log_ns[bad[0]]), largest, at)
-
-
-def _compared_columns(columns: Mapping[str, Column]) -> list[str]:
-    """Columns that carry a message's values: derived seconds and wall-clock fields left out."""
-    names = []
-    for name in columns:
-        if name.endswith("_s") and f"{name[:-2]}_ns" in columns:
-            continue  # seconds derived from the integer-ns column beside it
-        if name == "log_time_ns" or name in WALL_CLOCK_FIELDS:
-            continue
-        names.append(name)
-    return names
-
-
-def _take(column: Column, index: np.ndarray) -> Column:
-    return column[index] if isinstance(column, np.ndarray) else [column[i] for i in index]
-
-
-def compare_topic(topic: str, node: str, recorded: Mapping[str, Column], replayed: Mapping[str, Column]) -> TopicComparison:
-    """Compare one topic's decoded columns (as :func:`scan_nodes.bag.load_bag` gives them)."""
-    a_ns, b_ns = recorded["log_time_ns"], replayed["log_time_ns"]
-    ia, ib, unpaired = _pair_by_log_time(a_ns, b_ns)
-    log_ns = a_ns[ia]
-    all_equal = np.ones(len(ia), dtype=bool)
-    fields: list[FieldDifference] = []
-    names = _compared_columns(recorded)
-    extra = sorted(set(_compared_columns(replayed)) - set(names))
-    for name in names + extra:
-        if name not in recorded or name not in replayed:
-            all_equal[:] = False
-            if len(ia):
-                fields.append(FieldDifference(name, len(ia), int(log_ns[0]), None, None))
-            continue
-        xs, ys = _take(recorded[name], ia), _take(replayed[name], ib)
-        if isinstance(xs, np.ndarray) != isinstance(ys, np.ndarray):
-            xs, ys = list(xs), list(ys)
-        equal, difference = _compare_field(name, xs, ys, log_ns)
-        all_equal &= equal
-        if difference is not None:
-            fields.append(difference)
-    first = [int(log_ns[i]) for i in np.flatnonzero(~all_equal)[:1]] + unpaired
-    return TopicComparison(
-        topic=topic,
-        node=node,
-        recorded=len(a_ns),
-        replayed=len(b_ns),
-        equal=int(all_equal.sum()),
-        first_difference_ns=min(first) if first else None,
-        fields=tuple(fields),
-    )
 
 
 def format_comparison(comparison: ReplayComparison) -> str:
@@ -323,22 +153,25 @@ def format_comparison(comparison: ReplayComparison) -> str:
 # --------------------------------------------------------------------------- the replay
 @dataclass(frozen=True)
 class _Recording:
+    reader: BagReader  # open: the one reader of the recorded bag
     msgtypes: dict[str, str]
     clock_ns: np.ndarray
+    outputs: dict[str, dict[str, Column]]  # the recorded outputs to compare with
 
 
-def _read_recording(bag_path: Path) -> _Recording:
-    with BagReader(bag_path) as reader:
-        msgtypes = reader.msgtypes
-        if "/clock" not in msgtypes:
-            raise GraphError(f"bag {bag_path} has no /clock: the replay steps through the recorded /clock instants")
-        clock = reader.load(["/clock"])["/clock"]["stamp_ns"]
+def _read_recording(bag_path: Path, reader: BagReader, compared: Iterable[str]) -> _Recording:
+    """The bag's /clock and the recorded topics ``compared`` (those of them it has), in one pass."""
+    msgtypes = reader.msgtypes
+    if "/clock" not in msgtypes:
+        raise GraphError(f"bag {bag_path} has no /clock: the replay steps through the recorded /clock instants")
+    data = reader.load(["/clock", *(t for t in compared if t in msgtypes)])
+    clock = np.asarray(data["/clock"]["stamp_ns"])
     if len(clock) == 0:
         raise GraphError(f"bag {bag_path} has no /clock message: nothing to replay")
     if np.any(np.diff(clock) <= 0):
         k = int(np.flatnonzero(np.diff(clock) <= 0)[0])
         raise GraphError(f"bag {bag_path}: /clock does not increase at message {k + 1} ({clock[k]} ns then {clock[k + 1]} ns)")
-    return _Recording(msgtypes, clock)
+    return _Recording(reader, msgtypes, clock, {t: data[t] for t in data.topics if t != "/clock"})
 
 
 def _check_timers_on_clock(spec: GraphSpec, nodes: Sequence[str], clock_ns: np.ndarray) -> None:
@@ -418,34 +251,33 @@ def replay_into(
             "the others' messages come from the bag"
         )
     spec = spec.with_overrides(changes)
-    recording = _read_recording(bag_path)
-    _check_timers_on_clock(spec, replayed, recording.clock_ns)
-    clock_ns = recording.clock_ns
-
     outputs = {name: node_outputs(name, spec) for name in NODE_NAMES}
     replayed_outputs = {t: n for n in replayed for t in outputs[n]}
-    missing_outputs = [t for t in replayed_outputs if t not in recording.msgtypes]
-    if missing_outputs:
-        raise GraphError(
-            f"bag {bag_path} lacks {', '.join(missing_outputs)}, the recorded output of "
-            f"{', '.join(sorted({replayed_outputs[t] for t in missing_outputs}))} to compare with"
-        )
-
-    with _output_dir(out_bag) as (out_path, keep):
-        _record_replay(bag_path, spec, replayed, outputs, recording, out_path, quiet=not keep)
-        topics = list(replayed_outputs)
-        recorded = load_bag(bag_path, topics)
-        reproduced = load_bag(out_path, topics)
-        return ReplayComparison(
-            bag=bag_path,
-            nodes=replayed,
-            params=changes,
-            steps=len(clock_ns),
-            first_ns=int(clock_ns[0]),
-            last_ns=int(clock_ns[-1]),
-            out_bag=out_path if keep else None,
-            topics=tuple(compare_topic(t, replayed_outputs[t], recorded[t], reproduced[t]) for t in topics),
-        )
+    with BagReader(bag_path) as reader:  # the recorded bag is opened once, for all that follows
+        recording = _read_recording(bag_path, reader, replayed_outputs)
+        _check_timers_on_clock(spec, replayed, recording.clock_ns)
+        clock_ns = recording.clock_ns
+        missing_outputs = [t for t in replayed_outputs if t not in recording.msgtypes]
+        if missing_outputs:
+            raise GraphError(
+                f"bag {bag_path} lacks {', '.join(missing_outputs)}, the recorded output of "
+                f"{', '.join(sorted({replayed_outputs[t] for t in missing_outputs}))} to compare with"
+            )
+        with _output_dir(out_bag) as (out_path, keep):
+            _record_replay(bag_path, spec, replayed, outputs, recording, out_path, quiet=not keep)
+            topics = list(replayed_outputs)
+            recorded = recording.outputs
+            reproduced = load_bag(out_path, topics)
+            return ReplayComparison(
+                bag=bag_path,
+                nodes=replayed,
+                params=changes,
+                steps=len(clock_ns),
+                first_ns=int(clock_ns[0]),
+                last_ns=int(clock_ns[-1]),
+                out_bag=out_path if keep else None,
+                topics=tuple(compare_topic(t, replayed_outputs[t], recorded[t], reproduced[t]) for t in topics),
+            )
 
 
 def _record_replay(
@@ -470,6 +302,7 @@ def _record_replay(
     shortest_step_ns = int(np.min(np.diff(clock_ns))) if len(clock_ns) > 1 else 1_000_000
     replayed_outputs = {t for n in replayed for t in outputs[n]}
     sim_time = ["--ros-args", "-p", "use_sim_time:=true"]
+    feed = RawMessageFeed(recording.reader)  # one pass over the bag for every stand-in
     with private_context() as context:
         built: dict[str, Node] = {}
         players: list[BagPlayer] = []
@@ -502,7 +335,8 @@ def _record_replay(
                     continue
                 topics = [t for t in outputs[name] if t in recording.msgtypes]
                 if topics:
-                    player = BagPlayer(str(bag_path), topics, name=f"{name}_from_bag", context=context, cli_args=sim_time)
+                    player = BagPlayer(str(bag_path), topics, name=f"{name}_from_bag", feed=feed, context=context,
+                                       cli_args=sim_time)
                     players.append(player)
                     # A timer no longer than the shortest clock step is due at every step: the
                     # stand-in then publishes each step's recorded messages in its slot.
