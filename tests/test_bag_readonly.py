@@ -41,6 +41,15 @@ def scratch_copies() -> set[str]:
     return {p.name for p in Path(tempfile.gettempdir()).glob("scanner-recovered-*")}
 
 
+@pytest.fixture(autouse=True)
+def own_scratch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """This test's own temporary folder for the readers' scratch copies: the copies the test
+    counts are its own, not those of a test running beside it (pytest-xdist workers)."""
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+
+
 @pytest.fixture()
 def writes(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
     """Where bags are created while the test runs."""

@@ -42,3 +42,19 @@ def test_a_path_outside_the_checkout_gets_pytests_own_root(root: Path, tmp_path_
     outside = tmp_path_factory.mktemp("user_tests")
     cmd = command([str(outside)], root)
     assert "--rootdir" not in cmd and cmd[-1] == str(outside)
+
+
+def test_the_project_suite_runs_on_one_worker_per_core(root: Path) -> None:
+    cmd = command(["-q"], root)
+    assert cmd[cmd.index("-n") + 1] == "auto" and cmd[cmd.index("--dist") + 1] == "loadfile"
+
+
+@pytest.mark.parametrize("choice", [["-n", "0"], ["-n2"], ["--numprocesses=3"], ["-p", "no:xdist"]])
+def test_the_users_choice_of_workers_is_kept(root: Path, choice: list[str]) -> None:
+    cmd = command(choice, root)
+    assert cmd.count("-n") == choice.count("-n") and "auto" not in cmd
+
+
+def test_chosen_paths_run_in_one_process(root: Path) -> None:
+    cmd = command([str(root / "tests" / "test_a.py")], root)
+    assert "-n" not in cmd

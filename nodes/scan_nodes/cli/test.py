@@ -1,6 +1,9 @@
 """``./scanner test [PATH ...] [pytest args]``: pytest in the set-up environment.
 
-Without a path it runs the project's suite in ``tests/``. A path outside the checkout (a user's
+Without a path it runs the project's suite in ``tests/``, in parallel: one pytest-xdist worker
+per core (``-n auto``; each worker is its own session on its own reserved ROS domain, and every
+run the tests make is hermetic, so workers never see each other). ``-n 0`` runs it in one
+process; given paths run in one process unless ``-n`` is given. A path outside the checkout (a user's
 own tests, with ``pytest_plugins = ["scan_nodes.testing"]`` in their conftest) runs with
 pytest's own choice of root directory and configuration there, in the project's environment.
 """
@@ -32,12 +35,20 @@ def _inside(path: Path, root: Path) -> bool:
     return path.resolve().is_relative_to(root.resolve())
 
 
+def _names_workers(args: list[str]) -> bool:
+    """Whether the arguments already choose pytest-xdist's workers (or turn the plugin off)."""
+    return any(a == "no:xdist" or a.startswith(("-n", "--numprocesses", "--dist")) for a in args)
+
+
 def pytest_command(args: list[str], root: Path) -> list[str]:
     """The pytest command line for ``./scanner test`` arguments ``args``."""
     args = list(args)
     paths = _test_paths(args)
     options = ["-p", "no:cacheprovider"]
     if not paths:
+        if not _names_workers(args):
+            # A file's tests stay on one worker: its module-scoped runs are made once.
+            options += ["-n", "auto", "--dist", "loadfile"]
         args.append(str(root / "tests"))
     if all(_inside(p, root) for p in paths):
         options += ["--rootdir", str(root)]
