@@ -15,6 +15,7 @@ import zlib
 from pathlib import Path
 
 import pytest
+import zstandard
 from mcap.reader import make_reader
 from mcap.records import Chunk, DataEnd, Message
 from mcap.stream_reader import (
@@ -129,9 +130,9 @@ def test_a_byte_flipped_inside_a_chunk_is_found_at_that_chunk(bag: Path, tmp_pat
                                                                capsys: pytest.CaptureFixture[str]) -> None:
     offset, length, _ = chunk_layout(mcap_of(bag))[3]
     broken = flipped_copy(bag, tmp_path / "flipped", offset + length - 40)
-    # The damage is real: mcap's validating reader refuses the file too (an lz4 frame may
-    # already fail to decompress, which lz4 reports as RuntimeError).
-    with pytest.raises((CRCValidationError, RuntimeError)):
+    # The damage is real: mcap's validating reader refuses the file too (an lz4 or zstd frame
+    # may already fail to decompress, which lz4 reports as RuntimeError, zstd as ZstdError).
+    with pytest.raises((CRCValidationError, RuntimeError, zstandard.ZstdError)):
         list(StreamReader(str(mcap_of(broken)), validate_crcs=True).records)
     report = verify_mcap(mcap_of(broken))
     assert [c.offset for c in report.damaged_chunks] == [offset]

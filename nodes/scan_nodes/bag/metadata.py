@@ -7,7 +7,8 @@
 - :func:`bag_run_metadata`: the run metadata a :class:`~.writer.BagWriter` was given
   (``run_metadata``), read from the MCAP Metadata record written on open, so it is there even
   in a bag whose recorder was killed, and after any repair.
-- :func:`schema_type_hash`: the RIHS01 type hash of an embedded ``ros2msg`` schema.
+- :func:`schema_type_hash`: the RIHS01 type hash of an embedded ``ros2msg`` schema;
+  :func:`channel_type_hash`: the one a channel stores (``topic_type_hash``), else that.
 """
 
 from __future__ import annotations
@@ -46,6 +47,14 @@ def schema_type_hash(schema_name: str, schema_text: str) -> str:
         return typestore.hash_rihs01(schema_name)
     except (TypesysError, KeyError) as err:
         raise BagError(f"cannot parse the schema of {schema_name}: {err}") from err
+
+
+def channel_type_hash(channel_metadata: dict[str, str], schema_name: str, schema_text: str) -> str:
+    """The RIHS01 hash a channel stores (``topic_type_hash``, as rosbag2 writes it), else computed."""
+    stored = channel_metadata.get("topic_type_hash", "")
+    if stored.startswith("RIHS01_"):
+        return stored
+    return schema_type_hash(schema_name, schema_text)
 
 
 def qos_list(channel_metadata: dict[str, str]) -> list:
@@ -103,7 +112,7 @@ def metadata_from_summary(mcap_path: Path) -> dict[str, Any]:
                 "type": schema.name,
                 "serialization_format": channel.message_encoding,
                 "offered_qos_profiles": dump_qos_v9(qos_list(channel.metadata)),
-                "type_description_hash": schema_type_hash(schema.name, schema.data.decode()),
+                "type_description_hash": channel_type_hash(channel.metadata, schema.name, schema.data.decode()),
             },
             "message_count": stats.channel_message_counts.get(channel.id, 0),
         })

@@ -50,7 +50,7 @@ from .mcapfile import (
     parse_chunk, parse_metadata,
 )
 from .metadata import (
-    ROSBAG2_RECORD, metadata_from_summary, qos_list, rosbag2_record_info, schema_type_hash,
+    ROSBAG2_RECORD, channel_type_hash, metadata_from_summary, qos_list, rosbag2_record_info,
     write_metadata_file,
 )
 from .writer import MAX_CHUNK_SIZE, RUN_METADATA_RECORD, BagWriter
@@ -189,7 +189,7 @@ class _Recovery:
         text = schema.data.decode("utf-8")
         self.writer.add_topic(  # type: ignore[union-attr]
             channel.topic, schema.name, offered_qos_profiles=qos_list(channel.metadata),
-            msgdef=text, rihs01=schema_type_hash(schema.name, text),
+            msgdef=text, rihs01=channel_type_hash(channel.metadata, schema.name, text),
         )
         self.channel_topics[channel.id] = channel.topic
         self.counts[channel.topic] += 0

@@ -35,6 +35,13 @@ SCAN_TOPICS: dict[str, str] = {
     "/small/state": "scan_msgs/msg/MirrorState",
     "/scan/point": "scan_msgs/msg/ScanPoint",
 }
+# The standard topics of every ROS 2 graph (logs, parameter changes): recorded when asked for.
+ROS_TOPICS: dict[str, str] = {
+    "/rosout": "rcl_interfaces/msg/Log",
+    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
+}
+# Every topic the recorder can record, with its message type.
+RECORDABLE_TOPICS: dict[str, str] = {**SCAN_TOPICS, **ROS_TOPICS}
 
 # The scan_msgs message names; a missing file is an error, not a silently smaller typestore.
 SCAN_MSG_NAMES = ("ControllerStatus", "MirrorCommand", "MirrorDemand", "MirrorState", "ScanPoint")

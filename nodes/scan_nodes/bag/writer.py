@@ -23,7 +23,11 @@ What :class:`BagWriter`'s storage (:class:`_CheckedMcapWriter`) changes:
 - chunks are compressed with ``compression``: ``none`` (default, as rosbag2), ``zstd`` or
   ``lz4`` (MCAP's two compressions);
 - ``run_metadata`` goes into an MCAP Metadata record written and flushed on open, indexed in
-  the summary, and into ``custom_data`` of ``metadata.yaml``.
+  the summary, and into ``custom_data`` of ``metadata.yaml``;
+- each channel's metadata holds ``offered_qos_profiles`` and ``topic_type_hash`` (RIHS01), and
+  each schema is the installed ``.msg`` text with its comments, as rosbag2 writes them
+  (:mod:`.definitions`); the schemas and channels of the topics given on open go into a chunk of
+  their own, written at once: a killed writer keeps them, and they do not fill the first chunk.
 
 Durability guarantee of :class:`BagWriter`:
 
@@ -61,10 +65,11 @@ from types import TracebackType
 from typing import TYPE_CHECKING
 
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk, write_channel, write_schema
+from rosbags.rosbag2.storage_mcap import Channel, McapWriter, PendingChunk, write_channel, write_schema
 
 from scan_nodes.core.nodeparams import DEFAULT_BAG_COMPRESSION as DEFAULT_COMPRESSION
 
+from .definitions import rosbag2_definition
 from .errors import BagError
 from .mcapfile import (
     COMPRESSIONS, FOOTER_BODY, MAGIC, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END,
@@ -126,6 +131,18 @@ class _CheckedMcapWriter(McapWriter):
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[tuple[int, int, str]] = []
 
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        """Register a channel with the metadata rosbag2 gives it: the QoS and the type hash."""
+        metadata = string_map({
+            "offered_qos_profiles": offered_qos_profiles, "topic_type_hash": connection.digest,
+        })[_U32.size:]  # rosbags' Channel keeps the map's entries without their length prefix
+        self.channels.append(Channel(
+            connection.id, connection.msgtype, connection.topic,
+            connection.ext.serialization_format, metadata,  # type: ignore[union-attr]
+        ))
+        self.channel_stats[connection.id] = 0
+        write_channel(self.chunk.bio, self.channels[-1], self.schemas)
+
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         # Same records and statistics as rosbags' McapWriter.write, packed with one struct
         # instead of a BytesIO and five int.to_bytes per message (about 4x faster; the
@@ -159,9 +176,12 @@ class _CheckedMcapWriter(McapWriter):
         chunk = self.chunk
         records = chunk.bio.getvalue()
         data = compress(records, self.compression)
-        head = _CHUNK_HEAD.pack(
-            chunk.message_start_time, chunk.message_end_time, len(records), zlib.crc32(records)
-        ) + prefixed(self.compression) + _U64.pack(len(data))
+        # A chunk of schemas and channels only (written on open) spans no time: say 0 .. 0.
+        start, end = (chunk.message_start_time, chunk.message_end_time) if chunk.msgs else (0, 0)
+        head = (
+            _CHUNK_HEAD.pack(start, end, len(records), zlib.crc32(records))
+            + prefixed(self.compression) + _U64.pack(len(data))
+        )
         bio = self.bio
         chunk_start = bio.tell()
         bio.write(RECORD_HEADER.pack(OP_CHUNK, len(head) + len(data)))
@@ -178,8 +198,7 @@ class _CheckedMcapWriter(McapWriter):
             bio.write(struct.pack(f"<{len(flat)}Q", *flat))
         offsets = b"".join(index_offsets)
         self._chunk_indexes.append(
-            struct.pack("<QQQQ", chunk.message_start_time, chunk.message_end_time, chunk_start,
-                        chunk_end - chunk_start)
+            struct.pack("<QQQQ", start, end, chunk_start, chunk_end - chunk_start)
             + _U32.pack(len(offsets)) + offsets
             + _U64.pack(bio.tell() - chunk_end) + prefixed(self.compression)
             + _U64.pack(len(data)) + _U64.pack(len(records))
@@ -370,6 +389,10 @@ class BagWriter:
                 self.add_topic(
                     topic, msgtype, offered_qos_profiles=self._initial_qos.get(topic, ())
                 )
+            if self._initial_topics:
+                # The schemas and channels in a chunk of their own, on disk at once: a killed
+                # writer's messages keep their types, and chunk_size counts messages only.
+                storage.close_chunk()
         except BaseException:
             self._abort()
             raise
@@ -426,7 +449,9 @@ class BagWriter:
         """Register ``topic`` with message type ``msgtype`` (the bag must be open).
 
         ``msgdef`` (the ``ros2msg`` text) and ``rihs01`` (its type hash) store a definition
-        verbatim instead of generating it from the typestore (used by repair); give both.
+        verbatim (used by repair); give both. Without them the definition is rosbag2's: the
+        installed ``.msg`` files with their comments and rosidl's type hash
+        (:func:`~.definitions.rosbag2_definition`), or the typestore's for a type not installed.
         """
         writer = self._require_open()
         if (msgdef is None) != (rihs01 is None):
@@ -440,6 +465,9 @@ class BagWriter:
             )
         if msgdef is None and msgtype not in self.typestore.fielddefs:
             raise BagError(f"message type {msgtype} of topic {topic} is not in the typestore")
+        if msgdef is None:
+            # As rosbag2 records: the installed .msg text (comments, units) and rosidl's hash.
+            msgdef, rihs01, _ = rosbag2_definition(msgtype, self.typestore)
         try:
             connection = writer.add_connection(
                 topic,
@@ -467,6 +495,20 @@ class BagWriter:
     def topics(self) -> dict[str, str]:
         """Registered topic -> message type."""
         return dict(self._msgtypes)
+
+    def schema_text(self, topic: str) -> str:
+        """The ``ros2msg`` text the bag embeds for registered ``topic`` (its MCAP schema)."""
+        try:
+            return self._connections[topic].msgdef.data
+        except KeyError:
+            raise BagError(f"topic {topic} is not registered; registered: {sorted(self._connections)}") from None
+
+    def type_hash(self, topic: str) -> str:
+        """The RIHS01 type hash the bag stores for registered ``topic``."""
+        try:
+            return self._connections[topic].digest
+        except KeyError:
+            raise BagError(f"topic {topic} is not registered; registered: {sorted(self._connections)}") from None
 
     # -- writing ---------------------------------------------------------------------------
 

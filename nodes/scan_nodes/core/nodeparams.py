@@ -29,7 +29,7 @@ from .params import STRING_LIST, Param, ParameterError, declared, param, parse_s
 # its own (the controller's brings numba, the plant's scipy: seconds per process under load).
 
 __all__ = [
-    "DEMAND_FIELDS", "GRAPH_TOPICS", "RUN_CUSTOM_DATA_KEY", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "SCHEDULED_CHANGES",
+    "DEMAND_FIELDS", "GRAPH_TOPICS", "RECORDABLE_TOPICS", "ROS_TOPICS", "RUN_CUSTOM_DATA_KEY", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "SCHEDULED_CHANGES",
     "build_config", "mirror_topic", "node_params", "parse_change", "runtime_params",
 ]
 
@@ -59,6 +59,10 @@ GRAPH_TOPICS: tuple[str, ...] = (
     *(mirror_topic(m, kind) for kind in _MIRROR_TOPIC_KINDS for m in MIRRORS),
     "/scan/point",
 )
+# The standard topics of every ROS 2 graph: the nodes' log messages and their parameter changes.
+# Recordable (recorder.topics), not recorded by default.
+ROS_TOPICS: tuple[str, ...] = ("/rosout", "/parameter_events")
+RECORDABLE_TOPICS: tuple[str, ...] = (*GRAPH_TOPICS, *ROS_TOPICS)
 
 
 @dataclass(frozen=True)
@@ -66,8 +70,8 @@ class RecorderConfig:
     """The recorder node's parameters."""
 
     bag_path: str = param("", "directory of the bag to create (must not exist)", set_by_runner=True)
-    topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record (default: every topic of the graph and /clock)",
-                                    type=STRING_LIST, choices=GRAPH_TOPICS)
+    topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record (default: every topic of the graph and /clock; "
+                                    "/rosout and /parameter_events too when named)", type=STRING_LIST, choices=RECORDABLE_TOPICS)
     compression: str = param(DEFAULT_BAG_COMPRESSION, "chunk compression of the bag (none as rosbag2, zstd, lz4)", choices=BAG_COMPRESSIONS)
     run_description: str = param("", f"the resolved run (a parameter file's text), stored in the bag: an MCAP metadata record "
                                      f"and metadata.yaml custom_data, both {RUN_CUSTOM_DATA_KEY!r}", set_by_runner=True)

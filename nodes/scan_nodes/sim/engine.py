@@ -61,6 +61,9 @@ class EngineError(RuntimeError):
 
 
 GRAPH_CHECK_EVERY = 256  # steps between two looks at the ROS graph (about 10 us per topic)
+# Topics whose publishers rcl makes itself, out of the engine's sight (each node's /rosout logger):
+# their messages cannot be counted, so they are taken as they come and left out of the checks.
+UNCOUNTED_TOPICS = frozenset({"/rosout"})
 
 
 @dataclass
@@ -104,7 +107,7 @@ def _deliver(se: _SubEntry, published: int, limit: int = -1) -> int:
             if item is None:
                 break
             taken += 1
-            if se.taken + taken > published:
+            if se.taken + taken > published and se.topic not in UNCOUNTED_TOPICS:
                 raise EngineError(
                     f"unexpected message on {se.topic}: a subscription took {se.taken + taken} messages, "
                     f"the engine's nodes published {published} (another publisher is on the topic)"
@@ -238,7 +241,7 @@ class LockstepExecutor(Executor):
         if not self._entries:
             return
         node = self._entries[0].node
-        topics = {se.topic for e in self._entries for se in e.subscriptions}
+        topics = {se.topic for e in self._entries for se in e.subscriptions} - UNCOUNTED_TOPICS
         for topic in sorted(topics):
             ours = len(self._tracked_publishers.get(topic, ()))
             found = node.count_publishers(topic)
