@@ -210,6 +210,12 @@ class BagReader:
         return {topic: c.msgtype for topic, c in self._connections.items()}
 
     @property
+    def schemas(self) -> dict[str, tuple[str, str]]:
+        """Topic -> (message type, the ``ros2msg`` text the bag embeds), in connection order."""
+        self._require_open()
+        return {topic: (c.msgtype, c.msgdef.data) for topic, c in self._connections.items()}
+
+    @property
     def counts(self) -> dict[str, int]:
         """Topic -> number of messages."""
         self._require_open()

@@ -17,6 +17,10 @@ import argparse
 import signal
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from scan_nodes.bag.live import FoxgloveServer
 
 # Bounds of the arguments. /clock ticks finer than a tenth of the graph's 0.1 ms step add
 # nothing but time (1e-12 s meant a tick per nanosecond: a replay that never ended); coarser
@@ -33,6 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rate", type=float, default=1.0, help="playback rate, x real time: 0 (as fast as possible) or 0.01..1000 (default 1)")
     parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
     parser.add_argument("--clock-period", type=float, default=1e-3, metavar="S", help="period of /clock messages in simulated seconds, 1e-05..1 (default 0.001)")
+    parser.add_argument("--foxglove", metavar="[HOST:]PORT",
+                        help="also serve the bag over the Foxglove WebSocket protocol (default host 127.0.0.1; port 0: any free "
+                             "one, printed); the replay starts when a client subscribes")
     _add_into_arguments(parser)
     return parser
 
@@ -57,7 +64,8 @@ def _into_only_options(args: argparse.Namespace, parser: argparse.ArgumentParser
     """Options given that belong to the other mode."""
     if args.into:
         plain = {"--rate": args.rate != parser.get_default("rate"), "--topics": args.topics is not None,
-                 "--clock-period": args.clock_period != parser.get_default("clock_period")}
+                 "--clock-period": args.clock_period != parser.get_default("clock_period"),
+                 "--foxglove": args.foxglove is not None}
     else:
         plain = {"-p": bool(args.overrides), "--bag": args.out_bag is not None, "--scenario": args.scenario is not None}
     return [name for name, given in plain.items() if given]
@@ -111,6 +119,19 @@ def argument_problem(args: argparse.Namespace) -> str | None:
     return None
 
 
+def _address_problem(address: str | None) -> str | None:
+    """What is wrong with ``--foxglove ADDRESS``; None if nothing (or not given)."""
+    if address is None:
+        return None
+    from scan_nodes.bag.live import parse_address
+
+    try:
+        parse_address(address)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -121,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.into:
         return _replay_into_main(args)
-    if problem := argument_problem(args):
+    if problem := argument_problem(args) or _address_problem(args.foxglove):
         print(f"scanner replay: {problem}", file=sys.stderr)
         return 2
     if not Path(args.bag).exists():
@@ -140,6 +161,15 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    server: FoxgloveServer | None = None
+    if args.foxglove is not None:
+        from scan_nodes.bag.live import FoxgloveServer, parse_address
+
+        try:
+            server = FoxgloveServer(*parse_address(args.foxglove), wait_for_subscriber=True)
+        except BagError as exc:
+            print(f"scanner replay: --foxglove {args.foxglove}: {exc}", file=sys.stderr)
+            return 2
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     player = None
     try:
@@ -148,6 +178,13 @@ def main(argv: list[str] | None = None) -> int:
         except (BagError, ValueError) as exc:
             print(f"scanner replay: {exc}", file=sys.stderr)
             return 2
+        if server is not None:
+            server.open(player.schemas)
+            player.sink = server
+            print(f"serving {args.bag} at {server.url} (Foxglove: Open connection -> Foxglove WebSocket); "
+                  "the replay starts when a client subscribes", file=sys.stderr, flush=True)
+            if not server.wait_for_subscriber(should_stop=lambda: stop["flag"]):
+                return 130
         span = replay_realtime(player, rate=args.rate, clock_period_s=args.clock_period, should_stop=lambda: stop["flag"])
         total = sum(player.published.values())
         print(f"replayed {total} messages over {span:.3f} s of recorded time" + (" (interrupted)" if stop["flag"] else ""))
@@ -155,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {topic:<28} {n:>8}")
         return 130 if stop["flag"] else 0
     finally:
+        if server is not None:
+            server.close()
         if player is not None:
             player.close()
             player.destroy_node()

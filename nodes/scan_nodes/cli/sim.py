@@ -16,6 +16,29 @@ from pathlib import Path
 from scan_nodes.sim.graph import GraphError
 from scan_nodes.sim.run import DEFAULT_SCENARIO, resolve_run, scenario_names
 
+# Paced runs: 1/100 .. 1000 x real time (as ./scanner replay --rate).
+RATE_RANGE = (0.01, 1000.0)
+
+
+def live_problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with --foxglove / --rate, naming the option and what it allows; None if nothing."""
+    if args.rate is not None:
+        low, high = RATE_RANGE
+        if not low <= args.rate <= high:  # also false for nan
+            return f"--rate must be {low:g}..{high:g} x real time, got {args.rate:g}"
+    if args.processes:
+        given = [name for name, value in (("--foxglove", args.foxglove), ("--rate", args.rate)) if value is not None]
+        if given:
+            return f"{' and '.join(given)}: only for a run in one process, not with --processes (there the recorder is a process of its own)"
+    if args.foxglove is not None:
+        from scan_nodes.bag.live import parse_address
+
+        try:
+            parse_address(args.foxglove)
+        except ValueError as exc:
+            return str(exc)
+    return None
+
 
 def default_bag_dir(name: str) -> Path:
     import os
@@ -43,6 +66,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run visibly on ROS domain N with your ROS discovery settings, for other ROS tools or hosts "
                              "(default: hermetic; no discovery in one process, a private domain on this host with --processes)")
     parser.add_argument("--no-analysis", action="store_true", help="skip the analysis and plots at the end")
+    parser.add_argument("--foxglove", metavar="[HOST:]PORT",
+                        help="serve the run live over the Foxglove WebSocket protocol (default host 127.0.0.1; port 0: "
+                             "any free one, printed); every recorded topic, the bytes the bag records; not with --processes")
+    parser.add_argument("--rate", type=float, metavar="R",
+                        help=f"pace simulated time at R x real time, {RATE_RANGE[0]:g}..{RATE_RANGE[1]:g} (e.g. 0.1 to watch it "
+                             "with --foxglove; default: as fast as it can); not with --processes")
     return parser
 
 
@@ -77,6 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.dump_params:
         sys.stdout.write(run.to_yaml())
         return 0
+    if problem := live_problem(args):
+        print(f"scanner sim: {problem}", file=sys.stderr)
+        return 2
     if args.domain_id is not None:
         from scan_nodes.sim.isolation import check_domain_id
 
@@ -90,8 +122,21 @@ def main(argv: list[str] | None = None) -> int:
     if bag.exists():
         print(f"scanner sim: --bag {bag} exists already; give a new directory", file=sys.stderr)
         return 2
+    server = None
+    if args.foxglove is not None:
+        from scan_nodes.bag.errors import BagError
+        from scan_nodes.bag.live import FoxgloveServer, parse_address
+
+        try:
+            server = FoxgloveServer(*parse_address(args.foxglove))
+        except BagError as exc:
+            print(f"scanner sim: --foxglove {args.foxglove}: {exc}", file=sys.stderr)
+            return 2
     bag.parent.mkdir(parents=True, exist_ok=True)
     print(f"run {run.name}: {run.description}", file=sys.stderr)
+    if server is not None:
+        print(f"  live view: {server.url} (Foxglove: Open connection -> Foxglove WebSocket; "
+              "layout docs/foxglove/scanner-layout.json)", file=sys.stderr, flush=True)
     for mirror, lead in run.auto_leads_deg.items():
         print(f"  {mirror} mirror: automatic phase lead {lead:.4f} deg", file=sys.stderr)
     print(f"  {spec.duration_s:g} s simulated in steps of {spec.step_ns() * 1e-6:g} ms, recording to {bag}", file=sys.stderr)
@@ -107,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             from scan_nodes.sim.inprocess import run_in_process
 
-            summary = run_in_process(spec, str(bag), progress=_progress, domain_id=args.domain_id)
+            summary = run_in_process(spec, str(bag), progress=_progress, domain_id=args.domain_id, sink=server, rate=args.rate)
     except ParameterError as exc:
         print(f"\nscanner sim: {exc}", file=sys.stderr)
         return 2
@@ -124,6 +169,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{exc.summary.describe_completed(spec.n_steps())}; {exc.summary.describe_bag()}", file=sys.stderr)
         print(f"bag so far: {bag} ('./scanner bag info {bag}' reads it)", file=sys.stderr)
         return 1
+    finally:
+        if server is not None:
+            server.close()  # the recorder closed it with its bag; not if the run failed before
     state = "interrupted" if summary.interrupted else "done"
     print(f"{state}: {summary.simulated_s:.4f} s simulated in {summary.wall_s:.2f} s wall "
           f"({summary.real_time_factor:.2f}x real time, {summary.steps} steps)")

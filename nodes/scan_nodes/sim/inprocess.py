@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 from rclpy.context import Context
@@ -26,6 +27,9 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from scan_nodes.sim.engine import LockstepExecutor
+
+if TYPE_CHECKING:
+    from scan_nodes.nodes.recorder import MessageSink
 from scan_nodes.sim.graph import NODE_ORDER, GraphSpec
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment
 
@@ -142,11 +146,12 @@ def _stop_on_signals() -> Iterator[_StopRequest]:
 
 
 def build_nodes(
-    spec: GraphSpec, context: Context, *, bag_path: str | None = None, nodes: tuple[str, ...] | None = None
+    spec: GraphSpec, context: Context, *, bag_path: str | None = None, nodes: tuple[str, ...] | None = None,
+    sink: MessageSink | None = None,
 ) -> dict[str, Node]:
     """The graph's nodes in graph order, built from their ``--ros-args`` in ``context``.
 
-    ``nodes`` selects a subset; without ``bag_path`` there is no recorder.
+    ``nodes`` selects a subset; without ``bag_path`` there is no recorder; ``sink`` sees what it records.
     """
     built: dict[str, Node] = {}
     try:
@@ -162,7 +167,8 @@ def build_nodes(
                 if bag_path is None:
                     continue
                 extra["bag_path"] = str(bag_path)
-            built[name] = node_class(executable)(context=context, cli_args=spec.ros_args(name, extra=extra))
+            kwargs: dict[str, Any] = {"sink": sink} if executable == "recorder" and sink is not None else {}
+            built[name] = node_class(executable)(context=context, cli_args=spec.ros_args(name, extra=extra), **kwargs)
     except BaseException:
         close_nodes(built)
         raise
@@ -215,6 +221,7 @@ def graph_in_process(
     nodes: tuple[str, ...] | None = None,
     domain_id: int | None = None,
     graph_check_every: int | None = None,
+    sink: MessageSink | None = None,
 ) -> Iterator[tuple[LockstepExecutor, dict[str, Node]]]:
     """Build the graph's nodes in a private context; yield ``(executor, nodes by name)``."""
     with private_context(domain_id=domain_id) as context:
@@ -223,7 +230,7 @@ def graph_in_process(
         clock_node = Node("sim_clock", context=context, cli_args=["--ros-args", "-p", "use_sim_time:=true"])
         executor.enable_clock(clock_node)
         executor.add_node(clock_node)
-        built = build_nodes(spec, context, bag_path=bag_path, nodes=nodes)
+        built = build_nodes(spec, context, bag_path=bag_path, nodes=nodes, sink=sink)
         try:
             for node in built.values():
                 executor.add_node(node)
@@ -241,10 +248,14 @@ def run_in_process(
     progress: Callable[[float, float, float], None] | None = None,
     progress_every_s: float = 0.5,
     domain_id: int | None = None,
+    sink: MessageSink | None = None,
+    rate: float | None = None,
 ) -> RunSummary:
     """Run ``spec`` to its duration; ``progress(sim_s, duration_s, rtf)`` is called now and then.
 
     ``domain_id``: run visibly on that ROS domain (default: hermetic, see :func:`private_context`).
+    ``sink``: sees every message the recorder records (a live view); ``rate``: simulated time goes at
+    ``rate`` x real time at most (default: as fast as it can).
     Raises :class:`RunFailure` (what completed, what the bag holds) if a node or the engine fails.
     """
     step_ns = spec.step_ns()
@@ -254,7 +265,7 @@ def run_in_process(
     recorder = None
     stepping = False  # a failure before (a bad parameter, no domain) is raised as it is
     try:
-        with _stop_on_signals() as stop, graph_in_process(spec, bag_path=bag_path, domain_id=domain_id) as (executor, nodes):
+        with _stop_on_signals() as stop, graph_in_process(spec, bag_path=bag_path, domain_id=domain_id, sink=sink) as (executor, nodes):
             recorder = nodes.get("recorder")
             stepping = True
             start = time.perf_counter()
@@ -262,6 +273,10 @@ def run_in_process(
             for k in range(n_steps):
                 if stop.signal is not None:
                     break
+                if rate is not None:  # paced for a person watching: step k is due at k steps / rate of wall time
+                    delay = start + k * step_ns * 1e-9 / rate - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
                 executor.step(k * step_ns)
                 if progress is not None and (k & 63) == 0:
                     now = time.perf_counter()

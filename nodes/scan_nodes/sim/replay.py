@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Iterator
+from typing import TYPE_CHECKING
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -18,6 +19,9 @@ from rosgraph_msgs.msg import Clock
 from scan_nodes.bag.reader import BagReader, RawMessage
 from scan_nodes.nodes.common import GRAPH_QOS, now_ns
 from scan_nodes.nodes.recorder import message_class
+
+if TYPE_CHECKING:
+    from scan_nodes.nodes.recorder import MessageSink
 
 
 class BagPlayer(Node):
@@ -37,8 +41,16 @@ class BagPlayer(Node):
         self._messages: Iterator[RawMessage] = self._reader.iter_raw(wanted)
         self._next: RawMessage | None = next(self._messages, None)
         self.published = dict.fromkeys(wanted, 0)
+        # Sees every message published, beside ROS (./scanner replay --foxglove): a MessageSink.
+        self.sink: MessageSink | None = None
         # In the lockstep engine a timer at the graph's step drives publish_due().
         self._timer = None
+
+    @property
+    def schemas(self) -> dict[str, tuple[str, str]]:
+        """Published topic -> (message type, the ``ros2msg`` text the bag embeds)."""
+        schemas = self._reader.schemas
+        return {t: schemas[t] for t in self.topics}
 
     @property
     def next_time_ns(self) -> int | None:
@@ -55,6 +67,8 @@ class BagPlayer(Node):
             msg = self._next
             self._pubs[msg.topic].publish(msg.cdr)
             self.published[msg.topic] += 1
+            if self.sink is not None:
+                self.sink.write(msg.topic, msg.timestamp_ns, msg.cdr)
             n += 1
             self._next = next(self._messages, None)
         return n
