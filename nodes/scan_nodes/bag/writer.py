@@ -26,8 +26,8 @@ What :class:`BagWriter`'s storage (:class:`_CheckedMcapWriter`) changes:
   the summary, and into ``custom_data`` of ``metadata.yaml``;
 - each channel's metadata holds ``offered_qos_profiles`` and ``topic_type_hash`` (RIHS01), and
   each schema is the installed ``.msg`` text with its comments, as rosbag2 writes them
-  (:mod:`.definitions`); the schemas and channels of the topics given on open go into a chunk of
-  their own, written at once: a killed writer keeps them, and they do not fill the first chunk.
+  (:mod:`.definitions`); ``chunk_size`` counts the message records of a chunk, not the schema
+  and channel records rosbags puts in it (the schema texts with comments are several KiB).
 
 Durability guarantee of :class:`BagWriter`:
 
@@ -130,6 +130,12 @@ class _CheckedMcapWriter(McapWriter):
         self._chunk_opened_at = time.monotonic()
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[tuple[int, int, str]] = []
+        self._definition_bytes = 0  # schema and channel records in the pending chunk
+
+    def add_msgtype(self, connection: Connection) -> None:
+        before = self.chunk.bio.tell()
+        super().add_msgtype(connection)
+        self._definition_bytes += self.chunk.bio.tell() - before
 
     def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
         """Register a channel with the metadata rosbag2 gives it: the QoS and the type hash."""
@@ -141,7 +147,9 @@ class _CheckedMcapWriter(McapWriter):
             connection.ext.serialization_format, metadata,  # type: ignore[union-attr]
         ))
         self.channel_stats[connection.id] = 0
+        before = self.chunk.bio.tell()
         write_channel(self.chunk.bio, self.channels[-1], self.schemas)
+        self._definition_bytes += self.chunk.bio.tell() - before
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         # Same records and statistics as rosbags' McapWriter.write, packed with one struct
@@ -165,7 +173,7 @@ class _CheckedMcapWriter(McapWriter):
         # Message record: opcode 0x05, length, channel id, sequence 0, log and publish time.
         bio.write(_MESSAGE_HEADER.pack(0x05, 22 + len(data), connection.id, 0, timestamp, timestamp))
         bio.write(data)
-        if bio.tell() >= self.chunk_size or (
+        if bio.tell() - self._definition_bytes >= self.chunk_size or (
             self.flush_interval_s is not None
             and time.monotonic() - self._chunk_opened_at >= self.flush_interval_s
         ):
@@ -176,7 +184,7 @@ class _CheckedMcapWriter(McapWriter):
         chunk = self.chunk
         records = chunk.bio.getvalue()
         data = compress(records, self.compression)
-        # A chunk of schemas and channels only (written on open) spans no time: say 0 .. 0.
+        # A chunk of schemas and channels only (topics added, no message since) spans no time.
         start, end = (chunk.message_start_time, chunk.message_end_time) if chunk.msgs else (0, 0)
         head = (
             _CHUNK_HEAD.pack(start, end, len(records), zlib.crc32(records))
@@ -204,6 +212,7 @@ class _CheckedMcapWriter(McapWriter):
             + _U64.pack(len(data)) + _U64.pack(len(records))
         )
         self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        self._definition_bytes = 0
         bio.flush()
         if self.fsync:
             os.fsync(bio.fileno())
@@ -288,7 +297,7 @@ class BagWriter:
         path: bag directory to create (must not exist); the MCAP file is ``path/NAME.mcap``.
         topics: topic -> message type (``"scan_msgs/msg/MirrorState"``), registered on open.
         typestore: typestore knowing every message type; default :func:`scanner_typestore`.
-        chunk_size: bytes of records after which a chunk is written and flushed,
+        chunk_size: bytes of message records after which a chunk is written and flushed,
             ``MIN_CHUNK_SIZE`` .. ``MAX_CHUNK_SIZE``; the most a SIGKILL can lose.
         flush_interval_s: also close the pending chunk when its first message is older than
             this (wall time, checked on each write); ``None``: size only.
@@ -389,10 +398,6 @@ class BagWriter:
                 self.add_topic(
                     topic, msgtype, offered_qos_profiles=self._initial_qos.get(topic, ())
                 )
-            if self._initial_topics:
-                # The schemas and channels in a chunk of their own, on disk at once: a killed
-                # writer's messages keep their types, and chunk_size counts messages only.
-                storage.close_chunk()
         except BaseException:
             self._abort()
             raise
