@@ -23,7 +23,11 @@ What :class:`BagWriter`'s storage (:class:`_CheckedMcapWriter`) changes:
 - chunks are compressed with ``compression``: ``none`` (default, as rosbag2), ``zstd`` or
   ``lz4`` (MCAP's two compressions);
 - ``run_metadata`` goes into an MCAP Metadata record written and flushed on open, indexed in
-  the summary, and into ``custom_data`` of ``metadata.yaml``.
+  the summary, and into ``custom_data`` of ``metadata.yaml``;
+- each channel's metadata holds ``offered_qos_profiles`` and ``topic_type_hash`` (RIHS01), and
+  each schema is the installed ``.msg`` text with its comments, as rosbag2 writes them
+  (:mod:`.definitions`); ``chunk_size`` counts the message records of a chunk, not the schema
+  and channel records rosbags puts in it (the schema texts with comments are several KiB).
 
 Durability guarantee of :class:`BagWriter`:
 
@@ -61,10 +65,11 @@ from types import TracebackType
 from typing import TYPE_CHECKING
 
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk, write_channel, write_schema
+from rosbags.rosbag2.storage_mcap import Channel, McapWriter, PendingChunk, write_channel, write_schema
 
 from scan_nodes.core.nodeparams import DEFAULT_BAG_COMPRESSION as DEFAULT_COMPRESSION
 
+from .definitions import rosbag2_definition
 from .errors import BagArgumentError, BagError
 from .mcapfile import (
     COMPRESSIONS, FOOTER_BODY, MAGIC, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END,
@@ -125,6 +130,26 @@ class _CheckedMcapWriter(McapWriter):
         self._chunk_opened_at = time.monotonic()
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[tuple[int, int, str]] = []
+        self._definition_bytes = 0  # schema and channel records in the pending chunk
+
+    def add_msgtype(self, connection: Connection) -> None:
+        before = self.chunk.bio.tell()
+        super().add_msgtype(connection)
+        self._definition_bytes += self.chunk.bio.tell() - before
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        """Register a channel with the metadata rosbag2 gives it: the QoS and the type hash."""
+        metadata = string_map({
+            "offered_qos_profiles": offered_qos_profiles, "topic_type_hash": connection.digest,
+        })[_U32.size:]  # rosbags' Channel keeps the map's entries without their length prefix
+        self.channels.append(Channel(
+            connection.id, connection.msgtype, connection.topic,
+            connection.ext.serialization_format, metadata,  # type: ignore[union-attr]
+        ))
+        self.channel_stats[connection.id] = 0
+        before = self.chunk.bio.tell()
+        write_channel(self.chunk.bio, self.channels[-1], self.schemas)
+        self._definition_bytes += self.chunk.bio.tell() - before
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         # Same records and statistics as rosbags' McapWriter.write, packed with one struct
@@ -148,7 +173,7 @@ class _CheckedMcapWriter(McapWriter):
         # Message record: opcode 0x05, length, channel id, sequence 0, log and publish time.
         bio.write(_MESSAGE_HEADER.pack(0x05, 22 + len(data), connection.id, 0, timestamp, timestamp))
         bio.write(data)
-        if bio.tell() >= self.chunk_size or (
+        if bio.tell() - self._definition_bytes >= self.chunk_size or (
             self.flush_interval_s is not None
             and time.monotonic() - self._chunk_opened_at >= self.flush_interval_s
         ):
@@ -159,9 +184,12 @@ class _CheckedMcapWriter(McapWriter):
         chunk = self.chunk
         records = chunk.bio.getvalue()
         data = compress(records, self.compression)
-        head = _CHUNK_HEAD.pack(
-            chunk.message_start_time, chunk.message_end_time, len(records), zlib.crc32(records)
-        ) + prefixed(self.compression) + _U64.pack(len(data))
+        # A chunk of schemas and channels only (topics added, no message since) spans no time.
+        start, end = (chunk.message_start_time, chunk.message_end_time) if chunk.msgs else (0, 0)
+        head = (
+            _CHUNK_HEAD.pack(start, end, len(records), zlib.crc32(records))
+            + prefixed(self.compression) + _U64.pack(len(data))
+        )
         bio = self.bio
         chunk_start = bio.tell()
         bio.write(RECORD_HEADER.pack(OP_CHUNK, len(head) + len(data)))
@@ -178,13 +206,13 @@ class _CheckedMcapWriter(McapWriter):
             bio.write(struct.pack(f"<{len(flat)}Q", *flat))
         offsets = b"".join(index_offsets)
         self._chunk_indexes.append(
-            struct.pack("<QQQQ", chunk.message_start_time, chunk.message_end_time, chunk_start,
-                        chunk_end - chunk_start)
+            struct.pack("<QQQQ", start, end, chunk_start, chunk_end - chunk_start)
             + _U32.pack(len(offsets)) + offsets
             + _U64.pack(bio.tell() - chunk_end) + prefixed(self.compression)
             + _U64.pack(len(data)) + _U64.pack(len(records))
         )
         self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        self._definition_bytes = 0
         bio.flush()
         if self.fsync:
             os.fsync(bio.fileno())
@@ -269,7 +297,7 @@ class BagWriter:
         path: bag directory to create (must not exist); the MCAP file is ``path/NAME.mcap``.
         topics: topic -> message type (``"scan_msgs/msg/MirrorState"``), registered on open.
         typestore: typestore knowing every message type; default :func:`scanner_typestore`.
-        chunk_size: bytes of records after which a chunk is written and flushed,
+        chunk_size: bytes of message records after which a chunk is written and flushed,
             ``MIN_CHUNK_SIZE`` .. ``MAX_CHUNK_SIZE``; the most a SIGKILL can lose.
         flush_interval_s: also close the pending chunk when its first message is older than
             this (wall time, checked on each write); ``None``: size only.
@@ -426,7 +454,9 @@ class BagWriter:
         """Register ``topic`` with message type ``msgtype`` (the bag must be open).
 
         ``msgdef`` (the ``ros2msg`` text) and ``rihs01`` (its type hash) store a definition
-        verbatim instead of generating it from the typestore (used by repair); give both.
+        verbatim (used by repair); give both. Without them the definition is rosbag2's: the
+        installed ``.msg`` files with their comments and rosidl's type hash
+        (:func:`~.definitions.rosbag2_definition`), or the typestore's for a type not installed.
         """
         writer = self._require_open()
         if (msgdef is None) != (rihs01 is None):
@@ -440,6 +470,9 @@ class BagWriter:
             )
         if msgdef is None and msgtype not in self.typestore.fielddefs:
             raise BagError(f"message type {msgtype} of topic {topic} is not in the typestore")
+        if msgdef is None:
+            # As rosbag2 records: the installed .msg text (comments, units) and rosidl's hash.
+            msgdef, rihs01, _ = rosbag2_definition(msgtype, self.typestore)
         try:
             connection = writer.add_connection(
                 topic,
@@ -467,6 +500,20 @@ class BagWriter:
     def topics(self) -> dict[str, str]:
         """Registered topic -> message type."""
         return dict(self._msgtypes)
+
+    def schema_text(self, topic: str) -> str:
+        """The ``ros2msg`` text the bag embeds for registered ``topic`` (its MCAP schema)."""
+        try:
+            return self._connections[topic].msgdef.data
+        except KeyError:
+            raise BagError(f"topic {topic} is not registered; registered: {sorted(self._connections)}") from None
+
+    def type_hash(self, topic: str) -> str:
+        """The RIHS01 type hash the bag stores for registered ``topic``."""
+        try:
+            return self._connections[topic].digest
+        except KeyError:
+            raise BagError(f"topic {topic} is not registered; registered: {sorted(self._connections)}") from None
 
     # -- writing ---------------------------------------------------------------------------
 

@@ -68,6 +68,9 @@ class EngineError(SimError, RuntimeError):
 
 
 GRAPH_CHECK_EVERY = 256  # steps between two looks at the ROS graph (about 10 us per topic)
+# Topics whose publishers rcl makes itself, out of the engine's sight (each node's /rosout logger):
+# their messages cannot be counted, so they are taken as they come and left out of the checks.
+UNCOUNTED_TOPICS = frozenset({"/rosout"})
 
 
 # The entries are read at every step: slots, and rclpy's properties (each a call) read once.
@@ -123,7 +126,8 @@ def _deliver(se: _SubEntry, published: int, limit: int = -1) -> int:
 
     Raises EngineError, before the callback sees it, for a message the engine's nodes cannot
     have published (see the module docstring)."""
-    return deliver(se.box, EngineError, limit=limit, published=published, single=se.single)
+    counted = published if se.topic not in UNCOUNTED_TOPICS else None
+    return deliver(se.box, EngineError, limit=limit, published=counted, single=se.single)
 
 
 def count_publications(pub, counts: dict[str, int]) -> None:
@@ -228,7 +232,7 @@ class LockstepExecutor(Executor):
         if not self._entries:
             return
         node = self._entries[0].node
-        topics = {se.topic for e in self._entries for se in e.subscriptions}
+        topics = {se.topic for e in self._entries for se in e.subscriptions} - UNCOUNTED_TOPICS
         for topic in sorted(topics):
             ours = len(self._tracked_publishers.get(topic, ()))
             found = node.count_publishers(topic)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Iterator
+from typing import TYPE_CHECKING
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -26,6 +27,9 @@ class _NotRead:
 
 
 _NOT_READ = _NotRead()
+
+if TYPE_CHECKING:
+    from scan_nodes.nodes.recorder import MessageSink
 
 
 class BagPlayer(Node):
@@ -52,6 +56,8 @@ class BagPlayer(Node):
         # Read on first use: the players sharing a feed all take their lanes before it is read.
         self._next: RawMessage | None | _NotRead = _NOT_READ
         self.published = dict.fromkeys(wanted, 0)
+        # Sees every message published, beside ROS (./scanner replay --foxglove): a MessageSink.
+        self.sink: MessageSink | None = None
         # In the lockstep engine a timer at the graph's step drives publish_due().
         self._timer = None
 
@@ -59,6 +65,12 @@ class BagPlayer(Node):
         if isinstance(self._next, _NotRead):
             self._next = next(self._messages, None)
         return self._next
+
+    @property
+    def schemas(self) -> dict[str, tuple[str, str]]:
+        """Published topic -> (message type, the ``ros2msg`` text the bag embeds)."""
+        schemas = self._reader.schemas
+        return {t: schemas[t] for t in self.topics}
 
     @property
     def next_time_ns(self) -> int | None:
@@ -75,6 +87,8 @@ class BagPlayer(Node):
         while (msg := self._peek()) is not None and msg.timestamp_ns <= t_ns:
             self._pubs[msg.topic].publish(msg.cdr)
             self.published[msg.topic] += 1
+            if self.sink is not None:
+                self.sink.write(msg.topic, msg.timestamp_ns, msg.cdr)
             n += 1
             self._next = next(self._messages, None)
         return n
