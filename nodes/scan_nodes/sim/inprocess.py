@@ -259,7 +259,7 @@ def run_in_process(
     recorder = None
     stepping = False  # a failure before (a bad parameter, no domain) is raised as it is
     try:
-from scan_nodes.sim.errors import GraphError, SimError
+        with stop_on_signals() as stop, graph_in_process(spec, bag_path=bag_path, domain_id=domain_id, sink=sink) as (executor, nodes):
             recorder = nodes.get("recorder")
             stepping = True
             start = time.perf_counter()
