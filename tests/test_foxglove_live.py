@@ -149,7 +149,7 @@ def test_a_bag_replayed_is_served_from_the_first_subscription(repo: Path, tmp_pa
         finally:
             proc.kill()
     recorded, _ = bag_messages(bag)
-    check_frames_are_the_bags(channels, frames, bag, set(recorded) - {"/clock"})
+    check_frames_are_the_bags(channels, frames, bag, set(recorded))
 
 
 def test_a_port_in_use_is_one_line_naming_foxglove(repo: Path, tmp_path: Path) -> None:

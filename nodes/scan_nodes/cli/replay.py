@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--clock-period", type=float, default=1e-3, metavar="S", help="period of /clock messages in simulated seconds, 1e-05..1 (default 0.001)")
     parser.add_argument("--foxglove", metavar="[HOST:]PORT",
                         help="also serve the bag over the Foxglove WebSocket protocol (default host 127.0.0.1; port 0: any free "
-                             "one, printed); the replay starts when a client subscribes")
+                             "one, printed); the replay starts when a client subscribes; /clock is served as recorded")
     _add_into_arguments(parser)
     return parser
 
@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     player = None
     try:
         try:
-            player = BagPlayer(args.bag, args.topics)
+            player = BagPlayer(args.bag, args.topics, serve_clock=server is not None)
         except (BagError, ValueError) as exc:
             print(f"scanner replay: {exc}", file=sys.stderr)
             return 2

@@ -27,7 +27,11 @@ if TYPE_CHECKING:
 class BagPlayer(Node):
     """Publishes a bag's recorded messages at their recorded times."""
 
-    def __init__(self, bag_path: str, topics: Iterable[str] | None = None, *, name: str = "bag_player", **kwargs) -> None:
+    def __init__(
+        self, bag_path: str, topics: Iterable[str] | None = None, *, name: str = "bag_player", serve_clock: bool = False,
+        **kwargs,
+    ) -> None:
+        """``serve_clock``: also read the bag's ``/clock``, for the :attr:`sink` only (ROS gets the replay's own clock)."""
         super().__init__(name, **kwargs)
         self._reader = BagReader(bag_path, repair=True).open()
         msgtypes = self._reader.msgtypes
@@ -38,7 +42,8 @@ class BagPlayer(Node):
             raise ValueError(f"topics {unknown} are not in bag {bag_path}; it has {', '.join(msgtypes)}")
         self.topics = wanted
         self._pubs = {t: self.create_publisher(message_class(msgtypes[t]), t, GRAPH_QOS) for t in wanted}
-        self._messages: Iterator[RawMessage] = self._reader.iter_raw(wanted)
+        self._served = [*wanted, "/clock"] if serve_clock and "/clock" in msgtypes else wanted
+        self._messages: Iterator[RawMessage] = self._reader.iter_raw(self._served)
         self._next: RawMessage | None = next(self._messages, None)
         self.published = dict.fromkeys(wanted, 0)
         # Sees every message published, beside ROS (./scanner replay --foxglove): a MessageSink.
@@ -48,9 +53,9 @@ class BagPlayer(Node):
 
     @property
     def schemas(self) -> dict[str, tuple[str, str]]:
-        """Published topic -> (message type, the ``ros2msg`` text the bag embeds)."""
+        """Topic given to the sink -> (message type, the ``ros2msg`` text the bag embeds)."""
         schemas = self._reader.schemas
-        return {t: schemas[t] for t in self.topics}
+        return {t: schemas[t] for t in self._served}
 
     @property
     def next_time_ns(self) -> int | None:
@@ -65,8 +70,9 @@ class BagPlayer(Node):
         n = 0
         while self._next is not None and self._next.timestamp_ns <= t_ns:
             msg = self._next
-            self._pubs[msg.topic].publish(msg.cdr)
-            self.published[msg.topic] += 1
+            if msg.topic in self._pubs:  # not the bag's /clock, read for the sink only
+                self._pubs[msg.topic].publish(msg.cdr)
+                self.published[msg.topic] += 1
             if self.sink is not None:
                 self.sink.write(msg.topic, msg.timestamp_ns, msg.cdr)
             n += 1
