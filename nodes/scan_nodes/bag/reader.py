@@ -303,6 +303,11 @@ class RawMessageFeed:
         """Topic -> message type of the bag."""
         return self._reader.msgtypes
 
+    @property
+    def schemas(self) -> dict[str, tuple[str, str]]:
+        """Topic -> (message type, the ``ros2msg`` text the bag embeds)."""
+        return self._reader.schemas
+
     def lane(self, topics: Iterable[str]) -> Iterator[RawMessage]:
         """The messages of ``topics`` (each topic in one lane only)."""
         if self._messages is not None:

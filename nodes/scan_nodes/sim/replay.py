@@ -36,9 +36,11 @@ class BagPlayer(Node):
     """Publishes a bag's recorded messages at their recorded times."""
 
     def __init__(self, bag_path: str, topics: Iterable[str] | None = None, *, name: str = "bag_player",
-                 feed: RawMessageFeed | None = None, **kwargs) -> None:
+                 feed: RawMessageFeed | None = None, serve_clock: bool = False, **kwargs) -> None:
         """``feed``: take the messages from that one pass over the bag (shared with other
-        players, see :class:`~scan_nodes.bag.reader.RawMessageFeed`) instead of opening it."""
+        players, see :class:`~scan_nodes.bag.reader.RawMessageFeed`) instead of opening it.
+        ``serve_clock``: also read the bag's ``/clock``, for the :attr:`sink` only (ROS gets the
+        replay's own clock)."""
         super().__init__(name, **kwargs)
         self._reader: BagReader | None = None
         if feed is None:
@@ -52,7 +54,9 @@ class BagPlayer(Node):
             raise GraphError(f"topics {unknown} are not in bag {bag_path}; it has {', '.join(msgtypes)}")
         self.topics = wanted
         self._pubs = {t: self.create_publisher(message_class(msgtypes[t]), t, GRAPH_QOS) for t in wanted}
-        self._messages: Iterator[RawMessage] = feed.lane(wanted)
+        self._feed = feed
+        self._served = [*wanted, "/clock"] if serve_clock and "/clock" in msgtypes else wanted
+        self._messages: Iterator[RawMessage] = feed.lane(self._served)
         # Read on first use: the players sharing a feed all take their lanes before it is read.
         self._next: RawMessage | None | _NotRead = _NOT_READ
         self.published = dict.fromkeys(wanted, 0)
@@ -68,9 +72,9 @@ class BagPlayer(Node):
 
     @property
     def schemas(self) -> dict[str, tuple[str, str]]:
-        """Published topic -> (message type, the ``ros2msg`` text the bag embeds)."""
-        schemas = self._reader.schemas
-        return {t: schemas[t] for t in self.topics}
+        """Topic given to the sink -> (message type, the ``ros2msg`` text the bag embeds)."""
+        schemas = self._feed.schemas
+        return {t: schemas[t] for t in self._served}
 
     @property
     def next_time_ns(self) -> int | None:
@@ -85,8 +89,9 @@ class BagPlayer(Node):
         """Publish every message recorded at or before ``t_ns`` not yet published."""
         n = 0
         while (msg := self._peek()) is not None and msg.timestamp_ns <= t_ns:
-            self._pubs[msg.topic].publish(msg.cdr)
-            self.published[msg.topic] += 1
+            if msg.topic in self._pubs:  # not the bag's /clock, read for the sink only
+                self._pubs[msg.topic].publish(msg.cdr)
+                self.published[msg.topic] += 1
             if self.sink is not None:
                 self.sink.write(msg.topic, msg.timestamp_ns, msg.cdr)
             n += 1
