@@ -6,9 +6,11 @@ rclpy's publish and take (the floor's calls), rclpy's Python wrappers, the engin
 bookkeeping, the message delivery, timers (rcl readiness, calls, next-call times), clocks (ROS
 time overrides, reading the clock), each node's callbacks with the core they call, the CDR
 codecs, the recorder's writing. Built-in functions (``struct.pack``, ``dict.get``, ...) count
-for the part of the function that called them. cProfile costs about a microsecond per Python
-call, so Python-heavy parts look heavier than they are: the shares, not the absolute figures,
-say where to look; the wall time per step without the profiler is printed beside them.
+for the part of the function that called them. Times are CPU times of the process (all its
+threads, DDS's too; ``time.process_time``), so that a busy machine's waits for a core do not
+count. cProfile costs about a microsecond per Python call, so Python-heavy parts look heavier
+than they are: the shares, not the absolute figures, say where to look; the CPU time per step
+without the profiler is printed beside them.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ PARTS: tuple[tuple[str, str, str], ...] = (
     ("~", "get_now", "clocks"),
     ("rclpy/publisher.py", "*", "rclpy publish (Python)"),
     ("rclpy/", "*", "rclpy other Python"),
+    ("sim/rclpy_internals.py", "publish", "engine: publication counting"),
     ("sim/rclpy_internals.py", "*", "delivery"),
     ("sim/engine.py", "_deliver", "delivery"),
     ("sim/engine.py", "counted", "engine: publication counting"),
@@ -109,14 +112,14 @@ def _run(spec, bag: str, steps: int, profile: cProfile.Profile | None) -> float:
     step_ns = spec.step_ns()
     with graph_in_process(spec, bag_path=bag) as (executor, _nodes):
         executor.step(0)  # the first step (every timer fires) outside the measurement
-        start = time.perf_counter()
+        start = time.process_time()
         if profile is not None:
             profile.enable()
         for k in range(1, steps + 1):
             executor.step(k * step_ns)
         if profile is not None:
             profile.disable()
-        return time.perf_counter() - start
+        return time.process_time() - start
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,14 +129,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     spec = scenario(args.scenario).spec
     spec = spec.with_overrides({}, (args.steps + 1) * spec.step_ns() * 1e-9)
-    profile = cProfile.Profile()
+    profile = cProfile.Profile(time.process_time)
     with tempfile.TemporaryDirectory(prefix="scanner-profile-") as tmp:
         plain = _run(spec, str(Path(tmp) / "plain"), args.steps, None)
         profiled = _run(spec, str(Path(tmp) / "profiled"), args.steps, profile)
     stats = pstats.Stats(profile)
     parts = parts_of(stats)
     total = sum(parts.values())
-    print(f"{args.scenario}: {args.steps} steps, {plain / args.steps * 1e6:.1f} us/step without the profiler, "
+    print(f"{args.scenario}: {args.steps} steps, {plain / args.steps * 1e6:.1f} us/step CPU without the profiler, "
           f"{profiled / args.steps * 1e6:.1f} us/step under cProfile")
     print(f"{'part':<32} {'us/step':>8} {'share':>7}")
     for part, seconds in sorted(parts.items(), key=lambda item: -item[1]):

@@ -263,9 +263,10 @@ class LockstepExecutor(Executor):
             pending = [se for se in entry.subscriptions if not se.tracked or published[se.topic] != se.seen]
             if not timers and not pending:
                 continue
-            clock = entry.clock
-            with clock:
-                clock.set_ros_time_override(now)
+            # The rcl handles are used without rclpy's ``with handle`` (a use count against
+            # destruction by another thread, about 2 us per use on a busy machine): the engine
+            # runs every callback in this one thread, and rcl refuses a destroyed handle itself.
+            entry.clock.set_ros_time_override(now)
             for se in pending:
                 count = published.get(se.topic, 0)
                 # A tracked topic got exactly count - seen messages: take no more than that
@@ -280,15 +281,13 @@ class LockstepExecutor(Executor):
                     # By convention a timer also fires at the instant the run starts (its creation
                     # instant on the simulated clock), so that t = 0 is a control instant like any other.
                     if not first:
-                        with handle:
-                            if not handle.is_timer_ready():
-                                raise EngineError(
-                                    f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
-                                )
-                            handle.call_timer()
+                        if not handle.is_timer_ready():
+                            raise EngineError(
+                                f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
+                            )
+                        handle.call_timer()
                     te.timer.callback()
-                    with handle:
-                        te.next_ns = t_ns + max(int(handle.time_until_next_call()), 1)
+                    te.next_ns = t_ns + max(int(handle.time_until_next_call()), 1)
                 if next_ns is None or te.next_ns < next_ns:
                     next_ns = te.next_ns
             entry.next_ns = 0 if next_ns is None else next_ns

@@ -140,21 +140,23 @@ def counting_publish(pub: Publisher, counts: dict[str, int]) -> Callable[[Any], 
 
     It does what ``Publisher.publish`` does (bytes are published as serialised CDR, a message
     of the publisher's type as a message, anything else is a TypeError), in one Python frame
-    instead of three: the engines count every publication of the graph, 7 per 0.1 ms step."""
+    instead of three: the engines count every publication of the graph, 7 per 0.1 ms step.
+    For the engines' single-threaded stepping only (see the comment inside)."""
     topic = pub.topic_name
     counts.setdefault(topic, 0)
     handle = pub.handle
     publish_raw, publish_message = handle.publish_raw, handle.publish
     msg_type = pub.msg_type
 
+    # Without rclpy's ``with handle`` (a use count against destruction by another thread): the
+    # engines publish from their one thread, and rcl refuses a destroyed publisher itself.
     def publish(msg: Any) -> None:
-        with handle:
-            if type(msg) is bytes:
-                publish_raw(msg)
-            elif isinstance(msg, msg_type):
-                publish_message(msg)
-            else:
-                raise TypeError(f"Expected {msg_type}, got {type(msg)}")
+        if type(msg) is bytes:
+            publish_raw(msg)
+        elif isinstance(msg, msg_type):
+            publish_message(msg)
+        else:
+            raise TypeError(f"Expected {msg_type}, got {type(msg)}")
         counts[topic] += 1
 
     return publish
