@@ -126,3 +126,25 @@ def test_compiled_encoder_writes_the_bytes_of_the_generic_one(cls_index: int) ->
         assert c.encode(values) == c.encode_generic(values), values
     with pytest.raises(ValueError, match="takes"):
         c.encode([0] * (len(c.names) + 1))
+
+
+@pytest.mark.parametrize("cls_index", range(6))
+def test_compiled_decoder_reads_the_values_of_the_generic_one(cls_index: int) -> None:
+    """A compiled ``decode`` (types without sequence fields) gives the generic loop's values,
+    and the same error for truncated bytes."""
+    from scan_nodes.nodes.fastcdr import CdrError, codec
+
+    c = codec(message_classes()[cls_index])
+    rng = random.Random(200 + cls_index)
+    for _ in range(300):
+        data = c.encode(random_values(c, rng))
+        assert same(c.decode(data), c.decode_generic(data))
+        for cut in (1, 3, 7):
+            outcomes = []
+            for decode in (c.decode, c.decode_generic):
+                try:
+                    outcomes.append(decode(data[:-cut]))
+                except CdrError as exc:
+                    outcomes.append(str(exc))
+            assert isinstance(outcomes[0], str) == isinstance(outcomes[1], str), outcomes
+            assert outcomes[0] == outcomes[1] if isinstance(outcomes[0], str) else same(*outcomes), outcomes

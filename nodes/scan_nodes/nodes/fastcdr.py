@@ -109,6 +109,8 @@ class CdrCodec:
         if run:
             self._ops.append(("fixed", _FixedRun(run)))
         self.encode = self._compile_encoder()  # type: ignore[method-assign]  # same bytes, fewer steps
+        if all(op != "sequence" for op, _ in self._ops):  # the hot messages: no sequence field
+            self.decode = self._compile_decoder()  # type: ignore[method-assign]  # same values, fewer steps
 
     def _compile_encoder(self) -> Callable[[Sequence[Any]], bytes]:
         """:meth:`encode` written out for this type (offsets known up to the first string or
@@ -169,6 +171,46 @@ class CdrCodec:
         lines.append(f"    return b''.join(({', '.join(parts)},))")
         exec("\n".join(lines), env)  # noqa: S102 - code generated from the message's own field list
         return env["encode"]
+
+    def _compile_decoder(self) -> Callable[[bytes], tuple]:
+        """:meth:`decode` written out for a type without sequence fields, as
+        :meth:`_compile_encoder` does for ``encode`` (a test holds it to the generic loop)."""
+        env: dict[str, Any] = {"_HEAD": ENCAPSULATION_LE[:2], "_U32": struct.Struct("<I"), "_error": struct.error,
+                               "_header_error": self._header_error, "_malformed": self._malformed}
+        lines = ["def decode(data):", "    if data[:2] != _HEAD:", "        _header_error(data)", "    try:"]
+        parts = []
+        static: int | None = 0
+        for k, (op, arg) in enumerate(self._ops):
+            if op == "fixed":
+                if static is not None:
+                    env[f"_F{k}"] = arg.structs[static & 7]
+                    lines.append(f"        a{k} = _F{k}.unpack_from(data, {4 + static})")
+                    static += arg.structs[static & 7].size
+                else:
+                    env[f"_F{k}"] = arg.structs
+                    env[f"_Z{k}"] = tuple(st.size for st in arg.structs)
+                    lines.append(f"        a{k} = _F{k}[off & 7].unpack_from(data, 4 + off)")
+                    lines.append(f"        off += _Z{k}[off & 7]")
+                parts.append(f"a{k}")
+            else:  # a string
+                if static is not None:
+                    lines.append(f"        off = {static + -static % 4}")
+                    static = None
+                else:
+                    lines.append("        off += -off % 4")
+                lines.append("        (n,) = _U32.unpack_from(data, 4 + off)")
+                lines.append(f"        a{k} = (bytes(data[off + 8 : off + 8 + n - 1]).decode(),)")
+                lines.append("        off += 4 + n")
+                parts.append(f"a{k}")
+        lines += ["    except _error as exc:", "        _malformed(exc)", f"    return {' + '.join(parts) or '()'}"]
+        exec("\n".join(lines), env)  # noqa: S102 - code generated from the message's own field list
+        return env["decode"]
+
+    def _header_error(self, data: bytes) -> None:
+        raise CdrError(f"{self.msg_class.__name__}: not little-endian CDR (header {bytes(data[:4]).hex()})")
+
+    def _malformed(self, exc: Exception) -> None:
+        raise CdrError(f"{self.msg_class.__name__}: truncated or malformed CDR ({exc})") from None
 
     def _length_error(self, values: Sequence[Any]) -> None:
         raise CdrError(f"{self.msg_class.__name__} takes {len(self.names)} values ({', '.join(self.names)}), got {len(values)}")
@@ -247,7 +289,14 @@ class CdrCodec:
         return b"".join(parts)
 
     def decode(self, data: bytes) -> tuple:
-        """The flat values of a CDR message (with encapsulation header)."""
+        """The flat values of a CDR message (with encapsulation header).
+
+        A codec of a type without sequence fields replaces this with its compiled form
+        (:meth:`_compile_decoder`); this loop is the reference (:meth:`decode_generic`)."""
+        return self.decode_generic(data)
+
+    def decode_generic(self, data: bytes) -> tuple:
+        """The flat values of a CDR message, by the generic loop over the fields."""
         if data[:2] != ENCAPSULATION_LE[:2]:
             raise CdrError(f"{self.msg_class.__name__}: not little-endian CDR (header {bytes(data[:4]).hex()})")
         out: list[Any] = []
