@@ -41,6 +41,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from scan_nodes.sim.scenarios import scenario
 
@@ -127,7 +128,7 @@ def measure_startup(name: str, tmp: str) -> tuple[float, float | None]:
     seen = b""
     first = cpu = None
     while first is None:
-        chunk = proc.stderr.read1(4096)
+        chunk = os.read(proc.stderr.fileno(), 4096)
         if not chunk:
             break
         seen += chunk
@@ -171,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"scanner bench graph: --core-duration must be a number of seconds > 0, got {args.core_duration:g}", file=sys.stderr)
         return 2
     engines = args.engine or ENGINES
-    rows = []
+    rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="scanner-bench-") as tmp:
         for name in args.scenario or SCENARIOS:
             base = scenario(name).spec
@@ -227,9 +228,9 @@ def main(argv: list[str] | None = None) -> int:
         if r.get("x_floor_cpu") is not None:
             print(f"{r['scenario']}: {r['engine']} in one process: {r['x_floor_cpu']:.2f}x the floor's CPU time")
         if "startup_s" in r:
-            cpu = r.get("startup_cpu_s")
+            startup_cpu = r.get("startup_cpu_s")
             print(f"{r['scenario']}: ./scanner sim to the first step: {r['startup_s']:.2f} s"
-                  + (f" ({cpu:.2f} s CPU)" if cpu is not None else ""))
+                  + (f" ({startup_cpu:.2f} s CPU)" if startup_cpu is not None else ""))
     return 0
 
 

@@ -108,9 +108,9 @@ class CdrCodec:
                 raise CdrError(f"{msg_class.__name__}.{name}: field type {kind!r} is not supported by the fast codec")
         if run:
             self._ops.append(("fixed", _FixedRun(run)))
-        self.encode = self._compile_encoder()  # type: ignore[method-assign]  # same bytes, fewer steps
+        self.encode = self._compile_encoder()  # type: ignore[method-assign,assignment]  # same bytes, fewer steps
         if all(op != "sequence" for op, _ in self._ops):  # the hot messages: no sequence field
-            self.decode = self._compile_decoder()  # type: ignore[method-assign]  # same values, fewer steps
+            self.decode = self._compile_decoder()  # type: ignore[method-assign,assignment]  # same values, fewer steps
 
     def _compile_encoder(self) -> Callable[[Sequence[Any]], bytes]:
         """:meth:`encode` written out for this type (offsets known up to the first string or

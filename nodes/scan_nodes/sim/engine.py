@@ -112,8 +112,8 @@ class Traffic:
 
     steps: int
     published: dict[str, int]
-    publishers: tuple[tuple[str, type, Any], ...]
-    takes: tuple[tuple[str, type, Any, int], ...]
+    publishers: tuple[tuple[str, Any, Any], ...]  # (topic, message type, QoS profile)
+    takes: tuple[tuple[str, Any, Any, int], ...]  # (topic, message type, QoS profile, taken)
 
 
 def _deliver(se: _SubEntry, published: int, limit: int = -1) -> int:

@@ -146,7 +146,7 @@ def counting_publish(pub: Publisher, counts: dict[str, int]) -> Callable[[Any], 
     counts.setdefault(topic, 0)
     handle = pub.handle
     publish_raw, publish_message = handle.publish_raw, handle.publish
-    msg_type = pub.msg_type
+    msg_type: Any = pub.msg_type
 
     # Without rclpy's ``with handle`` (a use count against destruction by another thread): the
     # engines publish from their one thread, and rcl refuses a destroyed publisher itself.
