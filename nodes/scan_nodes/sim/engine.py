@@ -81,9 +81,11 @@ class _SubEntry:
     seen: int = -1  # publications on the topic when last drained (-1: never)
     tracked: bool = False  # every publisher of the topic is counted by the engine
     single: bool = False  # the topic has exactly one publisher of the engine's: sequence numbers increase
+    counted: bool = True  # the engine sees every publication of the topic (not so for UNCOUNTED_TOPICS)
 
     def __post_init__(self) -> None:
         self.topic = self.box.topic
+        self.counted = self.topic not in UNCOUNTED_TOPICS
 
 
 @dataclass(slots=True)
@@ -126,8 +128,7 @@ def _deliver(se: _SubEntry, published: int, limit: int = -1) -> int:
 
     Raises EngineError, before the callback sees it, for a message the engine's nodes cannot
     have published (see the module docstring)."""
-    counted = published if se.topic not in UNCOUNTED_TOPICS else None
-    return deliver(se.box, EngineError, limit=limit, published=counted, single=se.single)
+    return deliver(se.box, EngineError, limit=limit, published=published if se.counted else None, single=se.single)
 
 
 def count_publications(pub, counts: dict[str, int]) -> None:
@@ -277,7 +278,7 @@ class LockstepExecutor(Executor):
                 # A tracked topic got exactly count - seen messages: take no more than that
                 # (saves the empty take that would end the loop).
                 deliver(se.box, EngineError, limit=count - se.seen if se.tracked and se.seen >= 0 else -1,
-                        published=count, single=se.single)
+                        published=count if se.counted else None, single=se.single)
                 se.seen = count
             next_ns = None
             for te in timers:
