@@ -258,8 +258,11 @@ class LockstepWorker:
             try:
                 request = decode(line)
                 if isinstance(request, Step):
-                    if abandoned:
-                        continue  # steps after the one given up: the run ends, they are not run
+                    if abandoned or ch.abort_requested():
+                        # Steps after an abort (a node died; up to two windows may be queued
+                        # here): the run ends, they are not run. The abort is read after them.
+                        abandoned = True
+                        continue
                     try:
                         next_due = self._step(request.t_ns, request.expected)
                     except _AbortRequested:

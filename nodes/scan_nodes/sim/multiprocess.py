@@ -4,8 +4,8 @@ Each node is started as ``ros2 run scan_nodes <exe> --ros-args ...`` would start
 executable found through ``ament_index_python``), on a ROS domain reserved for this run (no
 other run on the machine holds it at the same time), discovery limited to this host, and the
 user's discovery settings removed from the nodes' environment (:mod:`scan_nodes.sim.isolation`);
-a run meant to be seen from outside names its domain (``domain_id``). The coordinator (this process) publishes ``/clock`` and steps the nodes through the
-protocol of :mod:`scan_nodes.sim.protocol` so that the recorded values equal the in-process
+a run meant to be seen from outside names its domain (``domain_id``). The coordinator (this
+process, a :class:`Coordinator`) publishes ``/clock`` and steps the nodes through the protocol of :mod:`scan_nodes.sim.protocol` so that the recorded values equal the in-process
 run's (:mod:`scan_nodes.sim.engine`): in a step, a node sees what the nodes before it in
 :data:`~scan_nodes.sim.graph.NODE_ORDER` published in that step, and the rest one step later.
 
@@ -19,8 +19,12 @@ What makes it fast, each without changing what a node sees:
   schedule: every node publishes exactly one message per topic when its timer fires (a
   controller once it has a state and a demand, which it has from t = 0). A node starts a
   step as soon as its inputs are in, so plants and controllers pipeline through the window
-  without a round trip to this process per step. The answers are checked against the
-  prediction step by step (:meth:`Coordinator.commit`), and a mismatch ends the run naming the node.
+  without a round trip to this process per step. A node answers a window's steps in one
+  send, once it has run them all (one wake-up of this process per window, not per step), and
+  ``WINDOWS_IN_FLIGHT`` windows are sent ahead: while this process checks one window's
+  answers and hands it to the sinks, the nodes already run the next. The answers are checked
+  against the prediction step by step (:meth:`Coordinator.commit`), and a mismatch ends the
+  run naming the node.
 - A sink (a node whose output nobody subscribes to: the recorder) is given the steps of a
   window once every other node has answered them, with exact counts, and may still be
   working on them while the graph runs the next window: it records on the other core. It
@@ -31,8 +35,8 @@ What makes it fast, each without changing what a node sees:
   their steps): when only sinks do, a batch's ``/clock`` messages are published together
   just before the batch is sent, off the critical path.
 - The stepped nodes are pinned to the CPUs in turn (:func:`spread_over_cpus`); workers wait
-  for the coordinator in ``poll`` (see :meth:`~scan_nodes.sim.protocol.LineChannel.fill`), and the coordinator reads
-  every answer that is in once it wakes.
+  for the coordinator in ``poll`` (see :meth:`~scan_nodes.sim.protocol.LineChannel.fill`),
+  and the coordinator reads every answer that is in once it wakes.
 
 Defence in depth: the coordinator knows how many messages each topic gets in each step and
 checks every answer against it; each worker checks that the messages it takes carry the
