@@ -25,7 +25,10 @@ The conversation:
    coordinator in the loop, and answers each with :class:`Done` (``D <published counts>
    <next due ns>``, ``-`` for a node without timers). The window's steps end with
    :class:`WindowEnd` (``W``): the worker sends the answers of the steps it ran then, together
-   (one ``send`` and one wake-up of the coordinator per window, not one per step). The coordinator
+   (one ``send`` and one wake-up of the coordinator per window, not one per step). Two windows
+   are in flight: the next is sent before the answers of the last are in, so the nodes never
+   wait for the coordinator between windows. A step is not started once an :class:`Abort` is
+   in (the worker looks at its socket before each step). The coordinator
    checks every answer against its prediction, step by step, before it counts the step as
    completed; a node is sent only the steps at which one of its timers is due. A sink (the
    recorder) is sent a window's steps, with exact counts, once every other node has answered
