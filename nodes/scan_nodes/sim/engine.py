@@ -40,18 +40,24 @@ the engine's nodes have is a foreign publisher. Either ends the run with an
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import rclpy
 from rclpy.clock import ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
-from rclpy.subscription import Subscription
-from rclpy.time import Time
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 
 from scan_nodes.nodes.common import GRAPH_QOS
 from scan_nodes.nodes.fastcdr import codec
+from scan_nodes.sim.rclpy_internals import (
+    Inbox,
+    counting_publish,
+    deliver,
+    drop_clock_subscription,
+    ros_time_point,
+)
 
 CLOCK = codec(Clock)
 
@@ -63,29 +69,51 @@ class EngineError(RuntimeError):
 GRAPH_CHECK_EVERY = 256  # steps between two looks at the ROS graph (about 10 us per topic)
 
 
-@dataclass
+# The entries are read at every step: slots, and rclpy's properties (each a call) read once.
+@dataclass(slots=True)
 class _SubEntry:
-    sub: Subscription
-    topic: str
+    box: Inbox  # the subscription, and what was taken from it
+    topic: str = ""
     seen: int = -1  # publications on the topic when last drained (-1: never)
     tracked: bool = False  # every publisher of the topic is counted by the engine
     single: bool = False  # the topic has exactly one publisher of the engine's: sequence numbers increase
-    taken: int = 0  # messages taken so far
-    last_sequence: int = 0  # publication sequence number of the last message taken (single only)
+
+    def __post_init__(self) -> None:
+        self.topic = self.box.topic
 
 
-@dataclass
+@dataclass(slots=True)
 class _TimerEntry:
     timer: Timer
     next_ns: int = 0  # next call time on the simulated clock
+    handle: Any = None  # the timer's rcl handle
+
+    def __post_init__(self) -> None:
+        self.handle = self.timer.handle
 
 
-@dataclass
+@dataclass(slots=True)
 class _NodeEntry:
     node: Node
     subscriptions: list[_SubEntry] = field(default_factory=list)
     timers: list[_TimerEntry] = field(default_factory=list)
     next_ns: int = 0  # earliest next call of its timers
+    clock: Any = None  # the rcl handle of the node's ROS clock
+
+    def __post_init__(self) -> None:
+        self.clock = self.node.get_clock().handle
+
+
+@dataclass(frozen=True)
+class Traffic:
+    """The rclpy traffic of the engine's nodes over ``steps`` steps: messages published per
+    topic, every publisher ``(topic, type, QoS)`` and every subscription ``(topic, type, QoS,
+    messages taken)``: what :mod:`scan_nodes.sim.floor` replays to measure rclpy's own cost."""
+
+    steps: int
+    published: dict[str, int]
+    publishers: tuple[tuple[str, type, Any], ...]
+    takes: tuple[tuple[str, type, Any, int], ...]
 
 
 def _deliver(se: _SubEntry, published: int, limit: int = -1) -> int:
@@ -94,49 +122,12 @@ def _deliver(se: _SubEntry, published: int, limit: int = -1) -> int:
 
     Raises EngineError, before the callback sees it, for a message the engine's nodes cannot
     have published (see the module docstring)."""
-    sub = se.sub
-    handle = sub.handle
-    message_only = sub._callback_type is Subscription.CallbackType.MessageOnly
-    taken = 0
-    with handle:
-        while taken != limit:
-            item = handle.take_message(sub.msg_type, sub.raw)
-            if item is None:
-                break
-            taken += 1
-            if se.taken + taken > published:
-                raise EngineError(
-                    f"unexpected message on {se.topic}: a subscription took {se.taken + taken} messages, "
-                    f"the engine's nodes published {published} (another publisher is on the topic)"
-                )
-            if se.single:
-                sequence = item[1].get("publication_sequence_number") or 0
-                if sequence:  # 0: this rmw does not number publications
-                    if sequence <= se.last_sequence:
-                        raise EngineError(
-                            f"unexpected message on {se.topic}: publication {sequence} after {se.last_sequence} "
-                            f"(the topic has one publisher in the engine; another publisher is on it)"
-                        )
-                    se.last_sequence = sequence
-            if message_only:
-                sub.callback(item[0])
-            else:
-                sub.callback(*item)
-    se.taken += taken
-    return taken
+    return deliver(se.box, EngineError, limit=limit, published=published, single=se.single)
 
 
 def count_publications(pub, counts: dict[str, int]) -> None:
     """Make ``pub.publish`` count every message it publishes in ``counts[topic]``."""
-    topic = pub.topic_name
-    counts.setdefault(topic, 0)
-    publish = pub.publish
-
-    def counted(msg) -> None:
-        publish(msg)
-        counts[topic] += 1
-
-    pub.publish = counted
+    pub.publish = counting_publish(pub, counts)
 
 
 class LockstepExecutor(Executor):
@@ -192,13 +183,11 @@ class LockstepExecutor(Executor):
             for pub in e.node.publishers:
                 self._track(pub)
             # The engine sets every clock itself, so the TimeSource's own /clock subscription
-            # would only repeat that (at a cost per node and step): it is left undrained.
-            time_source = getattr(e.node, "_time_source", None)
-            clock_sub = getattr(time_source, "_clock_sub", None)
-            old = {id(se.sub): se for se in e.subscriptions}
-            e.subscriptions = [
-                old.get(id(s)) or _SubEntry(s, s.topic_name) for s in e.node.subscriptions if s is not clock_sub
-            ]
+            # would only repeat that; undrained, it would still cost DDS a delivery per node and
+            # step: it goes.
+            drop_clock_subscription(e.node)
+            old = {id(se.box.sub): se for se in e.subscriptions}
+            e.subscriptions = [old.get(id(s)) or _SubEntry(Inbox(s)) for s in e.node.subscriptions]
             old_timers = {id(te.timer): te for te in e.timers}
             e.timers = [
                 old_timers.get(id(t)) or _TimerEntry(t, self._next_call_ns(t))
@@ -209,9 +198,9 @@ class LockstepExecutor(Executor):
         for e in self._entries:
             for se in e.subscriptions:
                 tracked = len(self._tracked_publishers.get(se.topic, ()))
-                se.tracked = tracked > 0 and se.sub.get_publisher_count() == tracked
+                se.tracked = tracked > 0 and se.box.sub.get_publisher_count() == tracked
                 if not se.single and tracked == 1:  # from now on its sequence numbers increase
-                    se.last_sequence = 0
+                    se.box.last_sequence = 0
                 se.single = tracked == 1
 
     def _next_call_ns(self, timer: Timer) -> int:
@@ -263,7 +252,7 @@ class LockstepExecutor(Executor):
         if self.graph_check_every and self.steps % self.graph_check_every == 0:
             self.check_graph()
         self.now_ns = t_ns
-        now = Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
+        now = ros_time_point(t_ns)
         if self._publish_clock and self._clock_pub is not None:
             self._clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
         published = self._published
@@ -271,25 +260,23 @@ class LockstepExecutor(Executor):
             timers = entry.timers
             if timers and entry.next_ns > t_ns:
                 continue  # lazy delivery: nothing of this node runs in this step
-            pending = [
-                se for se in entry.subscriptions if not se.tracked or published[se.topic] != se.seen
-            ]
+            pending = [se for se in entry.subscriptions if not se.tracked or published[se.topic] != se.seen]
             if not timers and not pending:
                 continue
-            clock = entry.node.get_clock().handle
+            clock = entry.clock
             with clock:
-                clock.set_ros_time_override(now._time_handle)
+                clock.set_ros_time_override(now)
             for se in pending:
                 count = published.get(se.topic, 0)
                 # A tracked topic got exactly count - seen messages: take no more than that
                 # (saves the empty take that would end the loop).
-                _deliver(se, count, count - se.seen if se.tracked and se.seen >= 0 else -1)
+                deliver(se.box, EngineError, limit=count - se.seen if se.tracked and se.seen >= 0 else -1,
+                        published=count, single=se.single)
                 se.seen = count
             next_ns = None
             for te in timers:
                 if te.next_ns <= t_ns:
-                    timer = te.timer
-                    handle = timer.handle
+                    handle = te.handle
                     # By convention a timer also fires at the instant the run starts (its creation
                     # instant on the simulated clock), so that t = 0 is a control instant like any other.
                     if not first:
@@ -299,13 +286,30 @@ class LockstepExecutor(Executor):
                                     f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
                                 )
                             handle.call_timer()
-                    timer.callback()
+                    te.timer.callback()
                     with handle:
                         te.next_ns = t_ns + max(int(handle.time_until_next_call()), 1)
                 if next_ns is None or te.next_ns < next_ns:
                     next_ns = te.next_ns
             entry.next_ns = 0 if next_ns is None else next_ns
         self.steps += 1
+
+    def traffic(self) -> Traffic:
+        """What the engine's nodes published and took so far (see :class:`Traffic`)."""
+        publishers = []
+        for entry in self._entries:
+            for pub in entry.node.publishers:
+                if id(pub) in self._tracked_publishers.get(pub.topic_name, ()):
+                    publishers.append((pub.topic_name, pub.msg_type, pub.qos_profile))
+        return Traffic(
+            steps=self.steps,
+            published=dict(self._published),
+            publishers=tuple(publishers),
+            takes=tuple(
+                (se.topic, se.box.msg_type, se.box.sub.qos_profile, se.box.taken)
+                for entry in self._entries for se in entry.subscriptions
+            ),
+        )
 
     def drain(self) -> None:
         """Deliver every waiting message without running timers (at the end of a run), after a
