@@ -27,7 +27,9 @@ What makes it fast, each without changing what a node sees:
   run naming the node.
 - A sink (a node whose output nobody subscribes to: the recorder) is given the steps of a
   window once every other node has answered them, with exact counts, and may still be
-  working on them while the graph runs the next window: it records on the other core. It
+  working on them while the graph runs the next windows: it records on the other core, at
+  most ``SINK_LAG_STEPS`` behind the steps committed, so that it never falls further behind
+  the publishers than the messages they keep for a late reader (``GRAPH_QOS.depth``). It
   takes each topic only up to its step's count, so its log times equal the stamps; after a
   failure it is given every step all nodes completed, and what was published in steps the
   run did not complete is left out of the bag.
@@ -68,6 +70,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from scan_nodes.nodes.common import GRAPH_QOS
 from scan_nodes.sim.graph import NODE_NAMES, NODE_ORDER, GraphSpec
 from scan_nodes.sim.inprocess import RunFailure, RunSummary, _stop_on_signals, _StopRequest, completed_summary
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment, user_domain_id
@@ -93,8 +96,14 @@ from scan_nodes.sim.protocol import (
 # A sink (the recorder) is sent its steps in batches, one wake-up each, and may still be working
 # on one batch while the graph runs the next: the messages wait in its DDS queue (1000 deep).
 PIPELINE_STEPS = 32  # steps sent to the graph's nodes at once (a window)
-WINDOWS_IN_FLIGHT = 2  # windows sent ahead of the answers; with the recorder up to two windows
-# behind, a topic has at most 5 x 32 messages unacknowledged, well inside the history of 1000
+WINDOWS_IN_FLIGHT = 2  # windows sent ahead of the answers
+# A sink may fall behind the graph's publishers by at most what they keep for a late reader
+# (GRAPH_QOS.depth): a message the sink's transport dropped under load is resent from there, and
+# a message it never gets ends the run. The graph runs up to WINDOWS_IN_FLIGHT windows ahead of
+# the steps committed, so a sink may lag the committed steps by what is left: here one window
+# (3 x 32 = 96 publications per topic unacknowledged at most, within the depth of 100).
+SINK_LAG_STEPS = GRAPH_QOS.depth - 4 - WINDOWS_IN_FLIGHT * PIPELINE_STEPS
+assert SINK_LAG_STEPS >= 0, "the windows in flight alone exceed the publishers' history"
 _WINDOW_END = encode(WindowEnd())
 _SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
 _CLOSE_TIMEOUT_S = 5.0  # a node asked to close that has not exited by then is interrupted
@@ -350,7 +359,6 @@ class Coordinator:
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
 
-        from scan_nodes.nodes.common import GRAPH_QOS
         from scan_nodes.nodes.fastcdr import codec
 
         self.clock_codec = codec(Clock)
@@ -502,7 +510,7 @@ class Coordinator:
         self.check_graph()  # every window, off the nodes' critical path (they run the next one)
         for w in self.sinks:
             self.send_batch(w)
-        self.pump([], self.answer_timeout_s, sink_lag=2 * PIPELINE_STEPS)
+        self.pump([], self.answer_timeout_s, sink_lag=SINK_LAG_STEPS)
 
     def schedule_step(self, k: int) -> None:
         """Queue step ``k`` for the graph nodes due then, with the counts predicted for it."""

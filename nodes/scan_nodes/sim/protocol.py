@@ -32,7 +32,8 @@ The conversation:
    checks every answer against its prediction, step by step, before it counts the step as
    completed; a node is sent only the steps at which one of its timers is due. A sink (the
    recorder) is sent a window's steps, with exact counts, once every other node has answered
-   them, and may lag up to two windows behind.
+   them, and may lag one window behind the steps committed (with two in flight, 96 steps
+   behind the graph's publishers at most: within the 100 messages they keep for a late reader).
 4. Closing: :class:`Close` (``Q <t_ns>``, to sinks: record every step sent, close) or
    :class:`Abort` (``A <t_ns>``, to the others: a step still waiting for its messages is given
    up, the steps after it are not run). The worker answers :class:`Closed`
