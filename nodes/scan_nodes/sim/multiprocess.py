@@ -544,7 +544,24 @@ class Coordinator:
         worker.outstanding += len(worker.batch)
         worker.batch.append(_WINDOW_END)  # answer the steps now, all at once
         data, worker.batch = b"".join(worker.batch), []
-        worker.send_raw(data)
+        try:
+            worker.send_raw(data)
+        except NodeFailure:
+            self._last_words(worker)  # a worker that failed and went says why (its answers are in)
+            raise
+
+    def _last_words(self, worker: _Worker) -> None:
+        """Take what a worker whose socket refused a send said before it went (with windows in
+        flight, a node that failed may be sent the next window before its failure is read):
+        the failure it reported is raised as it is, naming the cause, not as 'is gone'."""
+        assert worker.channel is not None
+        try:
+            while select.select([worker.sock], [], [], 0.1)[0]:
+                worker.channel.fill()
+        except (LockstepError, OSError):  # the end of what it sent
+            pass
+        while worker.outstanding > 0 and worker.channel.has_line():
+            self.receive(worker)
 
     def commit(self) -> None:
         """Check and count the answers of every step all of whose nodes answered, in order;
