@@ -44,7 +44,6 @@ from rclpy.time import Time
 
 from scan_nodes.sim.engine import count_publications
 from scan_nodes.sim.errors import SimError
-from scan_nodes.sim.rclpy_internals import Inbox, WaitSet, deliver, drop_clock_subscription
 from scan_nodes.sim.protocol import (
     Abort,
     Close,
@@ -61,6 +60,7 @@ from scan_nodes.sim.protocol import (
     decode,
     encode,
 )
+from scan_nodes.sim.rclpy_internals import Inbox, WaitSet, deliver, drop_clock_subscription
 
 __all__ = ["LOCKSTEP_ENV", "LockstepError", "LockstepWorker", "lockstep_channel_from_env", "reduce_timer_slack"]
 
@@ -101,7 +101,6 @@ class _AbortRequested(SimError):
 def lockstep_channel_from_env() -> str | None:
     """The coordinator's socket path when this process is stepped by one, else None."""
     return os.environ.get(LOCKSTEP_ENV) or None
-
 
 
 
@@ -219,8 +218,11 @@ class LockstepWorker:
             try:
                 request = decode(line)
                 if isinstance(request, Step):
-                    if abandoned:
-                        continue  # steps after the one given up: the run ends, they are not run
+                    if abandoned or ch.abort_requested():
+                        # Steps after an abort (a node died; up to two windows may be queued
+                        # here): the run ends, they are not run. The abort is read after them.
+                        abandoned = True
+                        continue
                     try:
                         next_due = self._step(request.t_ns, request.expected)
                     except _AbortRequested:

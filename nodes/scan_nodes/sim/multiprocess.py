@@ -4,8 +4,8 @@ Each node is started as ``ros2 run scan_nodes <exe> --ros-args ...`` would start
 executable found through ``ament_index_python``), on a ROS domain reserved for this run (no
 other run on the machine holds it at the same time), discovery limited to this host, and the
 user's discovery settings removed from the nodes' environment (:mod:`scan_nodes.sim.isolation`);
-a run meant to be seen from outside names its domain (``domain_id``). The coordinator (this process) publishes ``/clock`` and steps the nodes through the
-protocol of :mod:`scan_nodes.sim.protocol` so that the recorded values equal the in-process
+a run meant to be seen from outside names its domain (``domain_id``). The coordinator (this
+process, a :class:`Coordinator`) publishes ``/clock`` and steps the nodes through the protocol of :mod:`scan_nodes.sim.protocol` so that the recorded values equal the in-process
 run's (:mod:`scan_nodes.sim.engine`): in a step, a node sees what the nodes before it in
 :data:`~scan_nodes.sim.graph.NODE_ORDER` published in that step, and the rest one step later.
 
@@ -19,11 +19,17 @@ What makes it fast, each without changing what a node sees:
   schedule: every node publishes exactly one message per topic when its timer fires (a
   controller once it has a state and a demand, which it has from t = 0). A node starts a
   step as soon as its inputs are in, so plants and controllers pipeline through the window
-  without a round trip to this process per step. The answers are checked against the
-  prediction step by step (:meth:`Coordinator.commit`), and a mismatch ends the run naming the node.
+  without a round trip to this process per step. A node answers a window's steps in one
+  send, once it has run them all (one wake-up of this process per window, not per step), and
+  ``WINDOWS_IN_FLIGHT`` windows are sent ahead: while this process checks one window's
+  answers and hands it to the sinks, the nodes already run the next. The answers are checked
+  against the prediction step by step (:meth:`Coordinator.commit`), and a mismatch ends the
+  run naming the node.
 - A sink (a node whose output nobody subscribes to: the recorder) is given the steps of a
   window once every other node has answered them, with exact counts, and may still be
-  working on them while the graph runs the next window: it records on the other core. It
+  working on them while the graph runs the next windows: it records on the other core, at
+  most ``SINK_LAG_STEPS`` behind the steps committed, so that it never falls further behind
+  the publishers than the messages they keep for a late reader (``GRAPH_QOS.depth``). It
   takes each topic only up to its step's count, so its log times equal the stamps; after a
   failure it is given every step all nodes completed, and what was published in steps the
   run did not complete is left out of the bag.
@@ -31,8 +37,8 @@ What makes it fast, each without changing what a node sees:
   their steps): when only sinks do, a batch's ``/clock`` messages are published together
   just before the batch is sent, off the critical path.
 - The stepped nodes are pinned to the CPUs in turn (:func:`spread_over_cpus`); workers wait
-  for the coordinator in ``poll`` (see :meth:`~scan_nodes.sim.protocol.LineChannel.fill`), and the coordinator reads
-  every answer that is in once it wakes.
+  for the coordinator in ``poll`` (see :meth:`~scan_nodes.sim.protocol.LineChannel.fill`),
+  and the coordinator reads every answer that is in once it wakes.
 
 Defence in depth: the coordinator knows how many messages each topic gets in each step and
 checks every answer against it; each worker checks that the messages it takes carry the
@@ -64,6 +70,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from scan_nodes.nodes.common import GRAPH_QOS
 from scan_nodes.sim import shm
 from scan_nodes.sim.graph import NODE_NAMES, NODE_ORDER, GraphSpec
 from scan_nodes.sim.inprocess import RunFailure, RunSummary, completed_summary
@@ -91,8 +98,14 @@ from scan_nodes.sim.signals import StopRequest, stop_on_signals
 # A sink (the recorder) is sent its steps in batches, one wake-up each, and may still be working
 # on one batch while the graph runs the next: the messages wait in its DDS queue (1000 deep).
 PIPELINE_STEPS = 32  # steps sent to the graph's nodes at once (a window)
-WINDOWS_IN_FLIGHT = 2  # windows sent ahead of the answers; with the recorder up to two windows
-# behind, a topic has at most 5 x 32 messages unacknowledged, well inside the history of 1000
+WINDOWS_IN_FLIGHT = 2  # windows sent ahead of the answers
+# A sink may fall behind the graph's publishers by at most what they keep for a late reader
+# (GRAPH_QOS.depth): a message the sink's transport dropped under load is resent from there, and
+# a message it never gets ends the run. The graph runs up to WINDOWS_IN_FLIGHT windows ahead of
+# the steps committed, so a sink may lag the committed steps by what is left: here one window
+# (3 x 32 = 96 publications per topic unacknowledged at most, within the depth of 100).
+SINK_LAG_STEPS = GRAPH_QOS.depth - 4 - WINDOWS_IN_FLIGHT * PIPELINE_STEPS
+assert SINK_LAG_STEPS >= 0, "the windows in flight alone exceed the publishers' history"
 _WINDOW_END = encode(WindowEnd())
 _SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
 _CLOSE_TIMEOUT_S = 5.0  # a node asked to close that has not exited by then is interrupted
@@ -351,7 +364,6 @@ class Coordinator:
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
 
-        from scan_nodes.nodes.common import GRAPH_QOS
         from scan_nodes.nodes.fastcdr import codec
 
         self.clock_codec = codec(Clock)
@@ -503,7 +515,7 @@ class Coordinator:
         self.check_graph()  # every window, off the nodes' critical path (they run the next one)
         for w in self.sinks:
             self.send_batch(w)
-        self.pump([], self.answer_timeout_s, sink_lag=2 * PIPELINE_STEPS)
+        self.pump([], self.answer_timeout_s, sink_lag=SINK_LAG_STEPS)
 
     def schedule_step(self, k: int) -> None:
         """Queue step ``k`` for the graph nodes due then, with the counts predicted for it."""
@@ -537,7 +549,24 @@ class Coordinator:
         worker.outstanding += len(worker.batch)
         worker.batch.append(_WINDOW_END)  # answer the steps now, all at once
         data, worker.batch = b"".join(worker.batch), []
-        worker.send_raw(data)
+        try:
+            worker.send_raw(data)
+        except NodeFailure:
+            self._last_words(worker)  # a worker that failed and went says why (its answers are in)
+            raise
+
+    def _last_words(self, worker: _Worker) -> None:
+        """Take what a worker whose socket refused a send said before it went (with windows in
+        flight, a node that failed may be sent the next window before its failure is read):
+        the failure it reported is raised as it is, naming the cause, not as 'is gone'."""
+        assert worker.channel is not None
+        try:
+            while select.select([worker.sock], [], [], 0.1)[0]:
+                worker.channel.fill()
+        except (LockstepError, OSError):  # the end of what it sent
+            pass
+        while worker.outstanding > 0 and worker.channel.has_line():
+            self.receive(worker)
 
     def commit(self) -> None:
         """Check and count the answers of every step all of whose nodes answered, in order;
