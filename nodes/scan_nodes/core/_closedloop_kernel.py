@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 from . import _controller_kernel as _ck
+from . import _sensing_kernel as _ek
 from . import _stickslip_kernel as _sk
 from ._clock import monotonic_ns
 from ._timeoptimal_kernel import WS_OUT_D, WS_OUT_ERR, WS_OUT_NINT, _jit, solve_kernel
@@ -45,6 +46,31 @@ C_TARGET_CURRENT = 16  # the target's third entry
 C_HOLD = 17  # the voltage that holds the target
 CONTROL_ROWS = 18
 
+# ---- rows of the measurement record (one column per sensor instant) --------------------------
+M_ANGLE = 0
+M_CURRENT = 1
+M_ANGLE_VALID = 2  # 1.0 valid
+M_CURRENT_VALID = 3
+MEASUREMENT_ROWS = 4
+
+# ---- rows of the estimate record (one column per control instant) ----------------------------
+E_ANGLE = 0
+E_VELOCITY = 1
+E_CURRENT = 2  # the state's (order 3) or 0 (order 2: the caller forms the quasi-static one)
+E_TORQUE = 3  # 0 without the torque state
+E_USED = 4  # 1.0: the measurement corrected the prediction
+ESTIMATE_ROWS = 5
+
+# ---- the sensor's settings (``sensor`` argument) ----------------------------------------------
+S_ANGLE_SIGMA = 0  # rad
+S_ANGLE_LSB = 1  # rad, 0: not quantized
+S_ANGLE_FULL_SCALE = 2  # rad
+S_CURRENT_SIGMA = 3  # A
+S_CURRENT_LSB = 4  # A
+S_MEASURE_CURRENT = 5  # 1.0: fitted
+S_LATENCY = 6  # whole samples
+SENSOR_SIZE = 7
+
 
 @_jit
 def run_mirror(  # type: ignore[no-untyped-def]
@@ -64,17 +90,41 @@ def run_mirror(  # type: ignore[no-untyped-def]
     last_output,
     plant_record,
     control_record,
+    disturbance,
+    sensor_ticks,
+    sensor,
+    angle_noise,
+    current_noise,
+    estimator_ws,
+    taken,
+    measurement_record,
+    estimate_record,
 ):
     """Steps ``k = 0 .. n_steps``: demand every ``demand_ticks``, plant every ``plant_ticks``
     (``plant_period_s`` each, prepared in ``plant_ws``), controller every ``control_ticks``.
 
     ``demand_samples[j]`` is sample ``j`` of the demand; ``committed``, ``last_sign`` and
     ``last_output`` the controller's initial state. The records must have a column per instant.
+
+    Sensing (``sensor_ticks > 0``: the controller reads the estimate): ``disturbance[j]`` is the
+    torque held over plant step ``j + 1`` (an empty array: none); the sensor samples the latest
+    published state every ``sensor_ticks`` with the standard normals ``angle_noise[j]``,
+    ``current_noise[j]`` of sample ``j``, publishing the one ``taken`` (a scratch record)
+    ``latency`` samples earlier; the estimator (``estimator_ws``) runs at control instants,
+    before the controller, with the latest command and measurement.
     """
     demand = math.nan
     command = 0.0
     ip = 0
     ic = 0
+    im = 0
+    sensing = sensor_ticks > 0
+    disturbed = disturbance.size > 0
+    latency = int(sensor[S_LATENCY]) if sensing else 0
+    m_angle = 0.0
+    m_current = 0.0
+    m_angle_ok = False
+    m_current_ok = False
     for k in range(n_steps + 1):
         if k % demand_ticks == 0:
             demand = demand_samples[k // demand_ticks]
@@ -82,6 +132,8 @@ def run_mirror(  # type: ignore[no-untyped-def]
             if k > 0:
                 if not math.isfinite(command):
                     raise ValueError("voltage must be finite")
+                if disturbed:
+                    plant_ws[_sk.DISTURBANCE] = disturbance[ip - 1]
                 _sk.plant_step(plant_ws, plant_cws, plant_events, command, plant_period_s)
             plant_record[P_ANGLE, ip] = plant_ws[_sk.X]
             plant_record[P_VELOCITY, ip] = plant_ws[_sk.X + 1]
@@ -91,11 +143,52 @@ def run_mirror(  # type: ignore[no-untyped-def]
             plant_record[P_STUCK, ip] = 1.0 if plant_ws[_sk.DIR] == 0.0 else 0.0
             plant_record[P_DEMAND, ip] = demand
             ip += 1
+        if sensing and k % sensor_ticks == 0:
+            # The sensor samples the latest published state (the plant runs before it in a step).
+            a, a_ok = _ek.channel(plant_record[P_ANGLE, ip - 1], sensor[S_ANGLE_SIGMA], angle_noise[im],
+                                  sensor[S_ANGLE_LSB], sensor[S_ANGLE_FULL_SCALE])
+            taken[M_ANGLE, im] = a
+            taken[M_ANGLE_VALID, im] = 1.0 if a_ok else 0.0
+            if sensor[S_MEASURE_CURRENT] != 0.0:
+                c, c_ok = _ek.channel(plant_record[P_CURRENT, ip - 1], sensor[S_CURRENT_SIGMA], current_noise[im],
+                                      sensor[S_CURRENT_LSB], math.inf)
+                taken[M_CURRENT, im] = c
+                taken[M_CURRENT_VALID, im] = 1.0 if c_ok else 0.0
+            else:
+                taken[M_CURRENT, im] = 0.0
+                taken[M_CURRENT_VALID, im] = 0.0
+            if im >= latency:
+                for row in range(MEASUREMENT_ROWS):
+                    measurement_record[row, im] = taken[row, im - latency]
+            else:
+                measurement_record[M_ANGLE, im] = 0.0
+                measurement_record[M_CURRENT, im] = 0.0
+                measurement_record[M_ANGLE_VALID, im] = 0.0
+                measurement_record[M_CURRENT_VALID, im] = 0.0
+            m_angle = measurement_record[M_ANGLE, im]
+            m_current = measurement_record[M_CURRENT, im]
+            m_angle_ok = measurement_record[M_ANGLE_VALID, im] != 0.0
+            m_current_ok = measurement_record[M_CURRENT_VALID, im] != 0.0
+            im += 1
         if k % control_ticks == 0:
-            # The controller measures the latest PUBLISHED state, as the engine's node does.
-            x0 = plant_record[P_ANGLE, ip - 1]
-            x1 = plant_record[P_VELOCITY, ip - 1]
-            x2 = plant_record[P_CURRENT, ip - 1] if int(control_ws[_ck.N]) == 3 else 0.0
+            if sensing:
+                # The estimator runs before the controller: the command held over the last
+                # period and the latest measurement.
+                used = _ek.estimator_step(estimator_ws, command, m_angle, m_current, m_angle_ok, m_current_ok)
+                ns = int(estimator_ws[_ek.E_N])
+                x0 = estimator_ws[_ek.E_X]
+                x1 = estimator_ws[_ek.E_X + 1]
+                x2 = estimator_ws[_ek.E_X + 2] if int(control_ws[_ck.N]) == 3 else 0.0
+                estimate_record[E_ANGLE, ic] = x0
+                estimate_record[E_VELOCITY, ic] = x1
+                estimate_record[E_CURRENT, ic] = x2
+                estimate_record[E_TORQUE, ic] = estimator_ws[_ek.E_X + ns - 1] if ns > int(control_ws[_ck.N]) else 0.0
+                estimate_record[E_USED, ic] = 1.0 if used else 0.0
+            else:
+                # The controller measures the latest PUBLISHED state, as the engine's node does.
+                x0 = plant_record[P_ANGLE, ip - 1]
+                x1 = plant_record[P_VELOCITY, ip - 1]
+                x2 = plant_record[P_CURRENT, ip - 1] if int(control_ws[_ck.N]) == 3 else 0.0
             if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2) and math.isfinite(demand)):
                 raise ValueError("measured_state and the demand must be finite")
             s0, s1, s2, f2, hold = _ck.problem(control_ws, x0, x1, x2, demand, committed)

@@ -48,7 +48,8 @@ VOLTAGE = 48  # the voltage held over the last step (0 before the first)
 OUT_CURRENT = 49  # outputs of the current instant, refreshed by every step
 OUT_LINEAR_TORQUE = 50
 OUT_FRICTION_TORQUE = 51
-WS_SIZE = 52
+DISTURBANCE = 52  # external torque T_D (N m) on the inertia, held constant over the step (0: none)
+WS_SIZE = 53
 
 # ---- complex128 workspace layout -------------------------------------------------------------
 C_LAM = 0  # 3: eigenvalues of A
@@ -78,18 +79,21 @@ def new_workspaces() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 # ---- dynamics helpers --------------------------------------------------------------------------
 @_jit
 def _linear_torque(ws, x0, x1, x2, u):  # type: ignore[no-untyped-def]
-    # T_RL = J (a_1 . x + b_1 u)
+    # T_RL = J (a_1 . x + b_1 u) + T_D: every torque but friction's
     acc = 0.0
     acc += ws[A + 3] * x0
     acc += ws[A + 4] * x1
     if int(ws[N]) == 3:
         acc += ws[A + 5] * x2
-    return ws[INERTIA] * (acc + ws[B + 1] * u)
+    torque = ws[INERTIA] * (acc + ws[B + 1] * u)
+    if ws[DISTURBANCE] != 0.0:
+        torque += ws[DISTURBANCE]
+    return torque
 
 
 @_jit
 def _derivative(ws, x0, x1, x2, u, friction):  # type: ignore[no-untyped-def]
-    # dx/dt = A x + B u - e_1 friction / J
+    # dx/dt = A x + B u - e_1 (friction - T_D) / J
     n = int(ws[N])
     y0 = 0.0
     y1 = 0.0
@@ -107,7 +111,7 @@ def _derivative(ws, x0, x1, x2, u, friction):  # type: ignore[no-untyped-def]
             y1 = acc
         else:
             y2 = acc
-    y1 -= friction / ws[INERTIA]
+    y1 -= (friction - ws[DISTURBANCE]) / ws[INERTIA]
     return y0, y1, y2
 
 
@@ -215,8 +219,9 @@ def plant_step(ws, cws, events, u, dt):  # type: ignore[no-untyped-def]
     x1 = ws[X + 1]
     x2 = ws[X + 2]
     if s != 0:
-        # Sliding: exact step with friction s T_C, then prove omega kept its sign.
-        fr = s * tc
+        # Sliding: exact step with friction s T_C (the disturbance enters through friction's
+        # column with the opposite sign), then prove omega kept its sign.
+        fr = s * tc - ws[DISTURBANCE]
         if n == 3:
             n0 = ws[PHI] * x0 + ws[PHI + 1] * x1 + ws[PHI + 2] * x2 + ws[GU] * u + ws[GF] * fr
             n1 = ws[PHI + 3] * x0 + ws[PHI + 4] * x1 + ws[PHI + 5] * x2 + ws[GU + 1] * u + ws[GF + 1] * fr
@@ -236,6 +241,8 @@ def plant_step(ws, cws, events, u, dt):  # type: ignore[no-untyped-def]
         i_inf = -ws[STUCK_GAIN] * u / ws[STUCK_RATE]
         i_end = i_inf + (x2 - i_inf) * ws[STUCK_DECAY]
         torque_end = ws[INERTIA] * (ws[A + 3] * x0 + ws[A + 5] * i_end)
+        if ws[DISTURBANCE] != 0.0:
+            torque_end += ws[DISTURBANCE]
         if -tc <= torque_end <= tc:
             ws[X + 2] = i_end
             store_outputs(ws)
@@ -334,12 +341,15 @@ def _break_time(ws, x0, x1, x2, u, horizon):  # type: ignore[no-untyped-def]
     inertia = ws[INERTIA]
     rate = ws[STUCK_RATE]
     i_inf = -ws[STUCK_GAIN] * u / rate
+    td = ws[DISTURBANCE]
     torque_inf = inertia * (a10 * x0 + a12 * i_inf)
+    if td != 0.0:
+        torque_inf += td
     if -tc <= torque_inf <= tc:
         return False, 0.0, 0
     direction = 1 if torque_inf > tc else -1
-    # Kt i(t) - c phi = direction * T_C with i(t) = i_inf + (i0 - i_inf) e^{rate t}.
-    i_break = (direction * tc / inertia - a10 * x0) / a12
+    # Kt i(t) - c phi + T_D = direction * T_C with i(t) = i_inf + (i0 - i_inf) e^{rate t}.
+    i_break = ((direction * tc - td) / inertia - a10 * x0) / a12
     ratio = (i_break - i_inf) / (x2 - i_inf)
     if not ratio > 0.0:
         return False, 0.0, 0

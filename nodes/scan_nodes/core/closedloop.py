@@ -17,6 +17,17 @@ what the earlier ones published in the same step:
 4. scan geometry (every ``scan_period_s``, only when both mirrors run): the scan point of the
    latest published states.
 
+A mirror whose controller has ``feedback: estimate`` also runs its sensor and estimator (the
+graph's ``<mirror>_sensor`` and ``<mirror>_estimator``), between the plant and the controller:
+
+2a. sensor (every sensor ``period_s``, which must be the controller's): samples the latest
+    published state (:mod:`scan_nodes.core.sensor`);
+2b. estimator (every ``control_period_s``): predicts with the latest command (the voltage held
+    over the last period) and corrects with the latest measurement
+    (:mod:`scan_nodes.core.estimator`); the controller then reads the estimate instead of the state.
+
+The plant's disturbance torque (:mod:`scan_nodes.core.disturbance`) is held over each plant step.
+
 The result keeps every published value: states at plant instants, demand samples, commands
 and controller decisions at control instants, scan points.
 """
@@ -35,8 +46,11 @@ from scan_nodes.core import stickslip
 from scan_nodes.core.actuator import MIRRORS, ActuatorParams, check_choice, linear_model
 from scan_nodes.core.controller import ControllerConfig, TrackingController
 from scan_nodes.core.demand import DemandConfig
+from scan_nodes.core.disturbance import TorqueDisturbance
+from scan_nodes.core.estimator import EstimatorConfig, KalmanEstimator
 from scan_nodes.core.geometry import GeometryConfig, scan_point
 from scan_nodes.core.plant import PlantConfig
+from scan_nodes.core.sensor import Sensor, SensorConfig
 from scan_nodes.core.stickslip import StickSlipPlant
 
 NS_PER_S = 1_000_000_000
@@ -59,6 +73,18 @@ class MirrorScenario:
     friction_tc_nm: float = PlantConfig.friction_tc_nm
     plant_period_s: float | None = None
     plant_physics: ActuatorParams | None = None
+    disturbance_sine_nm: float = PlantConfig.disturbance_sine_nm
+    disturbance_sine_hz: float = PlantConfig.disturbance_sine_hz
+    disturbance_noise_nm: float = PlantConfig.disturbance_noise_nm
+    plant_seed: int = PlantConfig.seed
+    # Used when the controller's feedback is 'estimate' (then both are required).
+    sensor: SensorConfig | None = None
+    estimator: EstimatorConfig | None = None
+
+    @property
+    def sensed(self) -> bool:
+        """The controller reads the estimate: the sensor and the estimator run."""
+        return self.controller.feedback == "estimate"
 
     @property
     def plant_period(self) -> float:
@@ -106,6 +132,19 @@ class MirrorTrace:
     failed: np.ndarray
     terminal_error: np.ndarray
     decisions: list[Any] = field(default_factory=list)  # the ControlDecision objects (kept only on request)
+    disturbance_torque: np.ndarray | None = None  # held over the plant step that ended at t (0 at t = 0); None: no disturbance
+    # sensor output, at sensor instants (None: the loop reads the true state)
+    t_measurement: np.ndarray | None = None
+    measured_angle: np.ndarray | None = None
+    measured_current: np.ndarray | None = None
+    angle_valid: np.ndarray | None = None
+    current_valid: np.ndarray | None = None
+    # estimator output, at control instants
+    estimated_angle: np.ndarray | None = None
+    estimated_velocity: np.ndarray | None = None
+    estimated_current: np.ndarray | None = None
+    estimated_torque: np.ndarray | None = None
+    estimate_used: np.ndarray | None = None
 
 
 @dataclass
@@ -154,6 +193,55 @@ def _instants(ticks: int, n_steps: int, dt_ns: int) -> np.ndarray:
     return np.array([(int(j) * dt_ns) / NS_PER_S for j in k])
 
 
+@dataclass
+class _Sensing:
+    """What a sensed mirror's loop adds to the compiled loop's arguments."""
+
+    disturbance: np.ndarray
+    sensor_ticks: int = 0
+    sensor: np.ndarray = field(default_factory=lambda: np.zeros(_lk.SENSOR_SIZE))
+    angle_noise: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    current_noise: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    estimator_ws: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    n_samples: int = 0
+
+
+def _sensing(ms: MirrorScenario, name: str, n_steps: int, plant_ticks: int, plant_period_ns: int,
+             control_ticks: int, control_period_ns: int, dt_ns: int) -> _Sensing:
+    """The disturbance torques, the sensor's settings and noise and the estimator's workspace of one mirror."""
+    disturbance = TorqueDisturbance(name, ms.disturbance_sine_nm, ms.disturbance_sine_hz, ms.disturbance_noise_nm, ms.plant_seed)
+    torques = disturbance.torques(n_steps // plant_ticks, plant_period_ns) if disturbance.active else np.zeros(0)
+    if not ms.sensed:
+        return _Sensing(torques)
+    sensor_config, estimator_config, controller = ms.sensor, ms.estimator, ms.controller
+    if sensor_config is None or estimator_config is None:
+        raise ValueError(f"{name}: feedback estimate needs the mirror's sensor and estimator")
+    if sensor_config.mirror != name or estimator_config.mirror != name:
+        raise ValueError(f"{name}: the sensor and the estimator must be the {name} mirror's")
+    sensor_ns = _ns(sensor_config.period_s, f"{name} sensor period_s")
+    if sensor_ns != control_period_ns:
+        raise ValueError(f"{name} sensor period_s ({sensor_config.period_s:g} s) must be the controller's control_period_s "
+                         f"({controller.control_period_s:g} s)")
+    model = (estimator_config.design, estimator_config.order, _ns(estimator_config.period_s, f"{name} estimator period_s"))
+    if model != (controller.design, controller.order, control_period_ns):
+        raise ValueError(f"{name}: the estimator's design, order and period_s must be the controller's "
+                         f"({controller.design}, {controller.order}, {controller.control_period_s:g} s), got "
+                         f"({estimator_config.design}, {estimator_config.order}, {estimator_config.period_s:g} s)")
+    sensor = Sensor(sensor_config)
+    n_samples = n_steps // control_ticks + 1
+    angle_noise, current_noise = sensor.noise(n_samples)
+    settings = np.zeros(_lk.SENSOR_SIZE)
+    settings[_lk.S_ANGLE_SIGMA] = math.radians(sensor_config.angle_noise_deg)
+    settings[_lk.S_ANGLE_LSB] = sensor_config.angle_lsb_rad
+    settings[_lk.S_ANGLE_FULL_SCALE] = math.radians(sensor_config.angle_range_deg)
+    settings[_lk.S_CURRENT_SIGMA] = sensor_config.current_noise_a
+    settings[_lk.S_CURRENT_LSB] = sensor_config.current_resolution_a
+    settings[_lk.S_MEASURE_CURRENT] = 1.0 if sensor_config.measure_current else 0.0
+    settings[_lk.S_LATENCY] = sensor_config.latency_steps
+    estimator = KalmanEstimator(estimator_config)
+    return _Sensing(torques, control_ticks, settings, angle_noise, current_noise, estimator.fast_path().copy(), n_samples)
+
+
 def _run_mirror(
     plant: StickSlipPlant,
     controller: TrackingController,
@@ -163,19 +251,28 @@ def _run_mirror(
     plant_ticks: int,
     control_ticks: int,
     plant_period_s: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """One mirror through the compiled loop: ``(plant_record, control_record)`` (rows: ``_closedloop_kernel``)."""
+    sensing: _Sensing | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One mirror through the compiled loop: ``(plant_record, control_record, measurement_record,
+    estimate_record)`` (rows: ``_closedloop_kernel``; the last two empty without sensing)."""
     if controller.config.aim == "next":
         raise ValueError("next_demand_angle is required when aim is 'next'")  # the loop holds the latest sample
+    if sensing is None:
+        sensing = _Sensing(np.zeros(0))
     plant_record = np.empty((_lk.PLANT_ROWS, n_steps // plant_ticks + 1))
     control_record = np.empty((_lk.CONTROL_ROWS, n_steps // control_ticks + 1))
+    measurement_record = np.empty((_lk.MEASUREMENT_ROWS, sensing.n_samples))
+    taken = np.empty((_lk.MEASUREMENT_ROWS, sensing.n_samples))
+    estimate_record = np.empty((_lk.ESTIMATE_ROWS, n_steps // control_ticks + 1 if sensing.sensor_ticks else 0))
     plant_ws, plant_cws, plant_events = plant.fast_path(plant_period_s)
     control_ws, solver_ws, (committed, last_sign, last_output) = controller.fast_path()
     _lk.run_mirror(
         plant_ws, plant_cws, plant_events, control_ws, solver_ws, demand_samples, n_steps, demand_ticks,
         plant_ticks, control_ticks, plant_period_s, committed, last_sign, last_output, plant_record, control_record,
+        sensing.disturbance, sensing.sensor_ticks, sensing.sensor, sensing.angle_noise, sensing.current_noise,
+        sensing.estimator_ws, taken, measurement_record, estimate_record,
     )
-    return plant_record, control_record
+    return plant_record, control_record, measurement_record, estimate_record
 
 
 def _decisions(controller: TrackingController, control_record: np.ndarray) -> list[Any]:
@@ -226,8 +323,25 @@ def simulate(config: ScenarioConfig, keep_decisions: bool = False) -> ClosedLoop
         samples = np.array([float(ms.demand.sample(j)) for j in range(n_steps // demand_ticks + 1)])
         controller = TrackingController(ms.controller)
         plant = StickSlipPlant(linear_model(name, ms.plant_design, ms.plant_order, ms.plant_physics), friction_tc_nm=ms.friction_tc_nm)
-        p, c = _run_mirror(plant, controller, samples, n_steps, demand_ticks, plant_ticks, control_ticks, ms.plant_period)
+        sensing = _sensing(ms, name, n_steps, plant_ticks, plant_ticks * dt_ns, control_ticks, control_ticks * dt_ns, dt_ns)
+        p, c, m, e = _run_mirror(plant, controller, samples, n_steps, demand_ticks, plant_ticks, control_ticks, ms.plant_period, sensing)
         failed = c[_lk.C_FAILED] != 0.0
+        extra: dict[str, Any] = {}
+        if sensing.disturbance.size:
+            extra["disturbance_torque"] = np.concatenate(([0.0], sensing.disturbance))
+        if ms.sensed:
+            t_control = _instants(control_ticks, n_steps, dt_ns)
+            estimated_current = e[_lk.E_CURRENT]
+            if ms.controller.order == 2:  # the simplified model's quasi-static current with the last command
+                physics = linear_model(name, ms.controller.design, 2).params
+                held = np.concatenate(([0.0], c[_lk.C_VOLTAGE][:-1]))
+                estimated_current = (held - physics.Kb * e[_lk.E_VELOCITY]) / physics.Rm
+            extra.update(
+                t_measurement=t_control, measured_angle=m[_lk.M_ANGLE], measured_current=m[_lk.M_CURRENT],
+                angle_valid=m[_lk.M_ANGLE_VALID] != 0.0, current_valid=m[_lk.M_CURRENT_VALID] != 0.0,
+                estimated_angle=e[_lk.E_ANGLE], estimated_velocity=e[_lk.E_VELOCITY], estimated_current=estimated_current,
+                estimated_torque=e[_lk.E_TORQUE], estimate_used=e[_lk.E_USED] != 0.0,
+            )
         mirrors[name] = MirrorTrace(
             name=name, demand_config=ms.demand, phase_shift_deg=float(ms.demand.phase_shift_deg),
             t=_instants(plant_ticks, n_steps, dt_ns), angle=p[_lk.P_ANGLE], velocity=p[_lk.P_VELOCITY],
@@ -238,6 +352,7 @@ def simulate(config: ScenarioConfig, keep_decisions: bool = False) -> ClosedLoop
             saturated=c[_lk.C_SATURATED] != 0.0, first_sign=c[_lk.C_FIRST_SIGN].astype(int),
             total_time=c[_lk.C_TOTAL_TIME], solve_time=c[_lk.C_SOLVE_TIME], fallback=failed.copy(), failed=failed,
             terminal_error=c[_lk.C_TERMINAL_ERROR], decisions=_decisions(controller, c) if keep_decisions else [],
+            **extra,
         )
     scan = None
     if with_scan:
@@ -262,3 +377,10 @@ def warm_up() -> None:
         plant = StickSlipPlant(linear_model("small", "c0", order))
         controller = TrackingController(ControllerConfig("small", order=order, control_period_s=1e-4))
         _run_mirror(plant, controller, np.full(2, 0.01), 40, 40, 1, 1, 1e-4)
+        config = ControllerConfig("small", order=order, control_period_s=1e-4, feedback="estimate")
+        sensed = MirrorScenario(DemandConfig("constant", 1.0), config, sensor=SensorConfig("small", period_s=1e-4),
+                                estimator=EstimatorConfig("small", order=order, period_s=1e-4), disturbance_sine_nm=0.001,
+                                disturbance_sine_hz=50.0)
+        plant = StickSlipPlant(linear_model("small", "c0", order))
+        _run_mirror(plant, TrackingController(config), np.full(2, 0.01), 40, 40, 1, 1, 1e-4,
+                    _sensing(sensed, "small", 40, 1, 100_000, 1, 100_000, 100_000))

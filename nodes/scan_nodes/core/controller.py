@@ -56,6 +56,7 @@ from .timeoptimal import TimeOptimalSolver
 __all__ = [
     "AIMS",
     "BANG_TIE_S",
+    "FEEDBACKS",
     "OUTPUT_RULES",
     "TARGET_MODES",
     "CONTROLLER_DESIGNS",
@@ -67,6 +68,9 @@ __all__ = [
 ]
 
 AIMS = ("latest", "next")
+# What the controller reads as x(t_k): the plant's true state (the report's reading) or the
+# estimator's estimate of it (issue 18: sensors and a Kalman filter in the loop).
+FEEDBACKS = ("state", "estimate")
 OUTPUT_RULES = ("bang", "average", "rounded")  # index = the kernel's RULE_* code
 TARGET_MODES = ("auto", "static", "equilibrium")
 CONTROLLER_DESIGNS = ("c0", "damped")  # real eigenvalues: the time-optimal method applies
@@ -100,6 +104,8 @@ class ControllerConfig:
     computation_delay: bool = param(True, "apply the voltage computed at t_k from t_k + Ts (one period of computation)")
     tie_s: float = param(BANG_TIE_S, "bang rule: a plan's first interval shorter than this counts as already switched", unit="s", low=0.0, high=0.1, high_open=True)
     warm_start: bool = param(True, "warm-start the solver from the previous plan (same plans as cold, faster)")
+    feedback: str = param("state", "what the controller reads: state (the plant's true state, the report's) or estimate "
+                          "(<mirror>/estimate, from the mirror's sensor and estimator)", choices=FEEDBACKS)
 
     def __post_init__(self) -> None:
         check_choice("mirror", self.mirror, MIRRORS)
@@ -110,6 +116,7 @@ class ControllerConfig:
         check_choice("aim", self.aim, AIMS)
         check_choice("output_rule", self.output_rule, OUTPUT_RULES)
         check_choice("target_mode", self.target_mode, TARGET_MODES)
+        check_choice("feedback", self.feedback, FEEDBACKS)
         for name in ("prediction", "computation_delay", "warm_start"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")

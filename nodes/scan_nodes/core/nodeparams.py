@@ -8,7 +8,9 @@ Each node kind's parameters are the fields of a core configuration (:func:`node_
 - ``demand_generator``: ``sample_period_s`` and, per mirror, ``<mirror>.<field>`` of
   :class:`~scan_nodes.core.demand.DemandConfig` (defaults: the report's demands);
 - ``scan_geometry``: :class:`~scan_nodes.core.geometry.GeometryConfig`;
-- ``recorder``: :class:`RecorderConfig`.
+- ``recorder``: :class:`RecorderConfig`;
+- ``sensor``: :class:`~scan_nodes.core.sensor.SensorConfig`;
+- ``estimator``: :class:`~scan_nodes.core.estimator.EstimatorConfig`.
 
 :func:`build_config` turns checked values into that configuration, so the nodes, the run
 description and the pure closed loop all read one table. No ROS import here.
@@ -29,13 +31,14 @@ from .params import STRING_LIST, Param, ParameterError, declared, param, parse_s
 # its own (the controller's brings numba, the plant's scipy: seconds per process under load).
 
 __all__ = [
-    "DEMAND_FIELDS", "GRAPH_TOPICS", "RUN_CUSTOM_DATA_KEY", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "SCHEDULED_CHANGES",
+    "DEMAND_FIELDS", "GRAPH_TOPICS", "SENSING_TOPICS", "sensing_topic", "RUN_CUSTOM_DATA_KEY", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "SCHEDULED_CHANGES",
     "build_config", "mirror_topic", "node_params", "parse_change", "runtime_params",
 ]
 
-NODE_KINDS = ("demand_generator", "plant", "controller", "scan_geometry", "recorder")
+NODE_KINDS = ("demand_generator", "plant", "controller", "scan_geometry", "recorder", "sensor", "estimator")
 # The parameter that sets each timed node kind's timer period (the recorder has no timer).
-TIMER_PERIOD = {"demand_generator": "sample_period_s", "plant": "period_s", "controller": "control_period_s", "scan_geometry": "period_s"}
+TIMER_PERIOD = {"demand_generator": "sample_period_s", "plant": "period_s", "controller": "control_period_s", "scan_geometry": "period_s",
+                "sensor": "period_s", "estimator": "period_s"}
 DEMAND_FIELDS = ("waveform", "amplitude_deg", "frequency_hz", "phase_shift_deg")  # per mirror
 _MIRROR_TOPIC_KINDS = ("demand", "command", "controller_status", "state")
 
@@ -59,6 +62,19 @@ GRAPH_TOPICS: tuple[str, ...] = (
     *(mirror_topic(m, kind) for kind in _MIRROR_TOPIC_KINDS for m in MIRRORS),
     "/scan/point",
 )
+# The topics of a mirror's sensor and estimator (relative names), which run only when the
+# mirror's controller reads the estimate: a recorder records them then (by default).
+SENSING_TOPIC_KINDS = ("measurement", "estimate")
+
+
+def sensing_topic(mirror: str, kind: str) -> str:
+    """``<mirror>/<kind>`` (relative): a mirror's measurement or estimate."""
+    if mirror not in MIRRORS or kind not in SENSING_TOPIC_KINDS:
+        raise ValueError(f"no sensing topic {kind!r} for mirror {mirror!r}")
+    return f"{mirror}/{kind}"
+
+
+SENSING_TOPICS: tuple[str, ...] = tuple(sensing_topic(m, kind) for kind in SENSING_TOPIC_KINDS for m in MIRRORS)
 
 
 @dataclass(frozen=True)
@@ -66,8 +82,9 @@ class RecorderConfig:
     """The recorder node's parameters."""
 
     bag_path: str = param("", "directory of the bag to create (must not exist)", set_by_runner=True)
-    topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record (default: every topic of the graph and /clock)",
-                                    type=STRING_LIST, choices=GRAPH_TOPICS)
+    topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record (default: every topic of the graph and /clock; a run adds "
+                                    "the measurement and estimate of a mirror whose controller reads the estimate)",
+                                    type=STRING_LIST, choices=GRAPH_TOPICS + SENSING_TOPICS)
     compression: str = param(DEFAULT_BAG_COMPRESSION, "chunk compression of the bag (none as rosbag2, zstd, lz4)", choices=BAG_COMPRESSIONS)
     run_description: str = param("", f"the resolved run (a parameter file's text), stored in the bag: an MCAP metadata record "
                                      f"and metadata.yaml custom_data, both {RUN_CUSTOM_DATA_KEY!r}", set_by_runner=True)
@@ -131,6 +148,14 @@ def node_params(kind: str, mirror: str | None = None) -> tuple[Param, ...]:
         return declared(GeometryConfig)
     if kind == "recorder":
         return declared(RecorderConfig)
+    if kind == "sensor":
+        from .sensor import SensorConfig
+
+        return declared(SensorConfig)
+    if kind == "estimator":
+        from .estimator import EstimatorConfig
+
+        return declared(EstimatorConfig)
     raise ValueError(f"unknown node kind {kind!r}; the kinds are {', '.join(NODE_KINDS)}")
 
 
@@ -166,6 +191,14 @@ def build_config(kind: str, values: Mapping[str, Any]) -> Any:
             return GeometryConfig(**values)
         if kind == "recorder":
             return RecorderConfig(**{**values, "topics": tuple(values["topics"])})
+        if kind == "sensor":
+            from .sensor import SensorConfig
+
+            return SensorConfig(**values)
+        if kind == "estimator":
+            from .estimator import EstimatorConfig
+
+            return EstimatorConfig(**values)
     except ParameterError:
         raise
     except (TypeError, ValueError) as exc:

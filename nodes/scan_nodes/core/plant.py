@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 from .actuator import DESIGNS, MIRRORS, NOMINAL_PARAMS, ORDERS, ActuatorParams, LinearModel, check_choice, linear_model
+from .disturbance import TorqueDisturbance
 from .params import FLOAT, declared, param
 from .stickslip import DEFAULT_FRICTION_TC_NM, StickSlipPlant
 
@@ -63,6 +64,12 @@ class PlantConfig:
     torque_constant_nm_per_a: float | None = param(None, "LAT torque sensitivity Kt (default: the report's)", type=FLOAT, unit="N m/A", low=0.0, high=100.0, low_open=True)
     back_emf_vs_per_rad: float | None = param(None, "LAT back-EMF constant Kb (default: the report's)", type=FLOAT, unit="V s/rad", low=0.0, high=100.0)
     inductance_h: float | None = param(None, "LAT winding inductance Lm (default: the report's)", type=FLOAT, unit="H", low=0.0, high=10.0, low_open=True)
+    disturbance_sine_nm: float = param(0.0, "disturbance torque on the mirror: amplitude of its sine (held over each plant step)",
+                                       unit="N m", low=-10.0, high=10.0)
+    disturbance_sine_hz: float = param(0.0, "disturbance torque: frequency of its sine", unit="Hz", low=0.0, high=100_000.0)
+    disturbance_noise_nm: float = param(0.0, "disturbance torque: Gaussian noise standard deviation, one draw per plant step",
+                                        unit="N m", low=0.0, high=10.0)
+    seed: int = param(0, "disturbance noise seed: default_rng([seed, mirror index, 2])", low=0, high=2**31 - 1)
 
     def __post_init__(self) -> None:
         check_choice("mirror", self.mirror, MIRRORS)
@@ -96,6 +103,10 @@ class PlantConfig:
     def model(self) -> LinearModel:
         """The linear model this plant integrates (design correction applied)."""
         return linear_model(self.mirror, self.design, self.order, self.physics)
+
+    def make_disturbance(self) -> TorqueDisturbance:
+        """The disturbance torque of this plant (:mod:`scan_nodes.core.disturbance`)."""
+        return TorqueDisturbance(self.mirror, self.disturbance_sine_nm, self.disturbance_sine_hz, self.disturbance_noise_nm, self.seed)
 
     def make_plant(self) -> StickSlipPlant:
         """A :class:`StickSlipPlant` at rest at ``initial_angle_deg``."""

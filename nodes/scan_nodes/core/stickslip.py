@@ -238,6 +238,22 @@ class StickSlipPlant:
         return self._time_base + self._steps * self._dt
 
     @property
+    def disturbance_nm(self) -> float:
+        """External torque ``T_D`` (N m) on the inertia, held over every following step until changed.
+
+        It adds to ``T_RL`` (so a stuck mirror breaks away when ``|T_RL + T_D|`` leaves the band)
+        and, being constant over a step like the voltage, keeps the step's integration exact.
+        """
+        return float(self._ws[_k.DISTURBANCE])
+
+    @disturbance_nm.setter
+    def disturbance_nm(self, torque_nm: float) -> None:
+        torque_nm = float(torque_nm)
+        if not math.isfinite(torque_nm):
+            raise ValueError(f"disturbance_nm must be finite, got {torque_nm}")
+        self._ws[_k.DISTURBANCE] = torque_nm
+
+    @property
     def voltage(self) -> float:
         """The voltage held during the last step (0 before the first)."""
         return float(self._ws[_k.VOLTAGE])
