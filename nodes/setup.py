@@ -5,7 +5,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "scan_nodes"
-EXECUTABLES = ("demand_generator", "controller", "plant", "scan_geometry", "recorder")
+EXECUTABLES = ("demand_generator", "controller", "plant", "scan_geometry", "recorder", "sensor", "estimator")
 
 setup(
     name=PACKAGE,

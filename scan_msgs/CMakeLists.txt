@@ -11,6 +11,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MirrorState.msg"
   "msg/ControllerStatus.msg"
   "msg/ScanPoint.msg"
+  "msg/MirrorMeasurement.msg"
+  "msg/MirrorEstimate.msg"
   DEPENDENCIES std_msgs
 )
 

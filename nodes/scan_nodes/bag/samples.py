@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from .typesys import SCAN_TOPICS, scanner_typestore
+from .typesys import RECORDABLE_TOPICS, SCAN_TOPICS, scanner_typestore
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -74,12 +74,21 @@ def sample_message(msgtype: str, index: int, typestore: Typestore | None = None)
             terminal_error=1e-15, fallback=index % 5 == 0, failed=index % 7 == 0,
             rejected_inputs=(0, 1, 2**32 - 1)[index % 3],
         )
+    if msgtype == "scan_msgs/msg/MirrorMeasurement":
+        return types[msgtype](header=header, angle=value, current=_special(index), angle_valid=index % 2 == 0,
+                              current_valid=index % 3 == 0)
+    if msgtype == "scan_msgs/msg/MirrorEstimate":
+        return types[msgtype](
+            header=header, angle=value, velocity=_special(index), current=-value, disturbance_torque=_special(index + 1),
+            angle_variance=1e-12, velocity_variance=_special(index + 2), current_variance=0.0,
+            disturbance_torque_variance=-0.0, measurement_used=index % 2 == 1,
+        )
     if msgtype == "scan_msgs/msg/ScanPoint":
         return types[msgtype](
             header=header, x=value, y=_special(index), range=1000.0 + index,
             large_angle=-value, small_angle=_special(index + 2),
         )
-    raise ValueError(f"msgtype must be one of the scanner types {sorted(set(SCAN_TOPICS.values()))}, "
+    raise ValueError(f"msgtype must be one of the scanner types {sorted(set(RECORDABLE_TOPICS.values()))}, "
                      f"got {msgtype!r}")
 
 

@@ -35,9 +35,19 @@ SCAN_TOPICS: dict[str, str] = {
     "/small/state": "scan_msgs/msg/MirrorState",
     "/scan/point": "scan_msgs/msg/ScanPoint",
 }
+# The topics of a mirror's sensor and estimator, which run only when its controller reads the
+# estimate (issue 18; relative names, resolved in the nodes' namespace).
+SENSING_TOPICS: dict[str, str] = {
+    "large/measurement": "scan_msgs/msg/MirrorMeasurement",
+    "small/measurement": "scan_msgs/msg/MirrorMeasurement",
+    "large/estimate": "scan_msgs/msg/MirrorEstimate",
+    "small/estimate": "scan_msgs/msg/MirrorEstimate",
+}
+# Every topic a recorder may record.
+RECORDABLE_TOPICS: dict[str, str] = {**SCAN_TOPICS, **SENSING_TOPICS}
 
 # The scan_msgs message names; a missing file is an error, not a silently smaller typestore.
-SCAN_MSG_NAMES = ("ControllerStatus", "MirrorCommand", "MirrorDemand", "MirrorState", "ScanPoint")
+SCAN_MSG_NAMES = ("ControllerStatus", "MirrorCommand", "MirrorDemand", "MirrorEstimate", "MirrorMeasurement", "MirrorState", "ScanPoint")
 
 
 def _source_tree_msg_dir() -> Path:

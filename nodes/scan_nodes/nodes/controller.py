@@ -14,10 +14,11 @@ import sys
 from collections.abc import Callable
 
 from rclpy.node import Node
-from scan_msgs.msg import ControllerStatus, MirrorCommand, MirrorDemand, MirrorState
+from scan_msgs.msg import ControllerStatus, MirrorCommand, MirrorDemand, MirrorEstimate, MirrorState
 
 from scan_nodes.core.controller import ControllerConfig, TrackingController, warm_up
 from scan_nodes.core.demand import DemandConfig
+from scan_nodes.core.nodeparams import sensing_topic
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
@@ -30,10 +31,12 @@ from scan_nodes.nodes.common import (
 )
 
 STATE = codec(MirrorState)
+ESTIMATE = codec(MirrorEstimate)  # feedback: estimate (angle, velocity, current at the same places)
 COMMAND = codec(MirrorCommand)
 STATUS = codec(ControllerStatus)
 # The node reads and writes these messages as flat tuples by position (see fastcdr).
 STATE.require_fields(("angle", "velocity", "current"), start=3, user="controller")
+ESTIMATE.require_fields(("angle", "velocity", "current"), start=3, user="controller")
 COMMAND.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated"), complete=True, user="controller")
 STATUS.require_fields((
     "header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "first_sign", "intervals", "total_time",
@@ -75,17 +78,20 @@ class ControllerNode(Node):
         self._state: tuple[float, ...] | None = None
         self._demand: MirrorDemand | None = None
         self._order = config.order
-        self._state_topic = f"/{self.mirror}/state"
+        # feedback: estimate reads the estimator's estimate instead of the plant's true state.
+        estimate = config.feedback == "estimate"
+        self._state_codec = ESTIMATE if estimate else STATE
+        self._state_topic = sensing_topic(self.mirror, "estimate") if estimate else f"/{self.mirror}/state"
         self._demand_topic = f"/{self.mirror}/demand"
         self._waiting_said = False
-        self.create_subscription(MirrorState, self._state_topic, self.on_state, GRAPH_QOS, raw=True)
+        self.create_subscription(MirrorEstimate if estimate else MirrorState, self._state_topic, self.on_state, GRAPH_QOS, raw=True)
         self.create_subscription(MirrorDemand, self._demand_topic, self.on_demand, GRAPH_QOS)
         self.command_pub = self.create_publisher(MirrorCommand, f"/{self.mirror}/command", GRAPH_QOS)
         self.status_pub = self.create_publisher(ControllerStatus, f"/{self.mirror}/controller_status", GRAPH_QOS)
         self.create_timer(config.control_period_s, self.on_control_tick)
 
     def on_state(self, data: bytes) -> None:
-        values = STATE.decode(data)
+        values = self._state_codec.decode(data)
         angle, velocity, current = values[3], values[4], values[5]
         # Chained comparisons are False for NaN and out-of-range values alike: only then is the
         # guard asked to say which value is wrong.

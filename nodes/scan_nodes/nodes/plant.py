@@ -44,6 +44,8 @@ class PlantNode(Node):
         self.period_s = config.period_s
         warm_up()  # load (or compile) the plant's kernel now: the first period must not pay it
         self.plant = config.make_plant()
+        self.disturbance = config.make_disturbance()
+        self._disturbed = self.disturbance.active
         self.guard = InputGuard(self)
         self._held_v = 0.0  # at rest with u = 0 until the first command takes effect
         self._pending: list[tuple[int, float]] = []  # (stamp ns, voltage) not yet in effect
@@ -79,6 +81,8 @@ class PlantNode(Node):
     def on_tick(self) -> None:
         t_ns = now_ns(self)
         if self._last_ns is not None:
+            if self._disturbed:  # held over the whole plant step, taken at its start
+                self.plant.disturbance_nm = self.disturbance.torque(self._last_ns)
             self._integrate_to(t_ns)
         self._last_ns = t_ns
         plant = self.plant

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from scan_nodes.bag.errors import BagError
-from scan_nodes.bag.typesys import SCAN_TOPICS
+from scan_nodes.bag.typesys import RECORDABLE_TOPICS
 from scan_nodes.bag.writer import BagWriter
 from scan_nodes.core.nodeparams import RUN_CUSTOM_DATA_KEY, RecorderConfig
 from scan_nodes.nodes.common import ParameterError, Parameters, run_node
@@ -48,7 +48,8 @@ class RecorderNode(Node):
             raise ParameterError("recorder: parameter bag_path must name a directory to create, got ''")
         if Path(bag_path).exists():
             raise ParameterError(f"recorder: parameter bag_path must not exist yet, got {bag_path!r}")
-        self.topics = {t: SCAN_TOPICS[t] for t in topics}
+        # Relative names (the sensing topics) are recorded as the node resolves them, as rosbag2 does.
+        self.topics = {self.resolve_topic_name(t): RECORDABLE_TOPICS[t] for t in topics}
         # In an MCAP metadata record written on open (it survives a killed recorder) and in custom_data.
         run_metadata = {RUN_CUSTOM_DATA_KEY: config.run_description} if config.run_description else None
         try:

@@ -50,3 +50,11 @@ def scan_geometry(args: list[str] | None = None) -> int:
 
 def recorder(args: list[str] | None = None) -> int:
     return run_executable("recorder", args)
+
+
+def sensor(args: list[str] | None = None) -> int:
+    return run_executable("sensor", args)
+
+
+def estimator(args: list[str] | None = None) -> int:
+    return run_executable("estimator", args)

@@ -9,6 +9,16 @@ nodes before it published in that step (see :mod:`scan_nodes.sim.engine`). Deman
 come before the controllers, so a controller at ``t_k`` measures ``x(t_k)`` and the latest
 demand sample; the plants take the controllers' commands of ``t_k`` into effect from ``t_k``
 in the next step; geometry and the recorder come last and see everything.
+
+A mirror whose controller has ``feedback: estimate`` also runs its sensor and estimator (issue
+18); in any other run they do not exist (:meth:`GraphSpec.active_nodes`), so earlier runs keep
+their nodes, topics, step and values. They sit between the plants and the controllers: the
+sensor after its plant samples ``x(t_k)`` in the step it is published (no extra delay); the
+estimator after the sensor corrects with that measurement and, before the controller, still
+holds the controller's command of ``t_{k-1}``: the voltage held over ``[t_{k-1}, t_k)``, which
+its prediction needs; the controller then reads the estimate of ``t_k`` at ``t_k``, as it read
+the state. The estimator's model (``design``, ``order``, ``period_s``) is its controller's, and
+its measurement noise, when 0, the sensor's: the run sets them (:meth:`GraphSpec.runner_values`).
 """
 
 from __future__ import annotations
@@ -20,7 +30,7 @@ from functools import cached_property, reduce
 from typing import Any
 
 from scan_nodes.core.actuator import MIRRORS
-from scan_nodes.core.nodeparams import TIMER_PERIOD, build_config, node_params, parse_change, runtime_params
+from scan_nodes.core.nodeparams import GRAPH_TOPICS, TIMER_PERIOD, build_config, node_params, parse_change, runtime_params, sensing_topic
 from scan_nodes.core.params import Param, ParameterError, did_you_mean, format_value
 from scan_nodes.sim.errors import GraphError
 from scan_nodes.sim.paramfile import ParamFileError, parse_value
@@ -31,6 +41,10 @@ NODE_ORDER: tuple[tuple[str, str], ...] = (
     ("demand_generator", "demand_generator"),
     ("large_plant", "plant"),
     ("small_plant", "plant"),
+    ("large_sensor", "sensor"),
+    ("small_sensor", "sensor"),
+    ("large_estimator", "estimator"),
+    ("small_estimator", "estimator"),
     ("large_controller", "controller"),
     ("small_controller", "controller"),
     ("scan_geometry", "scan_geometry"),
@@ -54,10 +68,15 @@ def node_kind(name: str) -> str:
         raise GraphError(f"unknown node {name}{hint}") from None
 
 
+MIRROR_NODE_SUFFIXES = ("_controller", "_plant", "_sensor", "_estimator")
+# The nodes that run only in a run that uses them (a mirror whose controller reads the estimate).
+SENSING_NODES = tuple(f"{m}_{kind}" for kind in ("sensor", "estimator") for m in MIRRORS)
+
+
 def node_mirror(name: str) -> str | None:
-    """The mirror a ``<mirror>_controller`` / ``<mirror>_plant`` node serves (its name says it)."""
+    """The mirror a ``<mirror>_controller`` / ``_plant`` / ``_sensor`` / ``_estimator`` node serves (its name says it)."""
     prefix = name.split("_", 1)[0]
-    return prefix if prefix in MIRRORS and name.endswith(("_controller", "_plant")) else None
+    return prefix if prefix in MIRRORS and name.endswith(MIRROR_NODE_SUFFIXES) else None
 
 
 def _table(name: str) -> tuple[Param, ...]:
@@ -152,6 +171,17 @@ class GraphSpec:
         object.__setattr__(self, "duration_s", float(d))
         object.__setattr__(self, "changes", tuple(_check_change(text, self.duration_s) for text in self.changes))
         self.step_ns()  # every period whole ns and a multiple of the step
+        for mirror in self.sensed_mirrors():
+            control = full[f"{mirror}_controller"]["control_period_s"]
+            if full[f"{mirror}_sensor"]["period_s"] != control:
+                raise GraphError(
+                    f"{mirror}_sensor.period_s must be {mirror}_controller.control_period_s ({control:g} s): the estimator "
+                    f"corrects at every control instant with a new measurement, got {full[f'{mirror}_sensor']['period_s']:g} s"
+                )
+            try:
+                build_config("estimator", self.runner_values(f"{mirror}_estimator", full[f"{mirror}_estimator"], full))
+            except ParameterError as exc:
+                raise GraphError(f"{mirror}_estimator: {exc}") from None
         for mirror in MIRRORS:
             if full["demand_generator"][f"{mirror}.phase_shift_deg"] == "auto":
                 waveform = full["demand_generator"][f"{mirror}.waveform"]
@@ -160,6 +190,45 @@ class GraphSpec:
                         f"demand_generator.{mirror}.phase_shift_deg is 'auto', which needs a sine or cosine demand; "
                         f"{mirror}.waveform is {waveform!r}"
                     )
+
+    def sensed_mirrors(self) -> tuple[str, ...]:
+        """Mirrors whose controller reads the estimate: their sensor and estimator run."""
+        return tuple(m for m in MIRRORS if self.parameters[f"{m}_controller"]["feedback"] == "estimate")
+
+    def active_nodes(self) -> tuple[str, ...]:
+        """The nodes this run has, in graph order (a sensing node only for a sensed mirror)."""
+        sensed = self.sensed_mirrors()
+        return tuple(n for n in NODE_NAMES if n not in SENSING_NODES or node_mirror(n) in sensed)
+
+    def node_order(self) -> tuple[tuple[str, str], ...]:
+        """``(name, executable)`` of :meth:`active_nodes`, in graph order."""
+        active = self.active_nodes()
+        return tuple(item for item in NODE_ORDER if item[0] in active)
+
+    def runner_values(self, name: str, values: Mapping[str, Any] | None = None,
+                      everything: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+        """Node ``name``'s parameters as the runner gives them: an estimator gets its controller's
+        model and period and, for a 0 measurement noise, its sensor's (noise and LSB); a recorder
+        left at the default topics also records the sensed mirrors' measurement and estimate."""
+        everything = self.parameters if everything is None else everything
+        out = dict(everything[name] if values is None else values)
+        kind = node_kind(name)
+        if kind == "estimator":
+            from scan_nodes.core.sensor import SensorConfig
+
+            mirror = out["mirror"]
+            controller = everything[f"{mirror}_controller"]
+            out.update(design=controller["design"], order=controller["order"], period_s=controller["control_period_s"])
+            sensor = build_config("sensor", everything[f"{mirror}_sensor"])
+            assert isinstance(sensor, SensorConfig)
+            if out["angle_std_deg"] == 0.0:
+                out["angle_std_deg"] = math.degrees(sensor.angle_std_rad)
+            if out["current_std_a"] == 0.0:
+                out["current_std_a"] = sensor.current_std_a
+        elif kind == "recorder" and tuple(out["topics"]) == GRAPH_TOPICS and values is None:
+            sensed = self.sensed_mirrors()
+            out["topics"] = (*GRAPH_TOPICS, *(sensing_topic(m, k) for k in ("measurement", "estimate") for m in sensed))
+        return out
 
     def scheduled_changes(self, name: str) -> tuple[str, ...]:
         """Node ``name``'s scheduled changes, as its ``scheduled_changes`` parameter takes them (``T_S param=value``)."""
@@ -210,18 +279,20 @@ class GraphSpec:
         stored = {"run_description": self.run_description} if node_kind(name) == "recorder" and self.run_description else {}
         if self.scheduled_changes(name):
             stored["scheduled_changes"] = list(self.scheduled_changes(name))
-        for key, value in {**self.resolved().node_parameters(name), **stored, **(extra or {})}.items():
+        resolved = self.resolved()
+        for key, value in {**resolved.runner_values(name), **stored, **(extra or {})}.items():
             args += ["-p", f"{key}:={format_value(value)}"]
         return args
 
     def periods_ns(self) -> dict[str, int]:
         """Timer period of every timed node, in integer nanoseconds."""
         periods = {}
-        for name in NODE_NAMES:
+        for name in self.active_nodes():
             param = TIMER_PERIOD.get(node_kind(name))
             if param is None:
                 continue
-            value = float(self.parameters[name][param])
+            source = self.runner_values(name) if node_kind(name) == "estimator" else self.parameters[name]
+            value = float(source[param])
             ns = round(value * 1e9)
             if ns < 1 or abs(ns - value * 1e9) > 1e-6 * ns:
                 raise GraphError(f"{name}.{param} must be a whole number of nanoseconds, got {value!r} s")

@@ -26,7 +26,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from scan_nodes.sim.engine import LockstepExecutor
-from scan_nodes.sim.graph import NODE_ORDER, GraphSpec
+from scan_nodes.sim.graph import GraphSpec
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment
 
 # Signals that stop a run at the end of a step (SIGHUP: the terminal went away), as SIGTERM does.
@@ -45,6 +45,10 @@ def node_class(executable: str) -> type[Node]:
         from scan_nodes.nodes.scan_geometry import ScanGeometryNode as cls
     elif executable == "recorder":
         from scan_nodes.nodes.recorder import RecorderNode as cls
+    elif executable == "sensor":
+        from scan_nodes.nodes.sensor import SensorNode as cls
+    elif executable == "estimator":
+        from scan_nodes.nodes.estimator import EstimatorNode as cls
     else:
         raise ValueError(f"unknown executable {executable!r}")
     return cls
@@ -150,7 +154,7 @@ def build_nodes(
     """
     built: dict[str, Node] = {}
     try:
-        for name, executable in NODE_ORDER:
+        for name, executable in spec.node_order():
             if nodes is not None and name not in nodes:
                 continue
             extra = {}

@@ -353,7 +353,7 @@ def _run(
         clock_node = Node("sim_clock", context=context)
         clock_pub = clock_node.create_publisher(Clock, "/clock", GRAPH_QOS)
         with _stop_on_signals() as stop:
-            for name, exe in NODE_ORDER:
+            for name, exe in spec.node_order():
                 if exe == "recorder" and bag_path is None:
                     continue
                 extra = {"bag_path": bag_path} if exe == "recorder" else None

@@ -38,6 +38,12 @@ def closedloop_config(spec: GraphSpec) -> ScenarioConfig:
                 f"got {plant.initial_angle_deg!r}"
             )
         physics = plant.physics
+        sensing = {}
+        if mirror in spec.sensed_mirrors():
+            sensing = {
+                "sensor": build_config("sensor", spec.node_parameters(f"{mirror}_sensor")),
+                "estimator": build_config("estimator", spec.runner_values(f"{mirror}_estimator")),
+            }
         mirrors[mirror] = MirrorScenario(
             demand=demands[mirror],
             controller=controller,
@@ -46,6 +52,11 @@ def closedloop_config(spec: GraphSpec) -> ScenarioConfig:
             friction_tc_nm=plant.friction_tc_nm,
             plant_period_s=plant.period_s,
             plant_physics=None if physics == NOMINAL_PARAMS[mirror] else physics,
+            disturbance_sine_nm=plant.disturbance_sine_nm,
+            disturbance_sine_hz=plant.disturbance_sine_hz,
+            disturbance_noise_nm=plant.disturbance_noise_nm,
+            plant_seed=plant.seed,
+            **sensing,
         )
     geometry = build_config("scan_geometry", spec.node_parameters("scan_geometry"))
     return ScenarioConfig(

@@ -69,6 +69,10 @@ def node_outputs(name: str, spec: GraphSpec) -> tuple[str, ...]:
         return (f"/{mirror}/command", f"/{mirror}/controller_status")
     if executable == "scan_geometry":
         return ("/scan/point",)
+    if executable == "sensor":
+        return (f"/{mirror}/measurement",)
+    if executable == "estimator":
+        return (f"/{mirror}/estimate",)
     if executable == RECORDER:
         return ()
     raise GraphError(f"unknown node {name!r}; the graph's nodes are {', '.join(NODE_NAMES)}")

@@ -106,7 +106,7 @@ class RunDescription:
         if self.spec.changes:
             run["changes"] = list(self.spec.changes)
         nodes: dict[str, Mapping[str, Any]] = {RUN_NODE: run}
-        for name in NODE_NAMES:
+        for name in self.spec.active_nodes():  # a sensing node only in a run that has it
             nodes[name] = {p.name: self.spec.parameters[name][p.name] for p in graph_params(name)}
         comments = {
             "demand_generator": {f"{m}.phase_shift_deg": "auto: the lead this loop needs, computed for this run"
