@@ -26,6 +26,8 @@ EXECUTABLES = {
     "plant": ["-p", "mirror:=large", "-p", "friction_tc_nm:=0.1"],
     "scan_geometry": ["-p", "range_m:=150.0"],
     "recorder": [],  # bag_path added per test
+    "sensor": ["-p", "mirror:=small", "-p", "angle_resolution_bits:=12"],
+    "estimator": ["-p", "mirror:=large", "-p", "disturbance:=torque"],
 }
 
 
@@ -122,6 +124,8 @@ def test_a_shutdown_while_the_node_is_starting_is_an_interruption_not_a_tracebac
         ("demand_generator", ["-p", "small.waveform:=triangle"], "small.waveform"),
         ("scan_geometry", ["-p", "range_m:=0.0"], "range_m"),
         ("recorder", [], "bag_path"),
+        ("sensor", ["-p", "latency_s:=0.0015"], "latency_s"),
+        ("estimator", ["-p", "disturbance:=bias"], "disturbance"),
     ],
 )
 def test_bad_parameter_is_refused_at_start_with_its_name(exe: str, args: list[str], expected: str) -> None:

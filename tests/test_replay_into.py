@@ -134,16 +134,18 @@ def test_changed_bound_differs_where_the_open_loop_core_controller_says(bags: di
     assert "DIFFERENT: first at t = 0 s" in text
 
 
-def test_node_outputs_table_matches_the_nodes_publishers() -> None:
-    from scan_nodes.sim.graph import NODE_NAMES
+@pytest.mark.parametrize("name", ["section6", "section7.2-sensed"])
+def test_node_outputs_table_matches_the_nodes_publishers(name: str) -> None:
+    from scan_nodes.sim.graph import NODE_NAMES, SENSING_NODES
     from scan_nodes.sim.inprocess import build_nodes, close_nodes, private_context
     from scan_nodes.sim.replay_into import graph_topics, node_outputs
 
-    spec = spec_of("section6")
+    spec = spec_of(name)
+    sensing = set(SENSING_NODES) if spec.sensed_mirrors() else set()
     with private_context() as context:
         nodes = build_nodes(spec, context, bag_path=None)
         try:
-            assert set(nodes) == set(NODE_NAMES) - {"recorder"}
+            assert set(nodes) == set(NODE_NAMES) - {"recorder"} - (set(SENSING_NODES) - sensing)
             for name, node in nodes.items():
                 assert set(node_outputs(name, spec)) == graph_topics(node)[0], name
         finally:

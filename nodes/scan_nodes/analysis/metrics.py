@@ -149,6 +149,20 @@ def solve_time_stats(solve_time_s: np.ndarray) -> dict[str, float | int]:
     }
 
 
+def error_at_samples(
+    t_sample: np.ndarray, value: np.ndarray, t_state: np.ndarray, truth: np.ndarray, valid: np.ndarray | None = None
+) -> np.ndarray:
+    """``value - truth`` at each sample stamp: the true state held at the stamp (nan where not ``valid``).
+
+    The sensor and the estimator stamp their outputs at plant instants, so the held state is the
+    state of that very instant.
+    """
+    error = np.asarray(value, dtype=float) - held_values(t_state, truth, t_sample)
+    if valid is not None:
+        error = np.where(np.asarray(valid, dtype=bool), error, np.nan)
+    return error
+
+
 def as_dict(obj: object) -> dict:
     """A dataclass result as a plain dict (for JSON)."""
     return asdict(obj)  # type: ignore[arg-type]

@@ -103,6 +103,20 @@ DEFINITIONS: dict[str, tuple[str, str, str]] = {
         "not deterministic), number of statuses with fallback = true and with failed = true.",
         "section 7.2 (the number of problems solved grows with the sampling rate); no figure",
     ),
+    "measurement_error": (
+        "deg, A",
+        "A sensed mirror's measurement (/<mirror>/measurement) minus the true state (/<mirror>/state) at the "
+        "measurement's stamp, for the angle and the current, valid readings only: largest |.| and RMS over the run "
+        "and over the measurements stamped in the steady window. With a latency it includes the delay.",
+        "issue 18 (sensing); no report figure (the report's controllers read the true state)",
+    ),
+    "estimation_error": (
+        "deg, deg/s, A",
+        "A sensed mirror's estimate (/<mirror>/estimate) minus the true state at the estimate's stamp, for the "
+        "angle, the velocity and the current: largest |.| and RMS over the run and over the estimates stamped in "
+        "the steady window.",
+        "issue 18 (sensing); no report figure",
+    ),
     "scan_distance": (
         "m",
         "Distance in the vertical plane between each recorded scan point and the ideal point of the same instant "
@@ -203,7 +217,41 @@ def mirror_metrics(mirror: MirrorRun, steady_start_s: float = mt.DEFAULT_STEADY_
         "fallbacks": int(np.count_nonzero(mirror.fallback)),
         "failures": int(np.count_nonzero(mirror.failed)),
     }
+    out.update(_sensing_metrics(mirror, steady_start))
     return out
+
+
+def _error_stats(error: np.ndarray, t: np.ndarray, steady_start: float | None, scale: float, unit: str) -> dict[str, Any]:
+    steady = t >= (steady_start if steady_start is not None else np.inf) - mt.STAMP_TOLERANCE_S
+
+    def stats(e: np.ndarray) -> dict[str, float | None]:
+        s = mt.ErrorStats.of(e)
+        return {f"max_{unit}": None if not math.isfinite(s.max_abs) else s.max_abs * scale,
+                f"rms_{unit}": None if not math.isfinite(s.rms) else s.rms * scale}
+
+    return {"run": stats(error), "steady": stats(error[steady])}
+
+
+def _sensing_metrics(mirror: MirrorRun, steady_start: float | None) -> dict[str, Any]:
+    """``measurement_error`` and ``estimation_error`` (see :data:`DEFINITIONS`), ``None`` for a mirror on its true state."""
+    s = mirror.sensing
+    if s is None:
+        return {"measurement_error": None, "estimation_error": None}
+    deg = math.degrees(1.0)
+    t_state, tm, te = mirror.t_state, s.t_measurement, s.t_estimate
+    return {
+        "measurement_error": {
+            "angle": _error_stats(mt.error_at_samples(tm, s.measured_angle, t_state, mirror.angle, s.angle_valid), tm, steady_start, deg, "deg"),
+            "current": _error_stats(mt.error_at_samples(tm, s.measured_current, t_state, mirror.current, s.current_valid), tm, steady_start,
+                                    1.0, "a"),
+        },
+        "estimation_error": {
+            "angle": _error_stats(mt.error_at_samples(te, s.estimated_angle, t_state, mirror.angle), te, steady_start, deg, "deg"),
+            "velocity": _error_stats(mt.error_at_samples(te, s.estimated_velocity, t_state, mirror.velocity), te, steady_start, deg,
+                                     "deg_s"),
+            "current": _error_stats(mt.error_at_samples(te, s.estimated_current, t_state, mirror.current), te, steady_start, 1.0, "a"),
+        },
+    }
 
 
 def scan_summary(
@@ -308,6 +356,17 @@ def format_summary(result: dict[str, Any]) -> str:
             f"saturated {_f(r['saturated_share']['run'], '.3f')} of commands (steady {_f(r['saturated_share']['steady'], '.3f')}); "
             f"sticking {st['count']} phases, {st['total_s'] * 1e3:.2f} ms total, {st['steady_count']} in steady state"
         )
+        if r.get("estimation_error") is not None:
+            me, ee = r["measurement_error"], r["estimation_error"]
+
+            def pair(block: dict[str, Any], unit: str, fmt: str = ".2e") -> str:
+                run, steady = block["run"], block["steady"]
+                return (f"run rms {_f(run[f'rms_{unit}'], fmt)} max {_f(run[f'max_{unit}'], fmt)}, "
+                        f"steady rms {_f(steady[f'rms_{unit}'], fmt)} max {_f(steady[f'max_{unit}'], fmt)}")
+
+            lines.append(f"  measurement error: angle {pair(me['angle'], 'deg')} deg; current {pair(me['current'], 'a')} A")
+            lines.append(f"  estimation error:  angle {pair(ee['angle'], 'deg')} deg; current {pair(ee['current'], 'a')} A")
+            lines.append(f"                     velocity {pair(ee['velocity'], 'deg_s')} deg/s")
         sv = c["solve_time"]
         lines.append(
             f"  controller: {c['statuses']} statuses, solve time mean {_f(sv['mean_s'] * 1e6 if sv['count'] else None, '.1f')} us "

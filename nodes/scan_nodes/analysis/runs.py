@@ -69,6 +69,22 @@ class MirrorRun:
     failed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     first_sign: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     total_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sensing: SensingRun | None = None  # only when the controller read the estimate
+
+
+@dataclass
+class SensingRun:
+    """What a sensed mirror's sensor and estimator published (SI units; stamps in s)."""
+
+    t_measurement: np.ndarray
+    measured_angle: np.ndarray
+    measured_current: np.ndarray
+    angle_valid: np.ndarray
+    current_valid: np.ndarray
+    t_estimate: np.ndarray
+    estimated_angle: np.ndarray
+    estimated_velocity: np.ndarray
+    estimated_current: np.ndarray
 
 
 @dataclass
@@ -109,8 +125,19 @@ def topics_of_run() -> list[str]:
     """Every topic the analysis reads."""
     names = []
     for m in MIRROR_NAMES:
-        names += [f"/{m}/demand", f"/{m}/state", f"/{m}/command", f"/{m}/controller_status"]
+        names += [f"/{m}/demand", f"/{m}/state", f"/{m}/command", f"/{m}/controller_status", f"/{m}/measurement", f"/{m}/estimate"]
     return names + ["/scan/point"]
+
+
+def _sensing_from_bag(measurement: dict[str, Any] | None, estimate: dict[str, Any] | None) -> SensingRun | None:
+    if not measurement or not estimate or len(_stamps(measurement)) == 0 or len(_stamps(estimate)) == 0:
+        return None
+    return SensingRun(
+        t_measurement=_stamps(measurement), measured_angle=_arr(measurement, "angle"), measured_current=_arr(measurement, "current"),
+        angle_valid=_arr(measurement, "angle_valid", bool), current_valid=_arr(measurement, "current_valid", bool),
+        t_estimate=_stamps(estimate), estimated_angle=_arr(estimate, "angle"), estimated_velocity=_arr(estimate, "velocity"),
+        estimated_current=_arr(estimate, "current"),
+    )
 
 
 def run_from_bag(path: str | Path) -> Run:
@@ -151,6 +178,7 @@ def run_from_bag(path: str | Path) -> Run:
             failed=_arr(status, "failed", bool) if has_status else np.zeros(0, dtype=bool),
             first_sign=_arr(status, "first_sign", int) if has_status else np.zeros(0, dtype=int),
             total_time=_arr(status, "total_time") if has_status else np.zeros(0),
+            sensing=_sensing_from_bag(topics.get(f"/{m}/measurement"), topics.get(f"/{m}/estimate")),
         )
     if not mirrors:
         raise ValueError(f"bag {path} has no mirror with both /<mirror>/state and /<mirror>/demand messages")
@@ -201,5 +229,11 @@ def run_from_closedloop(result: Any, source: str = "closedloop") -> Run:
             failed=tr.failed,
             first_sign=tr.first_sign,
             total_time=tr.total_time,
+            sensing=None if tr.t_measurement is None else SensingRun(
+                t_measurement=tr.t_measurement, measured_angle=tr.measured_angle, measured_current=tr.measured_current,
+                angle_valid=tr.angle_valid, current_valid=tr.current_valid, t_estimate=tr.t_control,
+                estimated_angle=tr.estimated_angle, estimated_velocity=tr.estimated_velocity,
+                estimated_current=tr.estimated_current,
+            ),
         )
     return Run(mirrors=mirrors, scan=result.scan, source=source, duration_s=float(result.duration_s))

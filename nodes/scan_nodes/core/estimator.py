@@ -38,7 +38,7 @@ from . import _sensing_kernel as _sk
 from .actuator import MIRRORS, ORDERS, LinearModel, check_choice, linear_model
 from .params import declared, param
 
-__all__ = ["ESTIMATOR_DISTURBANCES", "Estimate", "EstimatorConfig", "KalmanEstimator", "steady_state_gain"]
+__all__ = ["ESTIMATOR_DISTURBANCES", "Estimate", "EstimatorConfig", "KalmanEstimator", "steady_state_gain", "warm_up"]
 
 ESTIMATOR_DISTURBANCES = ("none", "torque")
 CONTROLLER_DESIGNS = ("c0", "damped")  # the controller's (real eigenvalues)
@@ -204,3 +204,8 @@ class KalmanEstimator:
         else:
             variance = self._variance_angle
         return Estimate(float(x[0]), float(x[1]), current, torque, variance, used)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the estimator's kernel, so a node's first instant is fast."""
+    _sk.estimator_step(_sk.new_estimator_workspace(), 0.0, 0.0, 0.0, False, False)

@@ -30,7 +30,7 @@ from . import _sensing_kernel as _sk
 from .actuator import MIRRORS, check_choice
 from .params import declared, param
 
-__all__ = ["NOISE_SOURCES", "Measurement", "Sensor", "SensorConfig", "noise_stream"]
+__all__ = ["NOISE_SOURCES", "Measurement", "Sensor", "SensorConfig", "noise_stream", "warm_up"]
 
 NOISE_SOURCES = ("angle", "current", "disturbance")
 MAX_SEED = 2**31 - 1
@@ -146,3 +146,8 @@ class Sensor:
         angle = self._angle_noise.standard_normal(n_samples) if self._angle_noise is not None else np.zeros(n_samples)
         current = self._current_noise.standard_normal(n_samples) if self._current_noise is not None else np.zeros(n_samples)
         return angle, current
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the channel kernel, so a node's first sample is fast."""
+    _sk.channel(0.0, 0.0, 0.0, 0.0, 1.0)

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from rclpy.node import Node
 
 from scan_msgs.msg import MirrorCommand, MirrorEstimate, MirrorMeasurement
-from scan_nodes.core.estimator import EstimatorConfig, KalmanEstimator
+from scan_nodes.core.estimator import EstimatorConfig, KalmanEstimator, warm_up
 from scan_nodes.core.nodeparams import sensing_topic
 from scan_nodes.core.sensor import NOTHING, Measurement
 from scan_nodes.nodes.common import GRAPH_QOS, MAX_ANGLE_RAD, InputGuard, Parameters, now_ns, run_node
@@ -44,6 +44,7 @@ class EstimatorNode(Node):
         config: EstimatorConfig = Parameters(self).config("estimator")
         self.config = config
         self.mirror = config.mirror
+        warm_up()  # load (or compile) the kernel now: the first instant must not pay it
         self.estimator = KalmanEstimator(config)
         self.guard = InputGuard(self)
         self._voltage = 0.0  # at rest with u = 0 until the first command

@@ -14,7 +14,7 @@ from rclpy.node import Node
 
 from scan_msgs.msg import MirrorMeasurement, MirrorState
 from scan_nodes.core.nodeparams import sensing_topic
-from scan_nodes.core.sensor import Sensor, SensorConfig
+from scan_nodes.core.sensor import Sensor, SensorConfig, warm_up
 from scan_nodes.nodes.common import GRAPH_QOS, MAX_ANGLE_RAD, InputGuard, Parameters, now_ns, run_node
 from scan_nodes.nodes.fastcdr import codec
 
@@ -34,6 +34,7 @@ class SensorNode(Node):
         config: SensorConfig = Parameters(self).config("sensor")
         self.config = config
         self.mirror = config.mirror
+        warm_up()  # load (or compile) the kernel now: the first sample must not pay it
         self.sensor = Sensor(config)
         self.guard = InputGuard(self)
         self._state: tuple[float, float] | None = None
