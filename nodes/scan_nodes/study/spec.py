@@ -21,7 +21,13 @@ A study is a YAML file (or the name of one shipped in the package's share folder
         small_plant.friction_tc_nm: {normal: [0.1, 0.02]}
         large_controller.output_rule: {choice: [bang, average]}
         large_plant.inertia_kg_m2: {uniform: [0.9, 1.1], relative: true}   # factors of the nominal value
+        large_sensor.seed: {integers: [0, 2147483647]}    # a whole number in [lo, hi): noise seeds
     metrics: [scan.steady.rms_m]   # optional: what the summary plots (default: summary.DEFAULT_METRICS)
+    threshold:                # optional: the first value of a grid axis from which a metric stays near a reference
+      axis: encoder           # searched in file order (the coarsest design first)
+      reference: {estimator: "true state"}   # the points of one axis' value the others are compared with
+      within: 0.10            # relative: the statistic stays <= (1 + within) x the reference's
+      metrics: [scan.steady.rms_m]
     report:                   # optional: the report's statements, set beside the study's figures
       - section: "5.1.2.2"
         claim: "u0 = 20 V, 1 ms, with friction: accuracy 0.0775 deg"
@@ -57,8 +63,9 @@ from scan_nodes.study.errors import StudyError
 # More points than this need --yes: a typo in a grid (an extra axis, a long list) should not
 # silently start hours of work.
 POINT_LIMIT = 1000
-DISTRIBUTIONS = ("uniform", "normal", "choice")
-TOP_LEVEL_KEYS = ("description", "base", "duration_s", "set", "grid", "monte_carlo", "metrics", "report")
+DISTRIBUTIONS = ("uniform", "normal", "choice", "integers")
+TOP_LEVEL_KEYS = ("description", "base", "duration_s", "set", "grid", "monte_carlo", "metrics", "report", "threshold")
+THRESHOLD_KEYS = ("axis", "reference", "within", "metrics")
 MONTE_CARLO_KEYS = ("samples", "seed", "params")
 CLAIM_KEYS = ("section", "claim", "metric", "where", "printed")
 # Columns of the results table that are not study parameters or metrics.
@@ -109,13 +116,15 @@ class Distribution:
     """How one Monte Carlo parameter is drawn."""
 
     kind: str  # one of DISTRIBUTIONS
-    args: tuple[Scalar, ...]  # uniform: (lo, hi); normal: (mean, sd); choice: the options
+    args: tuple[Scalar, ...]  # uniform: (lo, hi); normal: (mean, sd); choice: the options; integers: [lo, hi)
     relative: bool = False  # numbers are factors of the parameter's nominal value
 
     def draw(self, rng: np.random.Generator, nominal: float | None = None) -> Scalar:
         """One value (``nominal`` is required for a relative distribution)."""
         if self.kind == "choice":
             return self.args[int(rng.integers(len(self.args)))]
+        if self.kind == "integers":
+            return int(rng.integers(int(self.args[0]), int(self.args[1])))
         a, b = (float(x) for x in self.args)
         value = float(rng.uniform(a, b)) if self.kind == "uniform" else float(rng.normal(a, b))
         if self.relative:
@@ -127,6 +136,8 @@ class Distribution:
     def describe(self) -> str:
         if self.kind == "choice":
             return "choice of " + ", ".join(format_value(v) for v in self.args)
+        if self.kind == "integers":
+            return f"a whole number in [{self.args[0]}, {self.args[1]})"
         a, b = self.args
         text = f"uniform in [{a:g}, {b:g}]" if self.kind == "uniform" else f"normal, mean {a:g}, sd {b:g}"
         return text + (" x nominal" if self.relative else "")
@@ -155,6 +166,12 @@ def _distribution(source: str, where: str, spec: Any) -> Distribution:
         if len(set(map(repr, options))) != len(options):
             raise StudyError(f"{source}: {where}: choice lists an option twice: {args!r}")
         return Distribution(kind, options)
+    if kind == "integers":
+        if relative:
+            raise StudyError(f"{source}: {where}: relative applies to uniform and normal, not integers")
+        if len(args) != 2 or not all(isinstance(v, int) and not isinstance(v, bool) for v in args) or not args[0] < args[1]:
+            raise StudyError(f"{source}: {where}: integers takes two whole numbers [lo, hi) with lo < hi, got {args!r}")
+        return Distribution(kind, (int(args[0]), int(args[1])))
     if len(args) != 2 or not all(_is_number(v) for v in args):
         pair = "[lo, hi]" if kind == "uniform" else "[mean, sd]"
         raise StudyError(f"{source}: {where}: {kind} takes two finite numbers {pair}, got {args!r}")
@@ -265,6 +282,46 @@ class Claim:
 
 
 @dataclass(frozen=True)
+class Threshold:
+    """Where along ``axis`` each metric's median and 95 % quantile come within ``within`` of the reference's."""
+
+    axis: str
+    reference_axis: str
+    reference_value: str
+    within: float
+    metrics: tuple[str, ...]
+
+
+def _threshold(source: str, spec: Any, grid: Sequence[Axis]) -> Threshold:
+    if not isinstance(spec, Mapping):
+        raise StudyError(f"{source}: threshold: give axis, reference, within and metrics, got {spec!r}")
+    unknown = sorted(set(map(str, spec)) - set(THRESHOLD_KEYS))
+    if unknown:
+        raise StudyError(f"{source}: threshold: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(THRESHOLD_KEYS)}")
+    axes = {a.name: a for a in grid}
+    axis = spec.get("axis")
+    if axis not in axes:
+        raise StudyError(f"{source}: threshold.axis must name a grid axis ({', '.join(axes) or 'the study has no grid'}), got {axis!r}")
+    reference = spec.get("reference")
+    if not isinstance(reference, Mapping) or len(reference) != 1:
+        raise StudyError(f"{source}: threshold.reference maps one grid axis to its reference value, got {reference!r}")
+    ((ref_axis, ref_value),) = reference.items()
+    if ref_axis not in axes or ref_axis == axis:
+        raise StudyError(f"{source}: threshold.reference must name a grid axis other than {axis}, got {ref_axis!r}")
+    label = axes[ref_axis].label_of(ref_value)
+    if label is None:
+        raise StudyError(f"{source}: threshold.reference {ref_axis}: {ref_value!r} is not one of its values "
+                         f"({', '.join(axes[ref_axis].labels)})")
+    within = spec.get("within")
+    if not _is_number(within) or not within >= 0.0:
+        raise StudyError(f"{source}: threshold.within must be a number >= 0 (relative), got {within!r}")
+    metrics = spec.get("metrics")
+    if not isinstance(metrics, list) or not metrics or not all(isinstance(m, str) and m for m in metrics):
+        raise StudyError(f"{source}: threshold.metrics: give a list of metric columns, e.g. [scan.steady.rms_m]")
+    return Threshold(axis, ref_axis, label, float(within), tuple(metrics))
+
+
+@dataclass(frozen=True)
 class Point:
     """One run of the study: its id, its place in the plan and its parameter values."""
 
@@ -293,6 +350,7 @@ class Study:
     monte_carlo: MonteCarlo | None
     metrics: tuple[str, ...] = ()
     claims: tuple[Claim, ...] = ()
+    threshold: Threshold | None = None
 
     @property
     def grid_size(self) -> int:
@@ -431,8 +489,9 @@ def parse_study(data: Any, source: str, name: str) -> Study:
     if not isinstance(metrics_spec, list) or not all(isinstance(m, str) and m for m in metrics_spec):
         raise StudyError(f"{source}: metrics: give a list of metric columns, e.g. [scan.steady.rms_m]")
     claims = _claims(source, data["report"], grid) if data.get("report") is not None else ()
+    threshold = _threshold(source, data["threshold"], grid) if data.get("threshold") is not None else None
     return Study(name, source, description.strip(), base, None if duration is None else float(duration), fixed, grid, mc,
-                 tuple(metrics_spec), claims)
+                 tuple(metrics_spec), claims, threshold)
 
 
 def shipped_dir() -> Path:

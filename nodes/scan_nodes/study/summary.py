@@ -261,6 +261,73 @@ def _claim_section(plan: Plan, rows: Sequence[Mapping[str, Any]]) -> list[str]:
     return lines + [""]
 
 
+def _statistic(values: Sequence[Any], which: str) -> float | None:
+    xs = [v for v in (_number(x) for x in values) if v is not None]
+    if not xs:
+        return None
+    return float(np.median(xs)) if which == "median" else float(np.percentile(xs, 95))
+
+
+THRESHOLD_STATISTICS = ("median", "95 % quantile")
+
+
+def threshold_answers(study: Study, rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """For every combination of the other axes, metric and statistic (median, 95 % quantile over the
+    samples): the first value of ``threshold.axis`` from which on every later value keeps the
+    statistic within ``within`` of the reference's at the same values of the other axes."""
+    th = study.threshold
+    if th is None:
+        return []
+    cells = _grid_cells(study, _ok(rows))
+    search = study.axis(th.axis)
+    ref_axis = study.axis(th.reference_axis)
+    assert search is not None and ref_axis is not None
+    others = [a for a in study.grid if a.name not in (th.axis, th.reference_axis)]
+    answers = []
+    for combo in itertools.product(*(a.labels for a in others)):
+        fixed = dict(zip((a.name for a in others), combo))
+        for candidate in (v for v in ref_axis.labels if v != th.reference_value):
+            for metric in th.metrics:
+                for which in THRESHOLD_STATISTICS:
+                    ok_from: str | None = None
+                    ratios = []
+                    for value in search.labels:
+                        def stat(ref_value: str) -> float | None:
+                            key = tuple({**fixed, th.axis: value, th.reference_axis: ref_value}[a.name] for a in study.grid)
+                            return _statistic([r.get(metric) for r in cells.get(key, [])], "median" if which == "median" else "p95")
+                        ours, reference = stat(candidate), stat(th.reference_value)
+                        within = ours is not None and reference is not None and ours <= (1.0 + th.within) * reference
+                        ratios.append(None if ours is None or not reference else ours / reference)
+                        if within and ok_from is None:
+                            ok_from = value
+                        elif not within:
+                            ok_from = None
+                    answers.append({"other": fixed, "candidate": candidate, "metric": metric, "statistic": which,
+                                    "from": ok_from, "ratios": ratios})
+    return answers
+
+
+def _threshold_section(study: Study, rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    th = study.threshold
+    if th is None or not _ok(rows):
+        return []
+    search = study.axis(th.axis)
+    assert search is not None
+    lines = ["## Threshold", "",
+             f"The first `{th.axis}` value (in the order {', '.join(search.labels)}) from which on `{th.reference_axis}` = X keeps "
+             f"the statistic of each metric over the samples within {th.within:.0%} of `{th.reference_axis}` = "
+             f"{th.reference_value} at the same other values; 'never' when the last value is not within. The ratios "
+             f"to the reference are listed in the axis' order.", "",
+             f"| {' | '.join(_short(a.name) for a in study.grid if a.name not in (th.axis, th.reference_axis))} | "
+             f"{_short(th.reference_axis)} | metric | statistic | within from | ratio to {th.reference_value} |",
+             "|---" * (5 + len(study.grid) - 2) + "|"]
+    for a in threshold_answers(study, rows):
+        ratios = ", ".join("n/a" if r is None else f"{r:.3f}" for r in a["ratios"])
+        lines.append(f"| {' | '.join(a['other'].values())} | {a['candidate']} | `{a['metric']}` | {a['statistic']} | "
+                     f"**{a['from'] or 'never'}** | {ratios} |")
+    return lines + [""]
+
+
 def _metrics_section(metrics: Sequence[str]) -> list[str]:
     lines = ["## Metrics", ""]
     lines += [f"- `{m}`: {metric_definition(m)}" for m in metrics]
@@ -363,6 +430,7 @@ def write_summary(plan: Plan, rows: Sequence[Mapping[str, Any]], out_dir: str | 
              "## What was run", ""]
     lines += [f"- {line}" for line in describe(study)]
     lines.append("")
+    lines += _threshold_section(study, rows)
     lines += _claim_section(plan, rows)
     claimed = [c.metric for c in study.claims if c.metric not in metrics]
     lines += _metrics_section(list(dict.fromkeys(m for m in metrics + claimed if m in available or not rows)))
