@@ -313,12 +313,12 @@ def _threshold(source: str, spec: Any, grid: Sequence[Axis]) -> Threshold:
         raise StudyError(f"{source}: threshold.reference {ref_axis}: {ref_value!r} is not one of its values "
                          f"({', '.join(axes[ref_axis].labels)})")
     within = spec.get("within")
-    if not _is_number(within) or not within >= 0.0:
+    if isinstance(within, bool) or not isinstance(within, (int, float)) or not (math.isfinite(within) and within >= 0.0):
         raise StudyError(f"{source}: threshold.within must be a number >= 0 (relative), got {within!r}")
     metrics = spec.get("metrics")
     if not isinstance(metrics, list) or not metrics or not all(isinstance(m, str) and m for m in metrics):
         raise StudyError(f"{source}: threshold.metrics: give a list of metric columns, e.g. [scan.steady.rms_m]")
-    return Threshold(axis, ref_axis, label, float(within), tuple(metrics))
+    return Threshold(str(axis), str(ref_axis), label, float(within), tuple(metrics))
 
 
 @dataclass(frozen=True)

@@ -285,17 +285,20 @@ def threshold_answers(study: Study, rows: Sequence[Mapping[str, Any]]) -> list[d
     others = [a for a in study.grid if a.name not in (th.axis, th.reference_axis)]
     answers = []
     for combo in itertools.product(*(a.labels for a in others)):
-        fixed = dict(zip((a.name for a in others), combo))
+        fixed = dict(zip((a.name for a in others), combo, strict=True))
+
+        def stat(value: str, ref_value: str, metric: str, which: str) -> float | None:
+            choice = {**fixed, th.axis: value, th.reference_axis: ref_value}  # noqa: B023 - used within the iteration
+            key = tuple(choice[a.name] for a in study.grid)
+            return _statistic([r.get(metric) for r in cells.get(key, [])], "median" if which == "median" else "p95")
+
         for candidate in (v for v in ref_axis.labels if v != th.reference_value):
             for metric in th.metrics:
                 for which in THRESHOLD_STATISTICS:
                     ok_from: str | None = None
                     ratios = []
                     for value in search.labels:
-                        def stat(ref_value: str) -> float | None:
-                            key = tuple({**fixed, th.axis: value, th.reference_axis: ref_value}[a.name] for a in study.grid)
-                            return _statistic([r.get(metric) for r in cells.get(key, [])], "median" if which == "median" else "p95")
-                        ours, reference = stat(candidate), stat(th.reference_value)
+                        ours, reference = stat(value, candidate, metric, which), stat(value, th.reference_value, metric, which)
                         within = ours is not None and reference is not None and ours <= (1.0 + th.within) * reference
                         ratios.append(None if ours is None or not reference else ours / reference)
                         if within and ok_from is None:
