@@ -20,6 +20,8 @@ pytestmark = requires_ros
         # 0.1 ms steps: many pipelined windows, nodes stepped every step (plants, controllers)
         # and every 40th (demand, geometry), the recorder batches behind
         ("section7.2", 0.0123, 124),
+        # the sensed loop: a sensor and an estimator per mirror between plant and controller
+        ("section7.2-sensed", 0.005, 51),
     ],
 )
 def test_multi_process_run_equals_the_in_process_run(name: str, duration_s: float, steps: int, tmp_path: Path) -> None:
