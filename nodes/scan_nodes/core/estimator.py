@@ -22,7 +22,8 @@ equation ``scipy.linalg.solve_discrete_are(Phi^T, H^T, Q, R)``, ``K = P H^T (H P
 At each instant ``t_k``: predict ``x^-_k = Phi x_{k-1} + Gamma u_{k-1}`` with the command held
 over the last period (not at ``t_0``: the prior is the rest state 0), then correct
 ``x_k = x^-_k + K (z_k - H x^-_k)`` (the angle-only gain when the current is not valid; no
-correction when the angle is not). The step is the compiled
+correction when the angle is not). A measurement delayed by the sensor's latency is taken as the
+present one: the filter has no delay states. The step is the compiled
 :func:`scan_nodes.core._sensing_kernel.estimator_step`, shared with the closed loop.
 """
 
