@@ -8,12 +8,19 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import requires_ros
 from mcap.reader import make_reader
 
-from conftest import requires_ros
 from scan_nodes.bag import (
-    COMPRESSIONS, DEFAULT_COMPRESSION, SCAN_TOPICS, BagWriter, iter_raw, load_bag, load_bag_mcap,
-    repair_bag, scanner_typestore,
+    COMPRESSIONS,
+    DEFAULT_COMPRESSION,
+    SCAN_TOPICS,
+    BagWriter,
+    iter_raw,
+    load_bag,
+    load_bag_mcap,
+    repair_bag,
+    scanner_typestore,
 )
 from scan_nodes.bag.columns import compare_columns
 from scan_nodes.bag.samples import sample_stream

@@ -19,11 +19,20 @@ import zstandard
 from mcap.reader import make_reader
 from mcap.records import Chunk, DataEnd, Message
 from mcap.stream_reader import (
-    CRCValidationError, StreamReader, breakup_chunk, get_chunk_data_stream,
+    CRCValidationError,
+    StreamReader,
+    breakup_chunk,
+    get_chunk_data_stream,
 )
 
 from scan_nodes.bag import (
-    COMPRESSIONS, SCAN_TOPICS, BagWriter, bag_info, iter_raw, repair_bag, scanner_typestore,
+    COMPRESSIONS,
+    SCAN_TOPICS,
+    BagWriter,
+    bag_info,
+    iter_raw,
+    repair_bag,
+    scanner_typestore,
     verify_mcap,
 )
 from scan_nodes.bag.samples import sample_stream

@@ -19,8 +19,17 @@ from mcap.reader import make_reader
 from ruamel.yaml import YAML
 
 from scan_nodes.bag import (
-    RUN_METADATA_RECORD, SCAN_TOPICS, BagError, BagWriter, bag_info, bag_run_metadata, iter_raw,
-    load_bag, repair_bag, scanner_typestore, verify_mcap,
+    RUN_METADATA_RECORD,
+    SCAN_TOPICS,
+    BagError,
+    BagWriter,
+    bag_info,
+    bag_run_metadata,
+    iter_raw,
+    load_bag,
+    repair_bag,
+    scanner_typestore,
+    verify_mcap,
 )
 from scan_nodes.bag.samples import sample_stream
 from scan_nodes.cli.bag import main as bag_main

@@ -17,12 +17,21 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from conftest import requires_ros
 
 import scan_nodes.bag.writer as writer_module
-from conftest import requires_ros
 from scan_nodes.bag import (
-    SCAN_TOPICS, BagReader, BagWriter, bag_info, bag_run_metadata, iter_raw, load_bag,
-    recovered_copy, repair_bag, scanner_typestore, verify_mcap,
+    SCAN_TOPICS,
+    BagReader,
+    BagWriter,
+    bag_info,
+    bag_run_metadata,
+    iter_raw,
+    load_bag,
+    recovered_copy,
+    repair_bag,
+    scanner_typestore,
+    verify_mcap,
 )
 from scan_nodes.bag.samples import sample_stream
 from scan_nodes.cli.bag import main as bag_main

@@ -21,7 +21,14 @@ from mcap.reader import make_reader
 from ruamel.yaml import YAML
 
 from scan_nodes.bag import (
-    SCAN_TOPICS, BagError, BagWriter, bag_info, iter_raw, load_bag, load_bag_mcap, repair_bag,
+    SCAN_TOPICS,
+    BagError,
+    BagWriter,
+    bag_info,
+    iter_raw,
+    load_bag,
+    load_bag_mcap,
+    repair_bag,
     scanner_typestore,
 )
 from scan_nodes.bag.columns import compare_columns

@@ -17,7 +17,6 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from conftest import requires_ros
 from test_graph_determinism import differences
 

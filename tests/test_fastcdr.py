@@ -13,7 +13,6 @@ import random
 import struct
 
 import pytest
-
 from conftest import requires_ros
 
 pytestmark = requires_ros
@@ -21,6 +20,7 @@ pytestmark = requires_ros
 
 def message_classes():
     from rosgraph_msgs.msg import Clock
+
     from scan_msgs.msg import ControllerStatus, MirrorCommand, MirrorDemand, MirrorState, ScanPoint
 
     return [Clock, MirrorDemand, MirrorCommand, MirrorState, ControllerStatus, ScanPoint]
@@ -100,7 +100,6 @@ def test_codec_agrees_with_rclpy_both_ways(cls_index: int) -> None:
 
 def test_codec_refuses_truncated_and_foreign_bytes() -> None:
     from scan_msgs.msg import MirrorState
-
     from scan_nodes.nodes.fastcdr import CdrError, codec
 
     c = codec(MirrorState)

@@ -8,11 +8,8 @@ logs each message at the instant it was published (it runs last in the step).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
-
 from conftest import requires_ros
 
 pytestmark = requires_ros

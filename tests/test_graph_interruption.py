@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import held_by_a_live_process, requires_ros
 
 pytestmark = requires_ros

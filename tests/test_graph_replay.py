@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import requires_ros
 
 pytestmark = requires_ros
@@ -28,8 +27,8 @@ def section6_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def replay_into_geometry(bag: Path, geometry_args: list[str]) -> list:
     from rclpy.node import Node
-    from scan_msgs.msg import ScanPoint
 
+    from scan_msgs.msg import ScanPoint
     from scan_nodes.nodes.common import GRAPH_QOS
     from scan_nodes.nodes.scan_geometry import ScanGeometryNode
     from scan_nodes.sim.engine import LockstepExecutor

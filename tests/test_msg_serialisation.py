@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
-from scan_nodes.bag import SCAN_TOPICS, scan_msgs_msg_dir, scanner_typestore
+from scan_nodes.bag import SCAN_TOPICS, scanner_typestore
 from scan_nodes.bag.samples import SPECIAL_FLOATS, sample_message
 from scan_nodes.bag.typesys import SCAN_MSG_NAMES, scan_msgs_types
 

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import requires_ros
+
 from scan_nodes.sim.graph import GraphError
 from scan_nodes.sim.run import resolve_run
 

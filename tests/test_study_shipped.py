@@ -13,7 +13,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from conftest import requires_ros
 
 pytestmark = requires_ros

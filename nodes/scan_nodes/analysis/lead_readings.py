@@ -34,8 +34,8 @@ Every run is the deterministic pure-core loop, so the study is repeatable value 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Callable
 
 import numpy as np
 
@@ -48,8 +48,8 @@ from scan_nodes.analysis.metrics import (
     steady_window,
     wrap_angle,
 )
-from scan_nodes.core.phaselead import MIN_PERIODS, MIN_STEADY_S, auto_phase_shift_deg
 from scan_nodes.core.closedloop import MirrorScenario, MirrorTrace, ScenarioConfig, simulate
+from scan_nodes.core.phaselead import MIN_PERIODS, MIN_STEADY_S, auto_phase_shift_deg
 
 REFERENCES = ("demand", "held")
 PHASE_METHODS = ("fit", "zero crossings")

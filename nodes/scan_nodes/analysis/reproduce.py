@@ -29,10 +29,11 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from decimal import Decimal
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -458,7 +459,12 @@ def printed_candidates_explanation(printed: str, candidates: dict[str, float], u
 def positioning_rows(quick: bool) -> list[Row]:
     """4.2.3.1 and 5.1.2.1: closed-loop positioning at 1 ms vs the time-optimal transition."""
     from scan_nodes.analysis.metrics import stick_phases
-    from scan_nodes.analysis.undefined_figures import OSCILLATION_WINDOWS_S, oscillation_candidates, transition_candidates, window_label
+    from scan_nodes.analysis.undefined_figures import (
+        OSCILLATION_WINDOWS_S,
+        oscillation_candidates,
+        transition_candidates,
+        window_label,
+    )
 
     # The window the rows always used: the last 0.15 s of the 0.3 s record.
     primary_oscillation = f"largest |angle - demand| {window_label(*OSCILLATION_WINDOWS_S[-1])}"
@@ -671,8 +677,8 @@ def lead_table(study: dict[str, list[Any]]) -> list[dict[str, Any]]:
 
 def phase_and_transition_rows(quick: bool, out_dir: Path | None) -> tuple[list[Row], dict[str, Any]]:
     """7.2 phase shifts (automatic vs printed) and the '< 0.2 s' transition claims of 6, 7.1, 7.2, 8."""
-    from scan_nodes.core.phaselead import auto_phase_shift_deg
     from scan_nodes.analysis.report import analyze_run
+    from scan_nodes.core.phaselead import auto_phase_shift_deg
 
     rows: list[Row] = []
     extras: dict[str, Any] = {}

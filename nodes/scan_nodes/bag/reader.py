@@ -28,7 +28,7 @@ from rosbags.interfaces import Nodetype
 from rosbags.rosbag2 import ReaderError
 from rosbags.rosbag2.storage_mcap import zstd  # the zstd module rosbags decompresses with
 
-from .columns import Column, ColumnBuilder, FieldSpec, MessageSpecs, STRING_TYPES
+from .columns import STRING_TYPES, Column, ColumnBuilder, FieldSpec, MessageSpecs
 from .errors import BagError
 from .integrity import verify_mcap
 from .layout import inspect_layout

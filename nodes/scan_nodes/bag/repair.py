@@ -46,11 +46,23 @@ from .errors import BagError, McapFormatError
 from .integrity import IntegrityReport, read_trusted_summary, verify_mcap, walk_records
 from .layout import METADATA_NAME, METADATA_ROOT, BagLayout, inspect_layout, read_metadata_file
 from .mcapfile import (
-    OP_CHANNEL, OP_CHUNK, OP_MESSAGE, OP_METADATA, OP_SCHEMA, RECORD_HEADER, Gap, RawRecord,
-    parse_chunk, parse_metadata,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_MESSAGE,
+    OP_METADATA,
+    OP_SCHEMA,
+    RECORD_HEADER,
+    Gap,
+    RawRecord,
+    parse_chunk,
+    parse_metadata,
 )
 from .metadata import (
-    ROSBAG2_RECORD, channel_type_hash, metadata_from_summary, qos_list, rosbag2_record_info,
+    ROSBAG2_RECORD,
+    channel_type_hash,
+    metadata_from_summary,
+    qos_list,
+    rosbag2_record_info,
     write_metadata_file,
 )
 from .writer import MAX_CHUNK_SIZE, RUN_METADATA_RECORD, BagWriter

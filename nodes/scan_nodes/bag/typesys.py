@@ -35,16 +35,26 @@ SCAN_TOPICS: dict[str, str] = {
     "/small/state": "scan_msgs/msg/MirrorState",
     "/scan/point": "scan_msgs/msg/ScanPoint",
 }
+# The topics of a mirror's sensor and estimator, which run only when its controller reads the
+# estimate (relative names, resolved in the nodes' namespace).
+SENSING_TOPICS: dict[str, str] = {
+    "large/measurement": "scan_msgs/msg/MirrorMeasurement",
+    "small/measurement": "scan_msgs/msg/MirrorMeasurement",
+    "large/estimate": "scan_msgs/msg/MirrorEstimate",
+    "small/estimate": "scan_msgs/msg/MirrorEstimate",
+}
+# The scanner's own topics, with their scan_msgs types.
+SCANNER_TOPICS: dict[str, str] = {**SCAN_TOPICS, **SENSING_TOPICS}
 # The standard topics of every ROS 2 graph (logs, parameter changes): recorded when asked for.
 ROS_TOPICS: dict[str, str] = {
     "/rosout": "rcl_interfaces/msg/Log",
     "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
 }
 # Every topic the recorder can record, with its message type.
-RECORDABLE_TOPICS: dict[str, str] = {**SCAN_TOPICS, **ROS_TOPICS}
+RECORDABLE_TOPICS: dict[str, str] = {**SCANNER_TOPICS, **ROS_TOPICS}
 
 # The scan_msgs message names; a missing file is an error, not a silently smaller typestore.
-SCAN_MSG_NAMES = ("ControllerStatus", "MirrorCommand", "MirrorDemand", "MirrorState", "ScanPoint")
+SCAN_MSG_NAMES = ("ControllerStatus", "MirrorCommand", "MirrorDemand", "MirrorEstimate", "MirrorMeasurement", "MirrorState", "ScanPoint")
 
 
 def _source_tree_msg_dir() -> Path:

@@ -72,9 +72,26 @@ from scan_nodes.core.nodeparams import DEFAULT_BAG_COMPRESSION as DEFAULT_COMPRE
 from .definitions import rosbag2_definition
 from .errors import BagArgumentError, BagError
 from .mcapfile import (
-    COMPRESSIONS, FOOTER_BODY, MAGIC, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END,
-    OP_FOOTER, OP_MESSAGE_INDEX, OP_METADATA, OP_METADATA_INDEX, OP_SCHEMA, OP_STATISTICS,
-    OP_SUMMARY_OFFSET, RECORD_HEADER, CrcFile, compress, prefixed, record_bytes, string_map,
+    COMPRESSIONS,
+    FOOTER_BODY,
+    MAGIC,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_CHUNK_INDEX,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_METADATA_INDEX,
+    OP_SCHEMA,
+    OP_STATISTICS,
+    OP_SUMMARY_OFFSET,
+    RECORD_HEADER,
+    CrcFile,
+    compress,
+    prefixed,
+    record_bytes,
+    string_map,
 )
 from .typesys import scanner_typestore
 

@@ -49,7 +49,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def run_lines(bag: str) -> list[str]:
     """What ``bag info`` shows of the run the bag stores: its name, description and sources."""
-    from scan_nodes.sim.graph import GraphError, RUN_NODE
+    from scan_nodes.sim.graph import RUN_NODE, GraphError
     from scan_nodes.sim.paramfile import ParamFileError, parse_param_yaml
     from scan_nodes.sim.run import stored_run
 

@@ -24,8 +24,8 @@ A solver is not thread-safe: it keeps its scratch space and warm-start state in 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 from scipy.linalg import expm

@@ -24,7 +24,13 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from scan_nodes.core.actuator import MIRRORS  # noqa: F401 - the nodes' mirrors are the core's
-from scan_nodes.core.nodeparams import SCHEDULED_CHANGES, build_config, node_params, parse_change, runtime_params
+from scan_nodes.core.nodeparams import (
+    SCHEDULED_CHANGES,
+    build_config,
+    node_params,
+    parse_change,
+    runtime_params,
+)
 from scan_nodes.core.params import FLOAT, INT, Param, ParameterError
 
 MAX_ANGLE_RAD = math.radians(45.0)  # beyond the mechanical range of either mirror

@@ -16,8 +16,8 @@ import sys
 from collections.abc import Callable
 
 from rclpy.node import Node
-from scan_msgs.msg import MirrorDemand
 
+from scan_msgs.msg import MirrorDemand
 from scan_nodes.core.demand import DemandConfig
 from scan_nodes.nodes.common import GRAPH_QOS, MIRRORS, Parameters, now_ns, period_ns, run_node, set_stamp
 

@@ -12,10 +12,9 @@ import sys
 from collections.abc import Callable
 
 from rclpy.node import Node
-from scan_msgs.msg import MirrorState, ScanPoint
 
+from scan_msgs.msg import MirrorState, ScanPoint
 from scan_nodes.core.geometry import GeometryConfig, scan_point
-from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.nodes.common import (
     GRAPH_QOS,
     LATEST_ONLY_QOS,
@@ -25,7 +24,7 @@ from scan_nodes.nodes.common import (
     now_ns,
     run_node,
 )
-
+from scan_nodes.nodes.fastcdr import codec
 
 STATE = codec(MirrorState)
 POINT = codec(ScanPoint)

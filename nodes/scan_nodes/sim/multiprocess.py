@@ -376,7 +376,7 @@ class Coordinator:
 
     def start_nodes(self) -> None:
         """Start every node's executable (the recorder only with a bag)."""
-        for name, exe in NODE_ORDER:
+        for name, exe in self.spec.node_order():
             if exe == "recorder" and self.bag_path is None:
                 continue
             proc = subprocess.Popen(node_command(self.spec, name, exe, self.bag_path), env=self.env,

@@ -32,8 +32,22 @@ import yaml
 
 from scan_nodes.core.nodeparams import RUN_CUSTOM_DATA_KEY
 from scan_nodes.core.params import FLOAT, STRING, STRING_LIST, Param, ParameterError, did_you_mean
-from scan_nodes.sim.graph import MAX_DURATION_S, NODE_NAMES, RUN_NODE, GraphError, GraphSpec, graph_params, parse_override
-from scan_nodes.sim.paramfile import WILDCARD, ParamFileError, dump_param_yaml, load_param_file, parse_param_yaml
+from scan_nodes.sim.graph import (
+    MAX_DURATION_S,
+    NODE_NAMES,
+    RUN_NODE,
+    GraphError,
+    GraphSpec,
+    graph_params,
+    parse_override,
+)
+from scan_nodes.sim.paramfile import (
+    WILDCARD,
+    ParamFileError,
+    dump_param_yaml,
+    load_param_file,
+    parse_param_yaml,
+)
 
 __all__ = [
     "DEFAULT_SCENARIO", "RUN_PARAMS", "RunDescription", "layer_files", "recorded_run", "resolve_run", "stored_run", "scenario_dir", "scenario_names", "scenario_path",
@@ -106,7 +120,7 @@ class RunDescription:
         if self.spec.changes:
             run["changes"] = list(self.spec.changes)
         nodes: dict[str, Mapping[str, Any]] = {RUN_NODE: run}
-        for name in NODE_NAMES:
+        for name in self.spec.active_nodes():  # a sensing node only in a run that has it
             nodes[name] = {p.name: self.spec.parameters[name][p.name] for p in graph_params(name)}
         comments = {
             "demand_generator": {f"{m}.phase_shift_deg": "auto: the lead this loop needs, computed for this run"

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from scan_nodes.sim.graph import GraphError, GraphSpec
-from scan_nodes.study.errors import StudyError
 from scan_nodes.study.base import nominal_value, resolve_base
+from scan_nodes.study.errors import StudyError
 from scan_nodes.study.spec import Point, Scalar, Study
 
 ENGINES = ("core", "graph")
