@@ -39,6 +39,7 @@ def period_of(topic: str) -> int:
 
 
 def wait_for(predicate, timeout_s: float, what: str) -> None:
+    """Wait for a state; ``timeout_s`` only guards against a hang (generous: a busy machine is slow)."""
     deadline = time.monotonic() + timeout_s
     while not predicate():
         if time.monotonic() > deadline:
@@ -84,10 +85,10 @@ def test_signal_during_scanner_sim_leaves_a_complete_bag(repo: Path, tmp_path: P
                              "--bag", str(bag), "--no-analysis"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        wait_for(lambda: bag.exists() or proc.poll() is not None, 120, "the recorder to create the bag")
+        wait_for(lambda: bag.exists() or proc.poll() is not None, 900, "the recorder to create the bag")
         # Stepping (a chunk flushed), not still starting, when the signal comes.
         wait_for(lambda: any(f.stat().st_size > 4096 for f in bag.glob("*.mcap")) or proc.poll() is not None,
-                 120, "a flushed chunk")
+                 900, "a flushed chunk")
         assert proc.poll() is None, proc.communicate()
         proc.send_signal(signum)
         out, err = proc.communicate(timeout=60)
@@ -109,7 +110,7 @@ def test_sigint_ignored_on_entry_still_stops_scanner_sim(repo: Path, tmp_path: P
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
         wait_for(lambda: any(f.stat().st_size > 4096 for f in bag.glob("*.mcap")) or proc.poll() is not None,
-                 120, "a flushed chunk")
+                 900, "a flushed chunk")
         assert proc.poll() is None, proc.communicate()
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
@@ -165,11 +166,11 @@ def kill_mid_run(tmp_path: Path, victim: str) -> tuple[BackgroundRun, Path]:
     run = BackgroundRun(bag)
     run.start()
     try:
-        wait_for(lambda: bag.exists() or not run.is_alive(), 60, "the recorder to create the bag")
+        wait_for(lambda: bag.exists() or not run.is_alive(), 900, "the recorder to create the bag")
         assert run.is_alive(), run.error
         # Past discovery and stepping: the recorder has flushed a chunk.
         mcap = next(bag.glob("*.mcap"))
-        wait_for(lambda: mcap.stat().st_size > 4096 or not run.is_alive(), 60, "a flushed chunk")
+        wait_for(lambda: mcap.stat().st_size > 4096 or not run.is_alive(), 900, "a flushed chunk")
         pids = children_named(victim)
         assert len(pids) == 1, pids
         os.kill(pids[0], signal.SIGKILL)
@@ -249,10 +250,10 @@ def start_scanner_sim_processes(repo: Path, bag: Path) -> subprocess.Popen:
     proc = subprocess.Popen([str(repo / "scanner"), "sim", "--processes", "--scenario", "section7.2", "--duration", "30",
                              "--bag", str(bag), "--no-analysis"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    wait_for(lambda: bag.exists() or proc.poll() is not None, 120, "the recorder to create the bag")
+    wait_for(lambda: bag.exists() or proc.poll() is not None, 900, "the recorder to create the bag")
     # stepping (a chunk flushed), not still in discovery
     wait_for(lambda: any(f.stat().st_size > 4096 for f in bag.glob("*.mcap")) or proc.poll() is not None,
-             60, "a flushed chunk")
+             900, "a flushed chunk")
     assert proc.poll() is None, proc.communicate()
     return proc
 

@@ -264,7 +264,7 @@ def interrupt_mid_study(run: subprocess.Popen, table: Path, send) -> tuple[str, 
     """Once the study has recorded points (a state, not a time), stop its workers (SIGSTOP: no
     point can finish meanwhile, so the study is surely mid-way), ``send`` the signal, let the
     workers go on; the study's output."""
-    wait_for(lambda: rows_done(table) >= 2 or run.poll() is not None, 180, "the first points")
+    wait_for(lambda: rows_done(table) >= 2 or run.poll() is not None, 900, "the first points")
     assert run.poll() is None, run.communicate()
     workers = descendants(run.pid)
     for pid in workers:
