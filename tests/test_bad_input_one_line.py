@@ -70,17 +70,19 @@ def test_a_megabyte_value_is_not_echoed_whole(capsys) -> None:
     assert main(["-p", f"large_controller.u0_v={MEGABYTE}"]) == 2
     line = one_line(capsys)
     assert "large_controller.u0_v" in line and "(1000002 characters)" in line, line[:300]
-    assert len(line) < 4 * ECHO_LIMIT + 200
+    assert len(line) < 4 * ECHO_LIMIT + 200  # the names, the rule and the cut value
     assert main(["-p", MEGABYTE]) == 2  # not even node.param=value
     assert len(one_line(capsys)) < 4 * ECHO_LIMIT + 200
 
 
 def test_echo_and_shorten_cut_at_the_stated_length() -> None:
-    from scan_nodes.core.params import ECHO_LIMIT, echo, shorten
+    from scan_nodes.core.params import ECHO_LIMIT, TEXT_LIMIT, echo, shorten
 
     assert echo(-3) == "-3" and echo("abc") == "'abc'"
     assert echo("y" * 1000) == repr("y" * 1000)[:ECHO_LIMIT] + "... (1002 characters)"
-    assert shorten("z" * (ECHO_LIMIT + 1)) == "z" * ECHO_LIMIT + f"... ({ECHO_LIMIT + 1} characters)"
+    assert shorten("z" * (TEXT_LIMIT + 1)) == "z" * TEXT_LIMIT + f"... ({TEXT_LIMIT + 1} characters)"
+    assert shorten("a run description of a hundred characters or so, as the shipped scenarios have them" * 2) \
+        .startswith("a run description")
     assert shorten("short") == "short"
 
 

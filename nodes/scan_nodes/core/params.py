@@ -173,7 +173,11 @@ def echo(value: Any, limit: int = ECHO_LIMIT) -> str:
     return f"{text[:limit]}... ({len(text)} characters)"
 
 
-def shorten(text: str, limit: int = ECHO_LIMIT) -> str:
+# Longest text a header repeats (a run's name or description): a line, not a page.
+TEXT_LIMIT = 200
+
+
+def shorten(text: str, limit: int = TEXT_LIMIT) -> str:
     """``text`` (a name, a description) for a message, cut to ``limit`` characters."""
     return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
