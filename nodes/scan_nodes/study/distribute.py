@@ -392,6 +392,9 @@ def _run_points(plan: Plan, todo: list[Any], client: Any, table: ResultsTable, o
             rows = []
             try:
                 for future in batch:
+                    if stop.requested:  # the rest of the batch is run again by --resume
+                        outcome.interrupted = True
+                        break
                     point = futures[future]
                     try:
                         row = _row_of(future, point, give_up)
