@@ -101,15 +101,15 @@ def _replay_into_main(args: argparse.Namespace) -> int:
     if not Path(args.bag).exists():
         print(f"scanner replay: no bag at {args.bag}", file=sys.stderr)
         return 2
+    note = incomplete_note(args.bag)
+    if note:  # said first: what follows (even a refusal) is about that bag
+        print(f"scanner replay: {note}", file=sys.stderr)
     try:
         spec = _recorded_run(Path(args.bag), args.scenario)
         params = {}
         for text in args.overrides:
             node, param, value = parse_override(text)
             params[f"{node}.{param}"] = value
-        note = incomplete_note(args.bag)
-        if note:
-            print(f"scanner replay: {note}", file=sys.stderr)
         comparison = replay_into(args.bag, args.into, spec, args.out_bag, params=params)
     except (BagError, GraphError, ParameterError) as exc:
         print(f"scanner replay: {exc}", file=sys.stderr)
