@@ -10,10 +10,10 @@ import pytest
 from scan_nodes.core.actuator import linear_model
 from scan_nodes.core.controller import ControlDecision, ControllerConfig, TrackingController
 from scan_nodes.core.demand import default_demand
-from scan_nodes.core.stickslip import StickSlipPlant
+from scan_nodes.core.stickslip import DEFAULT_FRICTION_TC_NM, StickSlipPlant
 from scan_nodes.core.timeoptimal import Plan, TimeOptimalSolver, simulate_plan
 
-TC = 0.1
+TC = DEFAULT_FRICTION_TC_NM
 
 
 def closed_loop(config, demand_of_step, steps, tc=0.0, plant_design=None):

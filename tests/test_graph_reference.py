@@ -57,13 +57,14 @@ def test_automatic_phase_lead_is_the_core_one_and_near_the_reports(tmp_path: Pat
     # 9.58 / 49.11 deg: within 1.5 deg (model-facts: the linear re-computation gives 8.7 / 46.9 deg;
     # the report's systems differ in details it does not print, so the lead is not expected to
     # match to its rounding).
+    from scan_nodes.analysis.report_numbers import DEMAND_HOLD_S, PHASE_LEADS_7_2
     from scan_nodes.bag.reader import load_bag
     from scan_nodes.sim.inprocess import run_in_process
     from scan_nodes.sim.scenarios import scenario
 
-    spec = scenario("section7.2-auto").spec.with_overrides({}, 0.004)
+    spec = scenario("section7.2-auto").spec.with_overrides({}, DEMAND_HOLD_S)
     run_in_process(spec, str(tmp_path / "bag"))
     bag = load_bag(tmp_path / "bag")
-    for mirror, report in (("large", 9.58), ("small", 49.11)):
+    for mirror, printed in PHASE_LEADS_7_2.items():
         lead = float(np.degrees(bag[f"/{mirror}/demand"]["phase_shift"][0]))
-        assert abs(lead - report) < 1.5, (mirror, lead)
+        assert abs(lead - float(printed)) < 1.5, (mirror, lead)

@@ -18,13 +18,14 @@ from scan_nodes.analysis.lead_readings import (
     fixed_point,
     phase_delay,
 )
+from scan_nodes.analysis.report_numbers import CONTROL_0_1MS_S, DEMAND_HOLD_S
 from scan_nodes.core.phaselead import auto_phase_shift_deg, steady_lag_deg
 from scan_nodes.core.closedloop import MirrorScenario
 from scan_nodes.core.controller import ControllerConfig
 from scan_nodes.core.demand import default_demand
 
-DT = 1e-4
-HOLD = 4e-3
+DT = CONTROL_0_1MS_S
+HOLD = DEMAND_HOLD_S
 
 
 def _synthetic(mirror: str, delay_s: float, lead_deg: float = 0.0, duration_s: float = 2.0) -> SimpleNamespace:

@@ -9,9 +9,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from scan_nodes.core.actuator import linear_model
-from scan_nodes.core.stickslip import EVENT_KINDS, StickSlipPlant
+from scan_nodes.core.stickslip import DEFAULT_FRICTION_TC_NM, EVENT_KINDS, StickSlipPlant
 
-TC = 0.1  # N m, the friction level fixed by model-facts (section 3.5 window, section 6 run)
+TC = DEFAULT_FRICTION_TC_NM  # N m, the friction level fixed by model-facts (section 3.5 window, section 6 run)
 
 
 # --- an independent reference: scipy's adaptive integrator with event location ---------------

@@ -57,11 +57,10 @@ def test_report_design_quotes_the_reports_figures() -> None:
     from scan_nodes.study.spec import load_study
 
     printed = {c.printed for c in load_study("report-design").claims if c.printed is not None}
-    # 5.1.2.2: accuracy 0.0217 (0.1 ms), 0.1181 (1 ms), 0.0775 (1 ms, friction), 0.1759 (dual);
-    # 7.2: phase shifts 9.58 and 49.11 deg (the report's printed figures, as the reproduction holds them).
+    # 5.1.2.2: the four accuracy figures; 7.2: the two phase shifts (the report's printed figures,
+    # as the reproduction holds them; tests/test_report_numbers.py checks them against the report).
     report = {float(row[-1]) for row in SMALL_MIRROR_ACCURACY} | {float(v) for v in PHASE_LEADS_7_2.values()}
-    assert report == {0.0217, 0.1181, 0.0775, 0.1759, 9.58, 49.11}
-    assert printed == report
+    assert len(report) == 6 and printed == report
 
 
 def test_every_metric_a_shipped_study_names_is_a_column_of_a_real_point(tmp_path: Path) -> None:

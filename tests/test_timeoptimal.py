@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from scan_nodes.analysis.report_numbers import POSITIONING_TABLES, TABLE_3_TEXT_INTERVALS, PositioningTable
 from scan_nodes.core import _timeoptimal_kernel as kernel_module
 from scan_nodes.core.actuator import linear_model
 from scan_nodes.core.timeoptimal import (
@@ -42,22 +43,9 @@ def printed_tolerance(printed: str, relative: float) -> float:
     return max(relative * float(value), float(half_unit))
 
 
-# (table, mirror, design, order, u0 V, target deg, printed intervals [s], printed total [s])
-REPORT_TABLES = [
-    ("Table 3, 2nd order", "large", "damped", 2, 10.0, 8.35, ("0.12713", "0.00652"), "0.13365"),
-    ("Table 3, 3rd order", "large", "damped", 3, 10.0, 8.35, ("0.12715", "0.00685", "0.00042"), "0.13441"),
-    ("Table 4, 2nd order", "large", "damped", 2, 20.0, 8.35, ("0.061457", "0.010919"), "0.072377"),
-    ("Table 4, 3rd order", "large", "damped", 3, 20.0, 8.35, ("0.061453", "0.011276", "0.000417"), "0.073145"),
-    ("Table 5", "large", "c0", 3, 10.0, 8.35, ("0.04967", "0.038238", "0.00041643"), "0.088324"),
-    ("Table 6", "large", "c0", 3, 20.0, 8.35, ("0.033801", "0.028293", "0.00041642"), "0.062511"),
-    ("Table 7", "small", "c0", 3, 10.0, 3.57, ("0.014428", "0.008131", "0.000420"), "0.022978"),
-    ("Table 8", "small", "c0", 3, 20.0, 3.57, ("0.009388", "0.006449", "0.000420"), "0.016257"),
-]
-
-
-@pytest.mark.parametrize("case", REPORT_TABLES, ids=[c[0] for c in REPORT_TABLES])
-def test_report_tables(case: tuple) -> None:
-    _, mirror, design, order, u0, target_deg, intervals, total = case
+@pytest.mark.parametrize("case", POSITIONING_TABLES, ids=[c.label for c in POSITIONING_TABLES])
+def test_report_tables(case: PositioningTable) -> None:
+    _, _, mirror, design, order, u0, target_deg, intervals, total = case
     model = linear_model(mirror, design, order)
     target = np.zeros(order)
     target[0] = math.radians(target_deg)  # the report's LITERAL target [phi_f, 0(, 0)] (model-facts)
@@ -79,8 +67,9 @@ def test_report_text_digits_for_table_3() -> None:
     # Section 4.1.1 prints Table 3's 3rd-order solution with more digits: 0.006846 and 0.000417 s.
     model = linear_model("large", "damped", 3)
     plan = time_optimal_plan(model, np.zeros(3), [math.radians(8.35), 0, 0], -10, 10)
-    assert abs(plan.intervals_s[1] - 0.006846) <= printed_tolerance("0.006846", 1e-4)
-    assert abs(plan.intervals_s[2] - 0.000417) <= printed_tolerance("0.000417", 0.0)
+    _, second, third = TABLE_3_TEXT_INTERVALS
+    assert abs(plan.intervals_s[1] - float(second)) <= printed_tolerance(second, 1e-4)
+    assert abs(plan.intervals_s[2] - float(third)) <= printed_tolerance(third, 0.0)
 
 
 def test_c0_third_interval_near_ln2_over_fast_mode() -> None:

@@ -48,12 +48,13 @@ from scan_nodes.analysis.metrics import (
     steady_window,
     wrap_angle,
 )
+from scan_nodes.analysis.report_numbers import CONTROL_0_1MS_S, DEMAND_HOLD_S
 from scan_nodes.core.phaselead import MIN_PERIODS, MIN_STEADY_S, auto_phase_shift_deg
 from scan_nodes.core.closedloop import MirrorScenario, MirrorTrace, ScenarioConfig, simulate
 
 REFERENCES = ("demand", "held")
 PHASE_METHODS = ("fit", "zero crossings")
-OUTPUT_PERIODS_S = (1e-4, 4e-3)  # every plant state at 0.1 ms control; the 4 ms scan instants
+OUTPUT_PERIODS_S = (CONTROL_0_1MS_S, DEMAND_HOLD_S)  # every plant state at 0.1 ms control; the 4 ms scan instants
 FIXED_POINT_TOLERANCE_DEG = 0.01  # the automatic lead's own tolerance
 FIXED_POINT_ITERATIONS = 4
 

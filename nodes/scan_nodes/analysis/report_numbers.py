@@ -4,10 +4,30 @@
   vertical position in the scan plane at 200 m (m), as printed (101 rows, 0 .. 0.4 s every 4 ms);
 - :data:`TRANSFER_FUNCTIONS` (sections 3.3-4.2.1): the printed gains and denominators;
 - :data:`BODE_AMPLITUDES` (section 3.4.4): the printed frequency-response amplitudes;
-- :data:`SMALL_MIRROR_ACCURACY` (section 5.1.2.2) and :data:`PHASE_LEADS_7_2` (section 7.2).
+- :data:`POSITIONING_TABLES` (sections 4.1.1, 4.2.2, 5.1.1: Tables 3-8) and
+  :data:`TABLE_3_TEXT_INTERVALS` (the same solution with more digits in the text of 4.1.1);
+- :data:`SMALL_MIRROR_ACCURACY` (section 5.1.2.2) and :data:`PHASE_LEADS_7_2` (section 7.2);
+- the periods of the report's loops: :data:`DEMAND_HOLD_S` (the 4 ms demand sampling),
+  :data:`CONTROL_4MS_S`, :data:`CONTROL_1MS_S`, :data:`CONTROL_0_1MS_S`.
+
+Every printed string here is checked against the report's text by ``tests/test_report_numbers.py``;
+the analysis and the tests take these numbers from here (defaults of the nodes, such as the
+friction level, are the core's: :mod:`scan_nodes.core.params` and the config classes).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
+
+from scan_nodes.core.demand import DEMAND_SAMPLE_PERIOD_S
+
+# The report's loop periods (s). The demand is sampled and held every 4 ms (imposed by the
+# scanning system, section 7.2); the controllers run at 4 ms, 1 ms or 0.1 ms (sections 4.2.3,
+# 5.1.2, 6, 7.2); dual rate is the 4 ms demand with 1 ms control.
+DEMAND_HOLD_S = DEMAND_SAMPLE_PERIOD_S
+CONTROL_4MS_S = 4e-3
+CONTROL_1MS_S = 1e-3
+CONTROL_0_1MS_S = 1e-4
 
 TABLE_2: tuple[tuple[str, str, str, str, str], ...] = (
     ("0.000", "8.35", "0.00", "60.00", "0.00"),
@@ -137,14 +157,45 @@ BODE_AMPLITUDES: dict[str, tuple[float, str, str | None, str]] = {
     "small": (20.0, "0.00717", None, "2.05"),
 }
 
+class PositioningTable(NamedTuple):
+    """One printed near time-optimal solution: from the zero state to ``[target, 0(, 0)]``
+    with ``|u| <= u0_v``, the first interval at ``+u0``; interval lengths and total in s."""
+
+    label: str  # the table and, where a table has two, the model order
+    section: str
+    mirror: str
+    design: str
+    order: int
+    u0_v: float
+    target_deg: float
+    intervals: tuple[str, ...]
+    total: str
+
+
+POSITIONING_TABLES: tuple[PositioningTable, ...] = (
+    PositioningTable("Table 3, 2nd order", "4.1.1", "large", "damped", 2, 10.0, 8.35, ("0.12713", "0.00652"), "0.13365"),
+    PositioningTable("Table 3, 3rd order", "4.1.1", "large", "damped", 3, 10.0, 8.35, ("0.12715", "0.00685", "0.00042"), "0.13441"),
+    PositioningTable("Table 4, 2nd order", "4.1.1", "large", "damped", 2, 20.0, 8.35, ("0.061457", "0.010919"), "0.072377"),
+    PositioningTable("Table 4, 3rd order", "4.1.1", "large", "damped", 3, 20.0, 8.35, ("0.061453", "0.011276", "0.000417"), "0.073145"),
+    PositioningTable("Table 5", "4.2.2", "large", "c0", 3, 10.0, 8.35, ("0.04967", "0.038238", "0.00041643"), "0.088324"),
+    PositioningTable("Table 6", "4.2.2", "large", "c0", 3, 20.0, 8.35, ("0.033801", "0.028293", "0.00041642"), "0.062511"),
+    PositioningTable("Table 7", "5.1.1", "small", "c0", 3, 10.0, 3.57, ("0.014428", "0.008131", "0.000420"), "0.022978"),
+    PositioningTable("Table 8", "5.1.1", "small", "c0", 3, 20.0, 3.57, ("0.009388", "0.006449", "0.000420"), "0.016257"),
+)
+
+# Section 4.1.1's text prints Table 3's 3rd-order solution with more digits than the table
+# (0.00685 and 0.00042 s there).
+TABLE_3_TEXT_INTERVALS: tuple[str, ...] = ("0.12715", "0.006846", "0.000417")
+
+
 # Section 5.1.2.2: the small mirror's tracking "accuracy" (deg), u0 = 20 V, sine 3.57 deg 20 Hz.
 # label -> (control period s, demand sample period s, friction, printed accuracy). Only the
 # dual-rate system samples its demand at 4 ms; the others at their control period.
 SMALL_MIRROR_ACCURACY: tuple[tuple[str, float, float, bool, str], ...] = (
-    ("0.1 ms, linear", 1e-4, 1e-4, False, "0.0217"),
-    ("1 ms, linear", 1e-3, 1e-3, False, "0.1181"),
-    ("1 ms, with friction", 1e-3, 1e-3, True, "0.0775"),
-    ("dual rate 4/1 ms, with friction", 1e-3, 4e-3, True, "0.1759"),
+    ("0.1 ms, linear", CONTROL_0_1MS_S, CONTROL_0_1MS_S, False, "0.0217"),
+    ("1 ms, linear", CONTROL_1MS_S, CONTROL_1MS_S, False, "0.1181"),
+    ("1 ms, with friction", CONTROL_1MS_S, CONTROL_1MS_S, True, "0.0775"),
+    ("dual rate 4/1 ms, with friction", CONTROL_1MS_S, DEMAND_HOLD_S, True, "0.1759"),
 )
 
 # Section 7.2: the positive phase shifts (deg) of the 0.1 ms loops (demand held 4 ms, u0 = 20 V).

@@ -39,9 +39,15 @@ import numpy as np
 from scan_nodes.analysis.report import mirror_metrics
 from scan_nodes.analysis.report_numbers import (
     BODE_AMPLITUDES,
+    CONTROL_0_1MS_S,
+    CONTROL_1MS_S,
+    CONTROL_4MS_S,
+    DEMAND_HOLD_S,
     PHASE_LEADS_7_2,
+    POSITIONING_TABLES,
     SMALL_MIRROR_ACCURACY,
     TABLE_2,
+    TABLE_3_TEXT_INTERVALS,
     TRANSFER_FUNCTIONS,
 )
 from scan_nodes.analysis.runs import run_from_closedloop
@@ -56,11 +62,11 @@ from scan_nodes.core.closedloop import MirrorScenario, ScenarioConfig, simulate
 from scan_nodes.core.controller import ControllerConfig
 from scan_nodes.core.demand import DemandConfig, default_demand
 from scan_nodes.core.geometry import DEFAULT_MIRROR_DISTANCE_M, DEFAULT_RANGE_M, scan_point
-from scan_nodes.core.stickslip import StickSlipPlant
+from scan_nodes.core.stickslip import DEFAULT_FRICTION_TC_NM, StickSlipPlant
 from scan_nodes.core.timeoptimal import time_optimal_plan
 
-FRICTION_TC_NM = 0.1  # model-facts: pinned by the report's section-6 run
-PLANT_PERIOD_S = 1e-4  # recording resolution of the plant in every closed-loop experiment
+FRICTION_TC_NM = DEFAULT_FRICTION_TC_NM  # model-facts: pinned by the report's section-6 run
+PLANT_PERIOD_S = CONTROL_0_1MS_S  # recording resolution of the plant in every closed-loop experiment
 
 
 @dataclass
@@ -354,16 +360,12 @@ def friction_rows(quick: bool) -> list[Row]:
 def table_rows() -> list[Row]:
     """Tables 3-8 (and the text of 4.1.1): exact bang-bang plans from the zero state."""
     rows: list[Row] = []
-    cases = [
-        ("4.1.1, Table 3", "large", "damped", 2, 10.0, 8.35, ["0.12713", "0.00652"], "0.13365"),
-        ("4.1.1, Table 3", "large", "damped", 3, 10.0, 8.35, ["0.12715", "0.006846", "0.000417"], "0.13441"),
-        ("4.1.1, Table 4", "large", "damped", 2, 20.0, 8.35, ["0.061457", "0.010919"], "0.072377"),
-        ("4.1.1, Table 4", "large", "damped", 3, 20.0, 8.35, ["0.061453", "0.011276", "0.000417"], "0.073145"),
-        ("4.2.2, Table 5", "large", "c0", 3, 10.0, 8.35, ["0.04967", "0.038238", "0.00041643"], "0.088324"),
-        ("4.2.2, Table 6", "large", "c0", 3, 20.0, 8.35, ["0.033801", "0.028293", "0.00041642"], "0.062511"),
-        ("5.1.1, Table 7", "small", "c0", 3, 10.0, 3.57, ["0.014428", "0.008131", "0.000420"], "0.022978"),
-        ("5.1.1, Table 8", "small", "c0", 3, 20.0, 3.57, ["0.009388", "0.006449", "0.000420"], "0.016257"),
-    ]
+    cases = []
+    for table in POSITIONING_TABLES:
+        # Table 3's 3rd-order solution with the digits of the text (more than the table's).
+        text = table.label == "Table 3, 3rd order"
+        cases.append((f"{table.section}, {table.label.split(',')[0]}", table.mirror, table.design, table.order, table.u0_v,
+                      table.target_deg, list(TABLE_3_TEXT_INTERVALS if text else table.intervals), table.total))
     for sec, mirror, design, order, u0, phi_deg, intervals, total in cases:
         model = linear_model(mirror, design, order)
         target = np.zeros(order)
@@ -472,7 +474,7 @@ def positioning_rows(quick: bool) -> list[Row]:
             plan = time_optimal_plan(model, np.zeros(3), [math.radians(phi), 0, 0], -u0, u0)
             tf = plan.total_time_s
             for friction in (0.0, FRICTION_TC_NM):
-                tr = _run(mirror, _scenario(mirror, u0, 1e-3, 1e-3, friction, constant_deg=phi), duration)
+                tr = _run(mirror, _scenario(mirror, u0, CONTROL_1MS_S, CONTROL_1MS_S, friction, constant_deg=phi), duration)
                 traces[(u0, friction)] = tr
                 candidates = transition_candidates(tr, duration, phi, model, plan)
                 label = "with friction" if friction else "linear"
@@ -519,9 +521,9 @@ def large_tracking_rows(quick: bool) -> list[Row]:
     steady_from = 0.4
     claims = {10.0: (0.46, 0.57, 0.46), 20.0: (0.35, 1.24, 0.42)}
     for u0, (b_1_vs_dual, max_dual_vs_4, steady_dual_vs_4) in claims.items():
-        one = _run("large", _scenario("large", u0, 1e-3, 1e-3, FRICTION_TC_NM), duration)
-        dual = _run("large", _scenario("large", u0, 1e-3, 4e-3, FRICTION_TC_NM), duration)
-        four = _run("large", _scenario("large", u0, 4e-3, 4e-3, FRICTION_TC_NM), duration)
+        one = _run("large", _scenario("large", u0, CONTROL_1MS_S, CONTROL_1MS_S, FRICTION_TC_NM), duration)
+        dual = _run("large", _scenario("large", u0, CONTROL_1MS_S, DEMAND_HOLD_S, FRICTION_TC_NM), duration)
+        four = _run("large", _scenario("large", u0, CONTROL_4MS_S, DEMAND_HOLD_S, FRICTION_TC_NM), duration)
         if not (np.array_equal(one.t, dual.t) and np.array_equal(dual.t, four.t)):  # not an assert: python -O
             raise RuntimeError("the 1 ms, dual-rate and 4 ms runs must share their sample instants to be compared")
         steady = one.t >= steady_from
@@ -577,13 +579,13 @@ def _single(trace, duration: float):
 # ----------------------------------------------------------------------------------- 6, 7, 8
 
 
-def section6_config(duration: float, large_shift: float = 0.0, small_shift: float = 0.0, *, control_large: float = 4e-3,
-                    control_small: float = 1e-3) -> ScenarioConfig:
+def section6_config(duration: float, large_shift: float = 0.0, small_shift: float = 0.0, *, control_large: float = CONTROL_4MS_S,
+                    control_small: float = CONTROL_1MS_S) -> ScenarioConfig:
     """The section-6 system: large 4 ms, small dual rate 4/1 ms, u0 = 20 V, friction, demand held 4 ms."""
     return ScenarioConfig(
         mirrors={
-            "large": _scenario("large", 20.0, control_large, 4e-3, FRICTION_TC_NM, shift_deg=large_shift),
-            "small": _scenario("small", 20.0, control_small, 4e-3, FRICTION_TC_NM, shift_deg=small_shift),
+            "large": _scenario("large", 20.0, control_large, DEMAND_HOLD_S, FRICTION_TC_NM, shift_deg=large_shift),
+            "small": _scenario("small", 20.0, control_small, DEMAND_HOLD_S, FRICTION_TC_NM, shift_deg=small_shift),
         },
         duration_s=duration,
     )
@@ -612,7 +614,7 @@ def lead_rows() -> tuple[list[Row], dict[str, list[Any]]]:
     """
     from scan_nodes.analysis.lead_readings import lead_study
 
-    study = {mirror: lead_study(_scenario(mirror, 20.0, 1e-4, 4e-3, FRICTION_TC_NM)) for mirror in PHASE_LEADS_7_2}
+    study = {mirror: lead_study(_scenario(mirror, 20.0, CONTROL_0_1MS_S, DEMAND_HOLD_S, FRICTION_TC_NM)) for mirror in PHASE_LEADS_7_2}
     matches = matching_readings(study, PHASE_LEADS_7_2)
     open_matches = matching_readings(study, PHASE_LEADS_7_2, "open_delay_deg")
     # How far the best non-matching reading is from reproducing both leads: what the tolerance must separate.
@@ -684,8 +686,9 @@ def phase_and_transition_rows(quick: bool, out_dir: Path | None) -> tuple[list[R
     extras["lead_readings"] = lead_table(study)
     duration = 1.0 if quick else 2.0
     # 7.2 with the report's own shifts.
-    for mirror, printed, bound in (("large", 9.58, 0.2), ("small", 49.11, 0.1)):
-        tr = _run(mirror, _scenario(mirror, 20.0, 1e-4, 4e-3, FRICTION_TC_NM, shift_deg=printed), duration)
+    for mirror, bound in (("large", 0.2), ("small", 0.1)):
+        printed = float(PHASE_LEADS_7_2[mirror])
+        tr = _run(mirror, _scenario(mirror, 20.0, CONTROL_0_1MS_S, DEMAND_HOLD_S, FRICTION_TC_NM, shift_deg=printed), duration)
         m = mirror_metrics(run_from_closedloop(_single(tr, duration)).mirrors[mirror])
         rows.append(bound_row("7.2, Figures 89-92", f"{mirror} mirror at 0.1 ms (shift {printed} deg): transition to steady tracking "
                               f"in less than {bound} s", bound, m["time_to_steady_s"], "s",
