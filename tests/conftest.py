@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import atexit
 import os
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -75,3 +77,31 @@ def held_by_a_live_process(name: str) -> bool:
         return False
     finally:
         os.close(fd)
+
+
+# --- helpers shared by the test modules (``from conftest import ...``) -------------------------
+
+def wait_for(predicate: Callable[[], object], timeout_s: float, what: str, poll_s: float = 0.02) -> None:
+    """Wait until ``predicate()`` is true (a state the test can see), failing after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(poll_s)
+
+
+def folder_state(folder: Path) -> list[tuple[str, int, int]]:
+    """Every entry under ``folder`` (the folder itself too) with its size and mtime (ns): equal
+    before and after means nothing was written there."""
+    return sorted((str(p.relative_to(folder)), p.stat().st_size, p.stat().st_mtime_ns)
+                  for p in [folder, *folder.rglob("*")])
+
+
+def serialised(count: int) -> list[tuple[str, int, bytes]]:
+    """``count`` sample messages of every scanner topic as (topic, bag time, CDR bytes)."""
+    from scan_nodes.bag import SCAN_TOPICS, scanner_typestore
+    from scan_nodes.bag.samples import sample_stream
+
+    typestore = scanner_typestore()
+    return [(s.topic, s.timestamp_ns, bytes(typestore.serialize_cdr(s.message, SCAN_TOPICS[s.topic])))
+            for s in sample_stream(count)]

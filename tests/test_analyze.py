@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import folder_state
 
 from scan_nodes.analysis.bagexport import write_closedloop_bag
 from scan_nodes.analysis.report import analyze_bag, analyze_run, format_summary
@@ -115,11 +116,6 @@ def test_cli_json_and_plots(bag: Path, tmp_path: Path, capsys) -> None:
     assert set(data["mirrors"]) == {"large", "small"} and "definitions" in data
     assert all(d["definition"] and d["report"] for d in data["definitions"].values())
     assert len(list(out_plots.glob("*.png"))) == 8
-
-
-def folder_state(folder: Path) -> list[tuple[str, int, int]]:
-    return sorted((str(p.relative_to(folder)), p.stat().st_size, p.stat().st_mtime_ns)
-                  for p in [folder, *folder.rglob("*")])
 
 
 def test_cli_analyses_a_truncated_bag_without_writing_into_it(bag: Path, tmp_path: Path,

@@ -8,25 +8,22 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import requires_ros, serialised
 from mcap.reader import make_reader
 
-from conftest import requires_ros
 from scan_nodes.bag import (
-    COMPRESSIONS, DEFAULT_COMPRESSION, SCAN_TOPICS, BagWriter, iter_raw, load_bag, load_bag_mcap,
-    repair_bag, scanner_typestore,
+    COMPRESSIONS,
+    DEFAULT_COMPRESSION,
+    SCAN_TOPICS,
+    BagWriter,
+    iter_raw,
+    load_bag,
+    load_bag_mcap,
+    repair_bag,
 )
 from scan_nodes.bag.columns import compare_columns
-from scan_nodes.bag.samples import sample_stream
 
 COUNT = 600
-
-
-def serialised() -> list[tuple[str, int, bytes]]:
-    typestore = scanner_typestore()
-    return [
-        (s.topic, s.timestamp_ns, bytes(typestore.serialize_cdr(s.message, SCAN_TOPICS[s.topic])))
-        for s in sample_stream(COUNT)
-    ]
 
 
 def chunk_compressions(bag: Path) -> set[str]:
@@ -38,7 +35,7 @@ def chunk_compressions(bag: Path) -> set[str]:
 @pytest.fixture(scope="module")
 def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("compression")
-    records = serialised()
+    records = serialised(COUNT)
     paths = {}
     for name in COMPRESSIONS:
         with BagWriter(root / name, SCAN_TOPICS, chunk_size=8192, compression=name) as writer:
@@ -56,7 +53,7 @@ def test_the_default_is_none_as_in_rosbag2() -> None:
 def test_chunks_are_compressed_as_asked_and_read_back_by_both_readers(bags, name: str) -> None:
     bag = bags[name]
     assert chunk_compressions(bag) == {COMPRESSIONS[name]}
-    assert [tuple(m) for m in iter_raw(bag)] == serialised()  # rosbags, chunk CRCs checked
+    assert [tuple(m) for m in iter_raw(bag)] == serialised(COUNT)  # rosbags, chunk CRCs checked
     # mcap-ros2-support with CRC validation on decodes the same values as rosbags.
     assert compare_columns(load_bag(bag).topics, load_bag_mcap(bag).topics) == []
     assert compare_columns(load_bag(bag).topics, load_bag(bags["none"]).topics) == []
@@ -77,7 +74,7 @@ def test_repair_keeps_the_compression(bags, tmp_path: Path, name: str) -> None:
     report = repair_bag(bag)
     assert 0 < report.total_recovered < COUNT
     assert chunk_compressions(bag) == {COMPRESSIONS[name]}
-    assert [tuple(m) for m in iter_raw(bag)] == serialised()[:report.total_recovered]
+    assert [tuple(m) for m in iter_raw(bag)] == serialised(COUNT)[:report.total_recovered]
 
 
 def test_an_unknown_compression_is_refused_naming_the_choices(tmp_path: Path) -> None:
@@ -107,7 +104,7 @@ def test_recorder_parameter_compression(context, tmp_path: Path, name: str | Non
     args = ["-p", f"bag_path:={bag}"] + ([] if name is None else ["-p", f"compression:={name}"])
     node = recorder(context, args)
     try:
-        node.writer.write("/clock", 5, serialised()[0][2])
+        node.writer.write("/clock", 5, serialised(COUNT)[0][2])
         node.close()
     finally:
         node.destroy_node()

@@ -6,6 +6,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import folder_state
 
 from scan_nodes.bag import SCAN_TOPICS, BagWriter, bag_info, format_bag_info, repair_bag
 from scan_nodes.bag.samples import sample_stream
@@ -87,12 +88,6 @@ def test_cli_usage_errors_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["info"]) == 2
     assert main(["--help"]) == 0
     assert "info" in capsys.readouterr().out
-
-
-def folder_state(folder: Path) -> list[tuple[str, int, int]]:
-    """Every file under ``folder`` with its size and modification time (ns)."""
-    return sorted((str(p.relative_to(folder)), p.stat().st_size, p.stat().st_mtime_ns)
-                  for p in folder.rglob("*"))
 
 
 def test_info_of_a_killed_recorders_bag_shows_what_repair_would_recover_and_writes_nothing(

@@ -15,28 +15,28 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import serialised
 from mcap.reader import make_reader
 from ruamel.yaml import YAML
 
 from scan_nodes.bag import (
-    RUN_METADATA_RECORD, SCAN_TOPICS, BagError, BagWriter, bag_info, bag_run_metadata, iter_raw,
-    load_bag, repair_bag, scanner_typestore, verify_mcap,
+    RUN_METADATA_RECORD,
+    SCAN_TOPICS,
+    BagError,
+    BagWriter,
+    bag_info,
+    bag_run_metadata,
+    iter_raw,
+    load_bag,
+    repair_bag,
+    verify_mcap,
 )
-from scan_nodes.bag.samples import sample_stream
 from scan_nodes.cli.bag import main as bag_main
 
 BAD_YAML = "this: is: not [valid yaml"
 RUN = {"scenario": "section6", "spec": '{"duration_s": 2.0, "nodes": ["plant"]}',
        "note": "line one\nline two", "unicode": "gro\u00dfer Spiegel \u2192 \u03c6", "empty": ""}
 COUNT = 400
-
-
-def serialised(count: int = COUNT) -> list[tuple[str, int, bytes]]:
-    typestore = scanner_typestore()
-    return [
-        (s.topic, s.timestamp_ns, bytes(typestore.serialize_cdr(s.message, SCAN_TOPICS[s.topic])))
-        for s in sample_stream(count)
-    ]
 
 
 def parsed_metadata(bag: Path) -> dict:
@@ -48,7 +48,7 @@ def source(tmp_path_factory: pytest.TempPathFactory) -> Path:
     bag = tmp_path_factory.mktemp("metadata") / "run"
     with BagWriter(bag, SCAN_TOPICS, chunk_size=4096, flush_interval_s=None,
                    custom_data={"operator": "me"}, run_metadata=RUN) as writer:
-        for record in serialised():
+        for record in serialised(COUNT):
             writer.write(*record)
     return bag
 
@@ -128,7 +128,7 @@ def test_run_metadata_survives_a_killed_writer_and_its_repair(tmp_path: Path) ->
     snapshots = []
     with BagWriter(tmp_path / "live", SCAN_TOPICS, chunk_size=4096, flush_interval_s=None,
                    run_metadata=RUN) as writer:
-        for index, record in enumerate(serialised()):
+        for index, record in enumerate(serialised(COUNT)):
             writer.write(*record)
             if index in (3, 300):
                 snapshot = tmp_path / f"snapshot{index}" / "live"

@@ -17,24 +17,26 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from conftest import folder_state, requires_ros
 
 import scan_nodes.bag.writer as writer_module
-from conftest import requires_ros
 from scan_nodes.bag import (
-    SCAN_TOPICS, BagReader, BagWriter, bag_info, bag_run_metadata, iter_raw, load_bag,
-    recovered_copy, repair_bag, scanner_typestore, verify_mcap,
+    SCAN_TOPICS,
+    BagReader,
+    BagWriter,
+    bag_info,
+    bag_run_metadata,
+    iter_raw,
+    load_bag,
+    recovered_copy,
+    repair_bag,
+    scanner_typestore,
+    verify_mcap,
 )
 from scan_nodes.bag.samples import sample_stream
 from scan_nodes.cli.bag import main as bag_main
 
 COUNT = 500
-
-
-def folder_state(folder: Path) -> list[tuple[str, int, int]]:
-    """Every entry under ``folder`` (the folder itself too) with its size and mtime (ns)."""
-    entries = [folder, *folder.rglob("*")]
-    return sorted((str(p.relative_to(folder)), p.stat().st_size, p.stat().st_mtime_ns)
-                  for p in entries)
 
 
 def scratch_copies() -> set[str]:

@@ -11,22 +11,15 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import serialised
 from ruamel.yaml import YAML
 
 import scan_nodes.bag.writer as writer_module
-from scan_nodes.bag import SCAN_TOPICS, BagError, BagWriter, iter_raw, repair_bag, scanner_typestore
+from scan_nodes.bag import SCAN_TOPICS, BagError, BagWriter, iter_raw, repair_bag
 from scan_nodes.bag.layout import inspect_layout
 from scan_nodes.bag.samples import sample_message, sample_stream
 
 COUNT = 1_200  # 120 per topic; with 4 KiB chunks about 30 chunks
-
-
-def serialised(count: int) -> list[tuple[str, int, bytes]]:
-    typestore = scanner_typestore()
-    return [
-        (s.topic, s.timestamp_ns, bytes(typestore.serialize_cdr(s.message, SCAN_TOPICS[s.topic])))
-        for s in sample_stream(count)
-    ]
 
 
 def metadata(bag: Path) -> dict:

@@ -23,8 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from conftest import held_by_a_live_process, requires_ros
+from conftest import held_by_a_live_process, requires_ros, wait_for
 
 pytestmark = requires_ros
 
@@ -35,14 +34,6 @@ PERIOD_NS = {"/clock": STEP_NS, "/large/demand": DEMAND_NS, "/small/demand": DEM
 
 def period_of(topic: str) -> int:
     return PERIOD_NS.get(topic, STEP_NS)
-
-
-def wait_for(predicate, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out after {timeout_s:g} s waiting for {what}")
-        time.sleep(0.05)
 
 
 def assert_consecutive_prefixes(data) -> int:

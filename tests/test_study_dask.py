@@ -20,8 +20,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
-from conftest import requires_ros
+from conftest import requires_ros, wait_for
 
 pytestmark = requires_ros
 
@@ -38,14 +37,6 @@ grid:
 """
 POINTS = 5 * 3 * 2
 CLI = [sys.executable, "-m", "scan_nodes.cli.main"]
-
-
-def wait_for(predicate, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out after {timeout_s:g} s waiting for {what}")
-        time.sleep(0.02)
 
 
 def deterministic(path: Path) -> tuple[object, list[dict]]:
