@@ -104,7 +104,7 @@ def test_a_write_that_fails_leaves_the_previous_table(tmp_path: Path, monkeypatc
     from scan_nodes.study.results import read_results
 
     path = tmp_path / "results.parquet"
-    with _table(path) as table:
+    with pytest.raises(OSError), _table(path) as table:  # leaving tries the write again: still full
         table.add([_row(0)])
 
         def half_write(table_: object, where: object, **kwargs: object) -> None:
@@ -116,3 +116,39 @@ def test_a_write_that_fails_leaves_the_previous_table(tmp_path: Path, monkeypatc
             table.add([_row(1)])
     assert [r["id"] for r in read_results(path)[0]] == ["g000"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.parquet"]  # no temporary file left
+
+
+def _paced_table(path: Path, monkeypatch: pytest.MonkeyPatch, clock: list[float]):
+    """A table writing at most every 1 s, on a clock the test moves (no wall-clock wait)."""
+    import scan_nodes.study.results as results
+
+    monkeypatch.setattr(results.time, "monotonic", lambda: clock[0])
+    return results.ResultsTable(path, leading=["large_controller.u0_v"], order=ORDER, metadata=META, resume=False,
+                                write_every_s=1.0)
+
+
+def test_with_an_interval_rows_wait_for_it_and_the_table_stays_complete(tmp_path: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    from scan_nodes.study.results import read_results
+
+    path, clock = tmp_path / "results.parquet", [100.0]
+    with _paced_table(path, monkeypatch, clock) as table:
+        table.add([_row(0)])  # the first add writes at once
+        assert [r["id"] for r in read_results(path)[0]] == ["g000"]
+        clock[0] += 0.5
+        table.add([_row(1)])  # within the interval: kept in memory, the file as it was
+        assert [r["id"] for r in read_results(path)[0]] == ["g000"]
+        clock[0] += 0.6
+        table.add([_row(2, status="failed", error="E: x")])  # the interval is over: both rows written
+        assert [r["id"] for r in read_results(path)[0]] == ["g000", "g001", "g002"]
+        clock[0] += 0.1
+        table.add([_row(3)])
+        assert table.failed == 1 and len(read_results(path)[0]) == 3
+    assert [r["id"] for r in read_results(path)[0]] == ["g000", "g001", "g002", "g003"]  # leaving writes the rest
+
+
+def test_an_interval_must_not_be_negative(tmp_path: Path) -> None:
+    from scan_nodes.study.results import ResultsTable
+
+    with pytest.raises(ValueError, match="write_every_s must be >= 0 s, got -1"):
+        ResultsTable(tmp_path / "r.parquet", leading=[], order=ORDER, metadata=META, resume=False, write_every_s=-1)

@@ -1,8 +1,9 @@
 """``./scanner bench study``: throughput of a study on the local Dask cluster, on 1 and on 2 workers.
 
-The same study (default: ``report-design`` shortened to 0.5 s a point, 16 points whose costs
-range from the 4 ms loops to the 0.1 ms ones) runs once per worker count into a temporary
-directory. ``wall_s`` is the time from the points' submission to the last one written (the
+The same study (default: ``friction-robustness`` shortened to 0.5 s a point: 200 Monte Carlo
+points of section 7.2's 0.1 ms loops, enough work that the fixed costs of a run -- the last
+point's tail, the first batch's latency -- do not decide the ratio) runs once per worker count
+into a temporary directory. ``wall_s`` is the time from the points' submission to the last one written (the
 results table rewritten after every point included); ``startup_s`` is what comes before it
 (the local cluster's start and every worker loading the solver's compiled kernels and the
 analysis). ``--json`` prints the rows with the keys ``engine``, ``workers``, ``points``,
@@ -18,11 +19,13 @@ import sys
 import tempfile
 from pathlib import Path
 
+DEFAULT_STUDY = "friction-robustness"  # 200 points
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="./scanner bench study", description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
-    parser.add_argument("--study", default="report-design", help="study file or shipped study (default report-design)")
+    parser.add_argument("--study", default=DEFAULT_STUDY, help=f"study file or shipped study (default {DEFAULT_STUDY})")
     parser.add_argument("--duration", type=float, default=0.5, metavar="S", help="simulated seconds a point (default 0.5)")
     parser.add_argument("--engine", default="core", choices=("core", "graph"), help="engine (default core)")
     parser.add_argument("--workers", type=int, action="append", metavar="N", help="worker counts to run (default 1 and 2)")

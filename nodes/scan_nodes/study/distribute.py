@@ -12,9 +12,11 @@ Where the points run:
   failed points.
 
 Each point is one task (:func:`scan_nodes.study.run.run_point`); finished points are taken in
-batches as they complete and written to the results table at once (see
-:mod:`scan_nodes.study.results`). Exactly once: the table keeps one row per id, and
-``--resume`` submits only ids not in it. What can go wrong and what happens:
+batches as they complete, their rows fetched in one round trip, and written to the results table
+at most every :data:`TABLE_WRITE_EVERY_S` while points keep arriving, at once when the study ends
+or stops (see :mod:`scan_nodes.study.results`): on the local cluster the client shares the
+machine's cores with the workers, so its work per point is kept small and constant. Exactly
+once: the table keeps one row per id, and ``--resume`` submits only ids not in it. What can go wrong and what happens:
 
 - a point fails: its row says so (``status: failed``), the others go on;
 - a worker dies: Dask re-runs its tasks on the other workers (its ``allowed-failures``); a
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import math
 import os
 import sys
 import time
@@ -44,7 +47,8 @@ from scan_nodes.study.results import ResultsTable
 from scan_nodes.study.run import PointTask, run_point
 
 CONNECT_TIMEOUT_S = 10.0
-POLL_S = 0.1
+POLL_S = 0.02
+TABLE_WRITE_EVERY_S = 1.0
 
 
 def default_workers() -> int:
@@ -80,6 +84,7 @@ def _prepare_worker(local: bool) -> str:
 @contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None) -> Iterator[Any]:
     """A ``distributed.Client``: of a new LocalCluster, or of the cluster at ``scheduler``."""
+    import dask
     from distributed import Client, LocalCluster
 
     # The client's own log lines (reconnection attempts with tracebacks when a scheduler goes
@@ -105,7 +110,11 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     # that several studies (or another Dask cluster on 8787) never collide.
     cluster = None
     try:
-        with _sigint_deferred():  # a half-started cluster cannot be closed cleanly
+        # Every task goes to a worker at once (no queue in the scheduler): the scheduler runs in
+        # this process, whose main thread also writes the results, so a worker waiting for its
+        # next task from it would wait for that too; work stealing still evens out the load.
+        with _sigint_deferred(), dask.config.set({"distributed.scheduler.worker-saturation": math.inf}):
+            # a half-started cluster cannot be closed cleanly
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
         client = Client(cluster)
@@ -211,14 +220,15 @@ class Outcome:
         return self.before + self.ran == self.total
 
 
-def results_table(plan: Plan, out_dir: Path, resume: bool) -> ResultsTable:
+def results_table(plan: Plan, out_dir: Path, resume: bool, write_every_s: float = 0.0) -> ResultsTable:
     """The study's results table in ``out_dir`` (existing rows loaded when resuming)."""
     study = plan.study
     labels = [a.name for a in study.grid if a.named]
     meta = {"name": study.name, "source": study.source, "base": study.base, "duration_s": plan.base_duration_s,
             "engine": plan.engine, "points": len(plan.points), "fingerprint": plan.fingerprint}
     return ResultsTable(out_dir / "results.parquet", leading=labels + list(study.parameters),
-                        order={p.id: p.index for p in plan.points}, metadata=meta, resume=resume)
+                        order={p.id: p.index for p in plan.points}, metadata=meta, resume=resume,
+                        write_every_s=write_every_s)
 
 
 def _leading_values(plan: Plan) -> dict[str, dict[str, Any]]:
@@ -233,10 +243,10 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
-    with results_table(plan, out, resume) as table:
+    with results_table(plan, out, resume, TABLE_WRITE_EVERY_S) as table:
         done = table.done_ids
         todo = [p for p in plan.points if p.id not in done]
-        failed = sum(1 for r in table.rows() if r.get("status") != "ok")
+        failed = table.failed
         outcome = Outcome(len(plan.points), len(done), 0, failed, 0.0)
         if not todo:
             outcome.wall_s = time.monotonic() - start
@@ -263,17 +273,18 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
                         time.sleep(POLL_S)
                         continue
                     rows = []
+                    fetched = _fetch(client, batch)
                     try:
                         for future in batch:
                             point = futures.pop(future)
-                            row = _row_of(future, point)
+                            row = fetched[future] if future in fetched else _row_of(future, point)
                             if row is None:  # the cluster is gone: stop with what is recorded
                                 outcome.lost = "the scheduler connection was lost"
                                 break
                             rows.append({**row, **leading[point.id]})
                     finally:  # the batch's finished points are kept whatever comes next
                         outcome.ran += table.add(rows)
-                    outcome.failed = sum(1 for r in table.rows() if r.get("status") != "ok")
+                    outcome.failed = table.failed
                     for r in rows:
                         if on_row is not None:
                             on_row(r)
@@ -281,6 +292,8 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
                     outcome.points_wall_s = time.monotonic() - submitted
                     if outcome.lost:
                         break
+                table.flush()  # the last rows, before the points' time is taken
+                outcome.points_wall_s = time.monotonic() - submitted
             except KeyboardInterrupt:
                 outcome.interrupted = True
             finally:
@@ -292,6 +305,18 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
                         pass  # the scheduler went away meanwhile: nothing left to cancel
     outcome.wall_s = time.monotonic() - start
     return outcome
+
+
+def _fetch(client: Any, batch: list[Any]) -> dict[Any, dict[str, Any]]:
+    """The rows of the batch's successful futures, in one round trip (each ``future.result()``
+    would be one); the others (errors, lost data) are left to :func:`_row_of`."""
+    finished = [f for f in batch if f.status == "finished"]
+    if len(finished) < 2:
+        return {}
+    try:
+        return dict(zip(finished, client.gather(finished), strict=True))
+    except Exception:  # a worker's data lost meanwhile, the cluster gone: one future at a time
+        return {}
 
 
 def _row_of(future: Any, point: Any) -> dict[str, Any] | None:

@@ -9,12 +9,17 @@ order the points finished in, so an interrupted and resumed study gives the same
 run straight through. The schema metadata ``scanner.study`` (JSON) names the study, its base,
 engine and the fingerprint that ``--resume`` checks.
 
-How rows are appended: the whole table is rewritten after each batch of finished points, to a
-temporary file in the same directory which is then renamed over ``results.parquet``
-(``os.replace``, atomic on POSIX) after an ``fsync``. So the file is at every instant a complete
-table of every point finished so far: an interruption (SIGINT, a killed client, a full disk
-during the write) loses at most the points still running, never a recorded one, and any tool
-reads it at any time (pyarrow, pandas, polars, DuckDB). A Parquet dataset directory (one file
+How rows are appended: the whole table is rewritten, to a temporary file in the same directory
+which is then renamed over ``results.parquet`` (``os.replace``, atomic on POSIX) after an
+``fsync``. So the file is at every instant a complete table of the points written so far, and
+any tool reads it at any time (pyarrow, pandas, polars, DuckDB). By default every :meth:`add`
+rewrites it; with ``write_every_s`` (a study run passes one second) rows that arrive sooner after
+the last write wait in memory for the next add after that interval, and :meth:`flush` (called on
+leaving the context: the study's end, SIGINT, a lost cluster) writes them. A rewrite costs
+O(rows), so writing after every point of a long study made the client's work per point grow
+with the table, on a core the workers need. What an interruption loses: with SIGINT or a lost
+cluster nothing finished; with the client itself killed (SIGKILL, power) at most the points
+finished within the last interval, which ``--resume`` runs again. A Parquet dataset directory (one file
 per point) would append without rewriting, but leaves thousands of small files whose schemas
 differ (a failed point has no metric columns) and that readers must unify; rewriting costs
 about 25 ms at a thousand rows of 189 columns (measured on this project's 2-core machine kind,
@@ -25,7 +30,9 @@ best of ten), small against a point's run (0.1-2 s for report-design's points). 
 from __future__ import annotations
 
 import json
+import math
 import os
+import time
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -67,8 +74,14 @@ class ResultsTable:
     """
 
     def __init__(self, path: str | Path, *, leading: Sequence[str], order: Mapping[str, int],
-                 metadata: Mapping[str, Any], resume: bool) -> None:
+                 metadata: Mapping[str, Any], resume: bool, write_every_s: float = 0.0) -> None:
+        if not write_every_s >= 0.0:
+            raise ValueError(f"write_every_s must be >= 0 s, got {write_every_s!r}")
         self.path = Path(path)
+        self._write_every_s = write_every_s
+        self._written_at = -math.inf
+        self._unwritten = 0
+        self.failed = 0  # rows whose status is not ok
         self._leading = tuple(leading)
         self._order = dict(order)
         self._metadata = dict(metadata)
@@ -92,13 +105,18 @@ class ResultsTable:
                              "--resume needs the same study file and engine, or give another --out")
         for row in table.to_pylist():
             self._rows[row["id"]] = row
+        self.failed = sum(1 for row in self._rows.values() if row.get("status") != "ok")
 
     def __enter__(self) -> ResultsTable:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        # Every add() already wrote the file; nothing is pending.
-        return None
+        self.flush()
+
+    def flush(self) -> None:
+        """Write the rows added since the last write, if any."""
+        if self._unwritten:
+            self._write()
 
     @property
     def done_ids(self) -> set[str]:
@@ -109,13 +127,17 @@ class ResultsTable:
         return [self._rows[i] for i in sorted(self._rows, key=lambda i: (self._order.get(i, len(self._order)), i))]
 
     def add(self, rows: Iterable[Mapping[str, Any]]) -> int:
-        """Add finished points (a point already present is kept as it is) and rewrite the file; the number added."""
+        """Add finished points (a point already present is kept as it is) and rewrite the file
+        (or, with ``write_every_s``, at the first add that interval after the last write); the
+        number added."""
         added = 0
         for row in rows:
             if row["id"] not in self._rows:
                 self._rows[row["id"]] = dict(row)
                 added += 1
-        if added:
+                self.failed += row.get("status") != "ok"
+        self._unwritten += added
+        if added and time.monotonic() - self._written_at >= self._write_every_s:
             self._write()
         return added
 
@@ -149,6 +171,7 @@ class ResultsTable:
                 handle.flush()
                 os.fsync(handle.fileno())
             os.replace(tmp, self.path)
+            self._unwritten, self._written_at = 0, time.monotonic()
         finally:
             if tmp.exists():
                 tmp.unlink()
