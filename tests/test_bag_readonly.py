@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from conftest import requires_ros
+from conftest import folder_state, requires_ros
 
 import scan_nodes.bag.writer as writer_module
 from scan_nodes.bag import (
@@ -37,13 +37,6 @@ from scan_nodes.bag.samples import sample_stream
 from scan_nodes.cli.bag import main as bag_main
 
 COUNT = 500
-
-
-def folder_state(folder: Path) -> list[tuple[str, int, int]]:
-    """Every entry under ``folder`` (the folder itself too) with its size and mtime (ns)."""
-    entries = [folder, *folder.rglob("*")]
-    return sorted((str(p.relative_to(folder)), p.stat().st_size, p.stat().st_mtime_ns)
-                  for p in entries)
 
 
 def scratch_copies() -> set[str]:
