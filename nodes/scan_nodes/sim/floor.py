@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 
 from scan_nodes.sim.engine import Traffic
+from scan_nodes.sim.errors import GraphError, SimError
 from scan_nodes.sim.graph import GraphSpec
 from scan_nodes.sim.inprocess import graph_in_process, private_context
 from scan_nodes.sim.rclpy_internals import raw_take
@@ -42,7 +43,7 @@ def graph_traffic(spec: GraphSpec, bag_path: str, steps: int) -> tuple[Traffic, 
     """Run ``spec``'s graph in one process, recording to ``bag_path``, for ``steps`` steps: its
     traffic (:meth:`LockstepExecutor.traffic`) and the last message published on each topic, as CDR."""
     if steps < 1:
-        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
+        raise GraphError(f"steps must be an integer >= 1, got {steps!r}")
     samples: dict[str, bytes] = {}
     with graph_in_process(spec, bag_path=bag_path) as (executor, _nodes):
         for node in executor.get_nodes():
@@ -79,7 +80,7 @@ class FloorReplay:
 
     def __init__(self, traffic: Traffic, samples: dict[str, bytes]) -> None:
         if traffic.steps < 1:
-            raise ValueError("the traffic holds no step")
+            raise GraphError("the traffic holds no step")
         self.traffic = traffic
         self._samples = samples
         self._context_manager = private_context()
@@ -135,7 +136,7 @@ class FloorReplay:
     def run(self, steps: int) -> float:
         """Run the calls of the next ``steps`` steps (the schedule wraps around); wall seconds."""
         if self._node is None:
-            raise RuntimeError("FloorReplay.run outside its with block")
+            raise SimError("FloorReplay.run outside its with block")
         schedule, k = self._schedule, self._next
         start = time.perf_counter()
         for _ in range(steps):
@@ -189,7 +190,7 @@ def graph_beside_floor(spec: GraphSpec, bag_path: str, traffic: Traffic, samples
     ``slice_steps`` steps, each followed by as many steps of the floor: on a machine whose load
     changes, both are timed under the same load."""
     if slice_steps < 1:
-        raise ValueError(f"slice_steps must be an integer >= 1, got {slice_steps!r}")
+        raise GraphError(f"slice_steps must be an integer >= 1, got {slice_steps!r}")
     step_ns, n_steps = spec.step_ns(), spec.n_steps()
     graph_s = floor_s = graph_cpu_s = floor_cpu_s = 0.0
     with FloorReplay(traffic, samples) as floor, graph_in_process(spec, bag_path=bag_path) as (executor, _nodes):

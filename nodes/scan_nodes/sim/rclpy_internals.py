@@ -34,8 +34,10 @@ from rclpy.subscription import Subscription
 from rclpy.time import Time
 from rclpy.time_source import TimeSource
 
+from scan_nodes.sim.errors import SimError
 
-class RclpyInternalsError(ImportError):
+
+class RclpyInternalsError(SimError, ImportError):
     """The installed rclpy lacks an internal attribute the simulation engines rely on."""
 
 

@@ -373,10 +373,13 @@ def _fetch(client: Any, batch: list[Any]) -> dict[Any, dict[str, Any]]:
     finished = [f for f in batch if f.status == "finished"]
     if len(finished) < 2:
         return {}
+    import asyncio
+    import concurrent.futures
+
     try:
         return dict(zip(finished, client.gather(finished), strict=True))
-    except Exception:  # a worker's data lost meanwhile, the cluster gone: one future at a time
-        return {}
+    except (OSError, TimeoutError, KeyError, asyncio.CancelledError, concurrent.futures.CancelledError):
+        return {}  # a worker's data lost meanwhile, the cluster gone: :func:`_row_of`, one future at a time
 
 
 def _run_points(plan: Plan, todo: list[Any], client: Any, table: ResultsTable, outcome: Outcome, stop: StopRequest,
