@@ -156,5 +156,5 @@ def test_a_non_ascii_digit_is_refused() -> None:
 
 
 def test_encoding_something_else_is_a_type_error() -> None:
-    with pytest.raises(TypeError, match="not a lockstep message"):
+    with pytest.raises(ProtocolError, match="not a lockstep message"):
         encode("S 1 2 -")  # type: ignore[arg-type]  # the point of the test

@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from .errors import BagError
+from .errors import BagArgumentError, BagError
 
 DEFAULT_HOST = "127.0.0.1"
 # After a client's first subscription, how long no further one must come before a replay starts: a
@@ -36,7 +36,7 @@ def parse_address(text: str, *, name: str = "--foxglove") -> tuple[str, int]:
     except ValueError:
         port = -1
     if not 0 <= port <= 65535:
-        raise ValueError(f"{name} must be [HOST:]PORT with PORT 0..65535 (0: any free port), got {text!r}")
+        raise BagArgumentError(f"{name} must be [HOST:]PORT with PORT 0..65535 (0: any free port), got {text!r}")
     return host, port
 
 

@@ -210,7 +210,7 @@ def _text(message: Message) -> str:
         return f"B {encode_counts(message.received)}"
     if isinstance(message, Failed):
         return "E " + message.reason.replace("\n", " ")
-    raise TypeError(f"not a lockstep message: {message!r}")
+    raise ProtocolError(f"not a lockstep message: {message!r}")
 
 
 def _fields(line: str, kind: str, n: int) -> list[str]:

@@ -41,6 +41,10 @@ class RclpyInternalsError(SimError, ImportError):
     """The installed rclpy lacks an internal attribute the simulation engines rely on."""
 
 
+class MessageTypeError(SimError, TypeError):
+    """A publisher was given a message of another type (what rclpy's ``publish`` raises as TypeError)."""
+
+
 # (module, object path, attribute): the attribute must exist on the object; when the object is a
 # function or property, the attribute must be one its code assigns or reads (co_names).
 REQUIRED: tuple[tuple[str, str, str], ...] = (
@@ -158,7 +162,7 @@ def counting_publish(pub: Publisher, counts: dict[str, int]) -> Callable[[Any], 
         elif isinstance(msg, msg_type):
             publish_message(msg)
         else:
-            raise TypeError(f"Expected {msg_type}, got {type(msg)}")
+            raise MessageTypeError(f"Expected {msg_type}, got {type(msg)}")
         counts[topic] += 1
 
     return publish
