@@ -48,7 +48,8 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def _resolve_run(
-    scenario: str, duration_s: float | None, params: Mapping[str, Any] | None, params_file: str | Path | None
+    scenario: str, duration_s: float | None, params: Mapping[str, Any] | None, params_file: str | Path | None,
+    namespace: str | None = None,
 ) -> GraphSpec:
     """The run of a ``scanner_graph`` call, resolved and checked before anything starts (as ``./scanner sim`` does)."""
     from scan_nodes.sim.graph import format_value
@@ -56,7 +57,7 @@ def _resolve_run(
 
     overrides = [f"{key}={format_value(value)}" for key, value in (params or {}).items()]
     files = () if params_file is None else (params_file,)
-    return resolve_run(scenario=scenario, params_files=files, overrides=overrides, duration_s=duration_s).spec
+    return resolve_run(scenario=scenario, params_files=files, overrides=overrides, duration_s=duration_s, namespace=namespace).spec
 
 
 class _Runs:
@@ -72,11 +73,12 @@ class _Runs:
         duration_s: float | None = None,
         params: Mapping[str, Any] | None = None,
         params_file: str | Path | None = None,
+        namespace: str | None = None,
     ) -> BagData:
         from scan_nodes.bag import load_bag
         from scan_nodes.sim.inprocess import run_in_process
 
-        spec = _resolve_run(scenario, duration_s, params, params_file)
+        spec = _resolve_run(scenario, duration_s, params, params_file, namespace)
         bag = self._factory.mktemp("scanner_graph") / f"{scenario}-{next(self._counter)}"
         summary = run_in_process(spec, str(bag))
         if summary.interrupted:
@@ -114,10 +116,11 @@ def _scanner_runs(tmp_path_factory: pytest.TempPathFactory) -> _Runs:
 
 @pytest.fixture(scope="session")
 def scanner_graph(_scanner_runs: _Runs) -> Callable[..., BagData]:
-    """``scanner_graph(scenario="section6", duration_s=None, params=None, params_file=None) -> BagData``.
+    """``scanner_graph(scenario="section6", duration_s=None, params=None, params_file=None, namespace=None) -> BagData``.
 
     Runs the scenario's graph in-process in simulated time (``duration_s``: default the
-    scenario's; ``params``: ``{"node.param": value}`` changes), records every topic to a new
+    scenario's; ``params``: ``{"node.param": value}`` changes; ``namespace``: every node and topic
+    under it, ``run["/sc1/large/state"]``), records every topic to a new
     temporary bag and returns it decoded (:func:`scan_nodes.bag.load_bag`).
     """
     return _scanner_runs.record

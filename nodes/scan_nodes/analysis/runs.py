@@ -115,11 +115,15 @@ def topics_of_run() -> list[str]:
 
 def run_from_bag(path: str | Path) -> Run:
     """Read a bag recorded by the graph into a :class:`Run` (only the bag, nothing else)."""
-    from scan_nodes.bag import bag_msgtypes, load_bag  # deferred: the bag package is only needed for bags
+    # deferred: the bag package is only needed for bags
+    from scan_nodes.bag import bag_msgtypes, bag_namespace, load_bag
 
     present = bag_msgtypes(path)
-    data = load_bag(path, topics=[t for t in topics_of_run() if t in present])
-    topics = data.topics
+    # The graph's topics under the namespace the bag's run had (/sc1/large/state), read as /large/state.
+    namespace = bag_namespace(path)
+    stored = {namespace + t: t for t in topics_of_run() if namespace + t in present}
+    data = load_bag(path, topics=list(stored))
+    topics = {stored[t]: columns for t, columns in data.topics.items()}
     mirrors: dict[str, MirrorRun] = {}
     for m in MIRROR_NAMES:
         state = topics.get(f"/{m}/state")

@@ -12,7 +12,8 @@
 - :func:`repair_bag`: keep the chunks that verify of a damaged bag or one whose recorder was
   killed, rebuild ``metadata.yaml``; :func:`recovered_copy`: the same into a temporary copy,
   for readers, which never write into a bag.
-- :func:`bag_run_metadata`: the run metadata given to the writer.
+- :func:`bag_run_metadata`: the run metadata given to the writer; :func:`bag_namespace`: the
+  namespace the bag's graph topics are under.
 - :func:`scanner_typestore`, :data:`SCAN_TOPICS`: the scan_msgs types and the graph's topics.
 
 Every failure is a :class:`BagError`.
@@ -26,7 +27,7 @@ from .integrity import IntegrityReport, verify_mcap
 from .layout import BagLayout, inspect_layout
 from .mcapfile import COMPRESSIONS
 from .metadata import bag_run_metadata
-from .reader import BagData, BagReader, RawMessage, bag_msgtypes, iter_raw, load_bag
+from .reader import BagData, BagReader, RawMessage, bag_msgtypes, bag_namespace, iter_raw, load_bag
 from .reader_mcap import load_bag_mcap
 from .repair import RepairReport, recovered_copy, repair_bag
 from .typesys import SCAN_TOPICS, scan_msgs_msg_dir, scanner_typestore
@@ -47,6 +48,7 @@ __all__ = [
     "RepairReport",
     "bag_info",
     "bag_msgtypes",
+    "bag_namespace",
     "bag_run_metadata",
     "format_bag_info",
     "inspect_layout",

@@ -291,6 +291,23 @@ def iter_raw(
         yield from reader.iter_raw(topics)
 
 
+def bag_namespace(path: Path | str) -> str:
+    """The ROS namespace the bag's graph ran under (``""``: the root), where its topics are.
+
+    As the recorder stored it (run metadata ``scanner.namespace``); for a bag without it, the
+    namespace its topic names hold the graph's topics under (``/sc1`` for ``/sc1/large/state``).
+    """
+    from scan_nodes.core.nodeparams import RUN_NAMESPACE_KEY
+    from scan_nodes.core.topics import infer_namespace
+
+    from .metadata import bag_run_metadata
+
+    stored = bag_run_metadata(path).get(RUN_NAMESPACE_KEY)
+    if stored is not None:
+        return stored.rstrip("/")
+    return infer_namespace(bag_msgtypes(path))
+
+
 def bag_msgtypes(path: Path | str) -> dict[str, str]:
     """Topic -> message type of the bag at ``path``."""
     with BagReader(path) as reader:

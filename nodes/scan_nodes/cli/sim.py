@@ -34,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
                         help="set a node parameter, e.g. -p large_controller.u0_v=10 (repeatable; wins over the files)")
     parser.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default: the scenario's)")
+    parser.add_argument("--namespace", metavar="NS",
+                        help="ROS namespace of every node and topic of the run, e.g. /sc1 (/clock stays global; default: none)")
     parser.add_argument("--dump-params", action="store_true",
                         help="print the resolved run as one parameter file (every parameter of every node) and exit")
     parser.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
@@ -70,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.bag and Path(args.bag).exists():
             raise GraphError(f"--bag {args.bag} exists already; give a new directory")
-        run = resolve_run(args.scenario, args.params_files, args.overrides, args.duration)
+        run = resolve_run(args.scenario, args.params_files, args.overrides, args.duration, args.namespace)
     except GraphError as exc:
         print(f"scanner sim: {exc}", file=sys.stderr)
         return 2

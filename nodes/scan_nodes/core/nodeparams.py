@@ -24,41 +24,40 @@ from typing import Any
 
 from .actuator import MIRRORS
 from .params import STRING_LIST, Param, ParameterError, declared, param, parse_scalar
+from .topics import CLOCK_TOPIC, GRAPH_RELATIVE_TOPICS, mirror_topic
 
 # Each kind's configuration module is imported when that kind is asked for: a node loads only
 # its own (the controller's brings numba, the plant's scipy: seconds per process under load).
 
 __all__ = [
-    "DEMAND_FIELDS", "GRAPH_TOPICS", "RUN_CUSTOM_DATA_KEY", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "SCHEDULED_CHANGES",
-    "build_config", "mirror_topic", "node_params", "parse_change", "runtime_params",
+    "DEMAND_FIELDS", "GRAPH_TOPICS", "RUN_CUSTOM_DATA_KEY", "RUN_NAMESPACE_KEY", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "SCHEDULED_CHANGES",
+    "build_config", "mirror_topic", "node_params", "parse_change", "recorded_topic_name", "runtime_params",
 ]
 
 NODE_KINDS = ("demand_generator", "plant", "controller", "scan_geometry", "recorder")
 # The parameter that sets each timed node kind's timer period (the recorder has no timer).
 TIMER_PERIOD = {"demand_generator": "sample_period_s", "plant": "period_s", "controller": "control_period_s", "scan_geometry": "period_s"}
 DEMAND_FIELDS = ("waveform", "amplitude_deg", "frequency_hz", "phase_shift_deg")  # per mirror
-_MIRROR_TOPIC_KINDS = ("demand", "command", "controller_status", "state")
-
-
-def mirror_topic(mirror: str, kind: str) -> str:
-    """``/<mirror>/<kind>``: the topics of one mirror's loop (demand, command, controller_status, state)."""
-    if mirror not in MIRRORS or kind not in _MIRROR_TOPIC_KINDS:
-        raise ValueError(f"no topic {kind!r} for mirror {mirror!r}")
-    return f"/{mirror}/{kind}"
 
 
 # Where a bag keeps the parameter file of the run that recorded it (rosbag2 metadata.yaml custom_data).
 RUN_CUSTOM_DATA_KEY = "scanner.run"
+# ... and the namespace its graph ran under ("/" for none), so that readers find the topics under it.
+RUN_NAMESPACE_KEY = "scanner.namespace"
 # Chunk compressions of the recorded MCAP files (names as rosbag2 gives them); none is rosbag2's default.
 BAG_COMPRESSIONS = ("none", "zstd", "lz4")
 DEFAULT_BAG_COMPRESSION = "none"
 
-# Every topic of the graph, and /clock.
-GRAPH_TOPICS: tuple[str, ...] = (
-    "/clock",
-    *(mirror_topic(m, kind) for kind in _MIRROR_TOPIC_KINDS for m in MIRRORS),
-    "/scan/point",
-)
+# Every topic of the graph as the nodes name it (relative to the run's namespace), and /clock.
+GRAPH_TOPICS: tuple[str, ...] = (CLOCK_TOPIC, *GRAPH_RELATIVE_TOPICS)
+# The graph's topics with a leading '/', as files written before namespaces name them: the
+# recorder takes each as the graph topic it names (under the run's namespace).
+_LEGACY_TOPICS = tuple(f"/{t}" for t in GRAPH_RELATIVE_TOPICS)
+
+
+def recorded_topic_name(name: str) -> str:
+    """A ``recorder.topics`` entry as the recorder subscribes to it: ``/large/state`` -> ``large/state``."""
+    return name[1:] if name in _LEGACY_TOPICS else name
 
 
 @dataclass(frozen=True)
@@ -66,8 +65,8 @@ class RecorderConfig:
     """The recorder node's parameters."""
 
     bag_path: str = param("", "directory of the bag to create (must not exist)", set_by_runner=True)
-    topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record (default: every topic of the graph and /clock)",
-                                    type=STRING_LIST, choices=GRAPH_TOPICS)
+    topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record, relative to the run's namespace (default: every topic "
+                                    "of the graph and /clock)", type=STRING_LIST, choices=(*GRAPH_TOPICS, *_LEGACY_TOPICS))
     compression: str = param(DEFAULT_BAG_COMPRESSION, "chunk compression of the bag (none as rosbag2, zstd, lz4)", choices=BAG_COMPRESSIONS)
     run_description: str = param("", f"the resolved run (a parameter file's text), stored in the bag: an MCAP metadata record "
                                      f"and metadata.yaml custom_data, both {RUN_CUSTOM_DATA_KEY!r}", set_by_runner=True)

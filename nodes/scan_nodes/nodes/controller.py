@@ -2,8 +2,8 @@
 
 At every control instant (a timer of ``control_period_s`` on the simulated clock) it takes the
 latest measured state and demand sample, re-solves the near-time-optimal transfer to the
-target and publishes the voltage to hold from this instant on ``/<mirror>/command``, with
-what it decided on ``/<mirror>/controller_status``. Subscriptions only store the latest
+target and publishes the voltage to hold from this instant on ``<mirror>/command``, with
+what it decided on ``<mirror>/controller_status``. Subscriptions only store the latest
 message. The control law is :class:`scan_nodes.core.controller.TrackingController`.
 """
 
@@ -75,13 +75,13 @@ class ControllerNode(Node):
         self._state: tuple[float, ...] | None = None
         self._demand: MirrorDemand | None = None
         self._order = config.order
-        self._state_topic = f"/{self.mirror}/state"
-        self._demand_topic = f"/{self.mirror}/demand"
+        self._state_topic = f"{self.mirror}/state"
+        self._demand_topic = f"{self.mirror}/demand"
         self._waiting_said = False
         self.create_subscription(MirrorState, self._state_topic, self.on_state, GRAPH_QOS, raw=True)
         self.create_subscription(MirrorDemand, self._demand_topic, self.on_demand, GRAPH_QOS)
-        self.command_pub = self.create_publisher(MirrorCommand, f"/{self.mirror}/command", GRAPH_QOS)
-        self.status_pub = self.create_publisher(ControllerStatus, f"/{self.mirror}/controller_status", GRAPH_QOS)
+        self.command_pub = self.create_publisher(MirrorCommand, f"{self.mirror}/command", GRAPH_QOS)
+        self.status_pub = self.create_publisher(ControllerStatus, f"{self.mirror}/controller_status", GRAPH_QOS)
         self.create_timer(config.control_period_s, self.on_control_tick)
 
     def on_state(self, data: bytes) -> None:

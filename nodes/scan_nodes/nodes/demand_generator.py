@@ -3,7 +3,7 @@
 Per mirror (parameters prefixed ``large.`` and ``small.``): ``waveform``, ``amplitude_deg``
 (signed), ``frequency_hz`` and ``phase_shift_deg`` (a phase lead added to the waveform's
 argument: a number, ``auto`` is resolved by the run description before the run; it may change
-while running, from the next sample on). Publishes ``/large/demand`` and ``/small/demand`` with
+while running, from the next sample on). Publishes ``large/demand`` and ``small/demand`` with
 the sample and what the generator knows about it, so that a controller can aim at a later
 sample if configured to.
 """
@@ -42,7 +42,7 @@ class DemandGeneratorNode(Node):
             msg.phase_shift = math.radians(config.phase_shift_deg)
             msg.sample_period = self.sample_period_s
             self._msgs[mirror] = msg
-            self._pubs[mirror] = self.create_publisher(MirrorDemand, f"/{mirror}/demand", GRAPH_QOS)
+            self._pubs[mirror] = self.create_publisher(MirrorDemand, f"{mirror}/demand", GRAPH_QOS)
         self.runtime = params.runtime("demand_generator")
         self.create_timer(self.sample_period_s, self.on_sample)
 

@@ -2,7 +2,7 @@
 
 Holds each commanded voltage from the command's stamp on (zero-order hold), integrates the
 actuator exactly with Coulomb friction over its period, and publishes the state at every
-period on ``/<mirror>/state``. The physics is :class:`scan_nodes.core.stickslip.StickSlipPlant`.
+period on ``<mirror>/state`` (relative to the namespace). The physics is :class:`scan_nodes.core.stickslip.StickSlipPlant`.
 """
 
 from __future__ import annotations
@@ -48,10 +48,10 @@ class PlantNode(Node):
         self._held_v = 0.0  # at rest with u = 0 until the first command takes effect
         self._pending: list[tuple[int, float]] = []  # (stamp ns, voltage) not yet in effect
         self._last_ns: int | None = None
-        self._command_topic = f"/{self.mirror}/command"
+        self._command_topic = f"{self.mirror}/command"
         # Raw bytes in and out through the fast codec (see fastcdr): same wire format.
         self.create_subscription(MirrorCommand, self._command_topic, self.on_command, GRAPH_QOS, raw=True)
-        self.state_pub = self.create_publisher(MirrorState, f"/{self.mirror}/state", GRAPH_QOS)
+        self.state_pub = self.create_publisher(MirrorState, f"{self.mirror}/state", GRAPH_QOS)
         self.create_timer(self.period_s, self.on_tick)
 
     def on_command(self, data: bytes) -> None:

@@ -1,5 +1,8 @@
 """``recorder``: writes every topic of the graph, and ``/clock``, to a rosbag2 bag with MCAP storage.
 
+Topics are named relative to the node's namespace (the run's: ``/sc1/large/state`` under
+``/sc1``); the bag stores the full names and the namespace (metadata ``scanner.namespace``).
+
 Subscribes with ``raw=True`` (the CDR bytes are written as received, never deserialised),
 reliable and deep enough that nothing is dropped in lockstep, and stamps each record with the
 simulated time of its reception. On shutdown (SIGINT, SIGTERM, end of the run) the bag is
@@ -20,7 +23,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from scan_nodes.bag.errors import BagError
 from scan_nodes.bag.typesys import SCAN_TOPICS
 from scan_nodes.bag.writer import BagWriter
-from scan_nodes.core.nodeparams import RUN_CUSTOM_DATA_KEY, RecorderConfig
+from scan_nodes.core.nodeparams import (
+    RUN_CUSTOM_DATA_KEY,
+    RUN_NAMESPACE_KEY,
+    RecorderConfig,
+    recorded_topic_name,
+)
+from scan_nodes.core.topics import resolve_topic
 from scan_nodes.nodes.common import ParameterError, Parameters, run_node
 
 RECORD_QOS = QoSProfile(
@@ -48,9 +57,14 @@ class RecorderNode(Node):
             raise ParameterError("recorder: parameter bag_path must name a directory to create, got ''")
         if Path(bag_path).exists():
             raise ParameterError(f"recorder: parameter bag_path must not exist yet, got {bag_path!r}")
-        self.topics = {t: SCAN_TOPICS[t] for t in topics}
-        # In an MCAP metadata record written on open (it survives a killed recorder) and in custom_data.
-        run_metadata = {RUN_CUSTOM_DATA_KEY: config.run_description} if config.run_description else None
+        # Relative names resolve under the node's namespace (the run's): the bag holds the full names.
+        relative = [recorded_topic_name(t) for t in topics]
+        self.topics = {self.resolve_topic_name(t): SCAN_TOPICS[resolve_topic("", t)] for t in relative}
+        # In an MCAP metadata record written on open (it survives a killed recorder) and in custom_data;
+        # the namespace lets a reader find the graph's topics under it.
+        run_metadata = {RUN_NAMESPACE_KEY: self.get_namespace()}
+        if config.run_description:
+            run_metadata[RUN_CUSTOM_DATA_KEY] = config.run_description
         try:
             self.writer = BagWriter(bag_path, self.topics, compression=config.compression, run_metadata=run_metadata).open()
         except BagError as exc:

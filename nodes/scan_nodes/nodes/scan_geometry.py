@@ -1,8 +1,8 @@
 """``scan_geometry``: where the beam meets the vertical plane, from both mirrors' states.
 
-Every ``period_s`` (4 ms by default, the demand's sampling) it publishes ``/scan/point`` from the
-latest ``/large/state`` and ``/small/state``; with ``every_state`` it publishes a point for every
-``/small/state`` message instead, paired with the latest large-mirror state at or before it.
+Every ``period_s`` (4 ms by default, the demand's sampling) it publishes ``scan/point`` from the
+latest ``large/state`` and ``small/state``; with ``every_state`` it publishes a point for every
+``small/state`` message instead, paired with the latest large-mirror state at or before it.
 The geometry is :func:`scan_nodes.core.geometry.scan_point`.
 """
 
@@ -52,9 +52,9 @@ class ScanGeometryNode(Node):
         # Every state is queued by default: in a lockstep run over processes the plants may
         # already have published a later step's state when this node runs.
         qos = LATEST_ONLY_QOS if latest_only and not self.every_state else GRAPH_QOS
-        self.create_subscription(MirrorState, "/large/state", self.on_large, qos, raw=True)
-        self.create_subscription(MirrorState, "/small/state", self.on_small, qos, raw=True)
-        self.point_pub = self.create_publisher(ScanPoint, "/scan/point", GRAPH_QOS)
+        self.create_subscription(MirrorState, "large/state", self.on_large, qos, raw=True)
+        self.create_subscription(MirrorState, "small/state", self.on_small, qos, raw=True)
+        self.point_pub = self.create_publisher(ScanPoint, "scan/point", GRAPH_QOS)
         self.create_timer(self.period_s, self.on_tick)
 
     def _stamped_angle(self, topic: str, data: bytes) -> tuple[int, float] | None:
@@ -64,12 +64,12 @@ class ScanGeometryNode(Node):
         return None
 
     def on_large(self, data: bytes) -> None:
-        item = self._stamped_angle("/large/state", data)
+        item = self._stamped_angle("large/state", data)
         if item is not None:
             self._large_history.append(item)
 
     def on_small(self, data: bytes) -> None:
-        item = self._stamped_angle("/small/state", data)
+        item = self._stamped_angle("small/state", data)
         if item is not None:
             self._small.append(item)
 

@@ -101,6 +101,22 @@ def _check_node(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
     return full
 
 
+def check_namespace(namespace: object, label: str = "namespace") -> str:
+    """``namespace`` as rcl takes it (``sc1`` -> ``/sc1``; ``""`` or ``"/"``: the root, ``""``),
+    or GraphError with rcl's reason."""
+    if not isinstance(namespace, str):
+        raise GraphError(f"{label} must be a ROS namespace such as /sc1, got {namespace!r}")
+    if namespace in ("", "/"):
+        return ""
+    full = namespace if namespace.startswith("/") else f"/{namespace}"  # relative: under the root, as rcl makes it
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    problem = rclpy_implementation.rclpy_get_validation_error_for_namespace(full)
+    if problem is not None:
+        raise GraphError(f"{label} must be a ROS namespace such as /sc1: {problem[0]}, got {namespace!r}")
+    return full
+
+
 def _check_change(text: str, duration_s: float) -> str:
     """A scheduled change ``T_S node.param=value`` checked (a runtime parameter, T_S in the run), canonical."""
     try:
@@ -140,12 +156,15 @@ class GraphSpec:
     changes: tuple[str, ...] = ()
     # The run's parameter file, for the recorder to store in the bag (not part of what runs).
     run_description: str = field(default="", compare=False)
+    # Every node and topic of the run under it ("": the root); the values do not depend on it.
+    namespace: str = ""
 
     def __post_init__(self) -> None:
         for name in self.parameters:
             node_kind(name)
         full = {name: _check_node(name, self.parameters.get(name, {})) for name in NODE_NAMES}
         object.__setattr__(self, "parameters", full)
+        object.__setattr__(self, "namespace", check_namespace(self.namespace))
         d = self.duration_s
         if isinstance(d, bool) or not isinstance(d, (int, float)) or not (math.isfinite(d) and 0.0 < d <= MAX_DURATION_S):
             raise GraphError(f"duration must be a number in (0, {MAX_DURATION_S:g}] s, got {d!r}")
@@ -206,7 +225,8 @@ class GraphSpec:
 
     def ros_args(self, name: str, *, extra: Mapping[str, Any] | None = None) -> list[str]:
         """The ``--ros-args`` of node ``name``, as ``ros2 run scan_nodes <exe>`` would get them."""
-        args = ["--ros-args", "-r", f"__node:={name}", "-p", "use_sim_time:=true"]
+        args = ["--ros-args", "-r", f"__node:={name}", *(["-r", f"__ns:={self.namespace}"] if self.namespace else []),
+                "-p", "use_sim_time:=true"]
         stored = {"run_description": self.run_description} if node_kind(name) == "recorder" and self.run_description else {}
         if self.scheduled_changes(name):
             stored["scheduled_changes"] = list(self.scheduled_changes(name))
@@ -247,7 +267,7 @@ class GraphSpec:
         for name, params in overrides.items():
             node_kind(name)
             merged[name].update(params)
-        return GraphSpec(merged, self.duration_s if duration_s is None else duration_s, self.changes)
+        return GraphSpec(merged, self.duration_s if duration_s is None else duration_s, self.changes, namespace=self.namespace)
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:

@@ -22,6 +22,7 @@ field with the recorded ones (:class:`ReplayComparison`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import shutil
@@ -35,10 +36,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from scan_nodes.bag.columns import Column
-from scan_nodes.bag.reader import BagReader, load_bag
+from scan_nodes.bag.reader import BagReader, bag_namespace, load_bag
 from scan_nodes.bag.typesys import SCAN_TOPICS
 from scan_nodes.core.actuator import MIRRORS
 from scan_nodes.core.nodeparams import TIMER_PERIOD
+from scan_nodes.core.topics import CLOCK_TOPIC, relative_name, resolve_topic
 from scan_nodes.sim.graph import EXECUTABLES, NODE_NAMES, NODE_ORDER, GraphError, GraphSpec, node_kind
 
 if TYPE_CHECKING:
@@ -54,7 +56,7 @@ _ROS_INTERNAL_TOPICS = frozenset({"/clock", "/parameter_events", "/rosout"})
 
 # --------------------------------------------------------------------------- the graph's topics
 def node_outputs(name: str, spec: GraphSpec) -> tuple[str, ...]:
-    """The topics node ``name`` of ``spec``'s graph publishes (each topic has one publisher).
+    """The topics node ``name`` of ``spec``'s graph publishes, full names under ``spec.namespace`` (each has one publisher).
 
     Stand-ins publish these from the bag; :func:`replay_into` checks the table against the
     real publishers of the nodes it replays, and a test checks it for every node.
@@ -62,16 +64,18 @@ def node_outputs(name: str, spec: GraphSpec) -> tuple[str, ...]:
     executable = EXECUTABLES.get(name)
     mirror = spec.node_parameters(name).get("mirror")
     if executable == "demand_generator":
-        return tuple(f"/{m}/demand" for m in MIRRORS)
-    if executable == "plant":
-        return (f"/{mirror}/state",)
-    if executable == "controller":
-        return (f"/{mirror}/command", f"/{mirror}/controller_status")
-    if executable == "scan_geometry":
-        return ("/scan/point",)
-    if executable == RECORDER:
-        return ()
-    raise GraphError(f"unknown node {name!r}; the graph's nodes are {', '.join(NODE_NAMES)}")
+        relative: tuple[str, ...] = tuple(f"{m}/demand" for m in MIRRORS)
+    elif executable == "plant":
+        relative = (f"{mirror}/state",)
+    elif executable == "controller":
+        relative = (f"{mirror}/command", f"{mirror}/controller_status")
+    elif executable == "scan_geometry":
+        relative = ("scan/point",)
+    elif executable == RECORDER:
+        relative = ()
+    else:
+        raise GraphError(f"unknown node {name!r}; the graph's nodes are {', '.join(NODE_NAMES)}")
+    return tuple(resolve_topic(spec.namespace, t) for t in relative)
 
 
 def graph_topics(node: Node) -> tuple[set[str], set[str]]:
@@ -417,7 +421,8 @@ def replay_into(
             f"parameters of {', '.join(foreign)} cannot change: only replayed nodes ({', '.join(replayed)}) run; "
             "the others' messages come from the bag"
         )
-    spec = spec.with_overrides(changes)
+    # The nodes run under the namespace the bag's topics are under, whatever ``spec`` says.
+    spec = dataclasses.replace(spec.with_overrides(changes), namespace=bag_namespace(bag_path))
     recording = _read_recording(bag_path)
     _check_timers_on_clock(spec, replayed, recording.clock_ns)
     clock_ns = recording.clock_ns
@@ -492,8 +497,11 @@ def _record_replay(
             executor.add_node(clock_node)
             for name, _executable in NODE_ORDER:
                 if name == RECORDER:
-                    topics = [t for t in recording.msgtypes if t in SCAN_TOPICS]
-                    recorder_spec = spec.with_overrides({RECORDER: {"topics": topics}})
+                    # The recorder's topics are relative to the namespace (as the nodes name them).
+                    relative = {t: relative_name(spec.namespace, t) for t in recording.msgtypes}
+                    recorded = [CLOCK_TOPIC if t == CLOCK_TOPIC else rel for t, rel in relative.items()
+                                if t == CLOCK_TOPIC or (rel is not None and f"/{rel}" in SCAN_TOPICS)]
+                    recorder_spec = spec.with_overrides({RECORDER: {"topics": recorded}})
                     built.update(build_nodes(recorder_spec, context, bag_path=str(out_path), nodes=(RECORDER,)))
                     if quiet:  # its closing line would name a temporary folder about to go
                         built[RECORDER].get_logger().set_level(LoggingSeverity.WARN)

@@ -32,7 +32,9 @@ import yaml
 
 from scan_nodes.core.nodeparams import RUN_CUSTOM_DATA_KEY
 from scan_nodes.core.params import FLOAT, STRING, STRING_LIST, Param, ParameterError, did_you_mean
-from scan_nodes.sim.graph import MAX_DURATION_S, NODE_NAMES, RUN_NODE, GraphError, GraphSpec, graph_params, parse_override
+from scan_nodes.sim.graph import (
+    MAX_DURATION_S, NODE_NAMES, RUN_NODE, GraphError, GraphSpec, check_namespace, graph_params, parse_override,
+)
 from scan_nodes.sim.paramfile import WILDCARD, ParamFileError, dump_param_yaml, load_param_file, parse_param_yaml
 
 __all__ = [
@@ -50,6 +52,7 @@ RUN_PARAMS: tuple[Param, ...] = (
     Param("duration_s", FLOAT, None, "simulated time", unit="s", low=0.0, high=MAX_DURATION_S, low_open=True),
     Param("sources", STRING_LIST, None, "what the run was resolved from (scenario, files, -p overrides), for the record"),
     Param("changes", STRING_LIST, None, "runtime parameters changed at simulated instants, each 'T_S node.param=value'"),
+    Param("namespace", STRING, "", "the ROS namespace of every node and topic of the run (e.g. /sc1; default: none)"),
 )
 _RUN_BY_NAME = {p.name: p for p in RUN_PARAMS}
 
@@ -105,6 +108,8 @@ class RunDescription:
             run["sources"] = list(self.sources)
         if self.spec.changes:
             run["changes"] = list(self.spec.changes)
+        if self.spec.namespace:
+            run["namespace"] = self.spec.namespace
         nodes: dict[str, Mapping[str, Any]] = {RUN_NODE: run}
         for name in NODE_NAMES:
             nodes[name] = {p.name: self.spec.parameters[name][p.name] for p in graph_params(name)}
@@ -178,9 +183,11 @@ def resolve_run(
     params_files: Sequence[str | Path] = (),
     overrides: Sequence[str] = (),
     duration_s: float | None = None,
+    namespace: str | None = None,
 ) -> RunDescription:
     """The run described by ``scenario`` (a shipped scenario's name, or a parameter file), then
-    ``params_files``, then ``overrides`` and ``duration_s``, checked and resolved (see the module docstring).
+    ``params_files``, then ``overrides``, ``duration_s`` and ``namespace``, checked and resolved (see
+    the module docstring).
 
     Without a scenario and files, the default scenario. Raises :class:`GraphError` (a ValueError)
     with a one-line message naming what is wrong and what is allowed.
@@ -203,7 +210,7 @@ def resolve_run(
         layers.append((str(path), Path(path)))
         sources.append(f"file {path}")
         name = name or Path(path).stem
-    return _resolve(layers, sources, name, overrides, duration_s)
+    return _resolve(layers, sources, name, overrides, duration_s, namespace)
 
 
 def recorded_run(bag_path: str | Path, overrides: Sequence[str] = (), duration_s: float | None = None) -> RunDescription:
@@ -226,6 +233,7 @@ def _resolve(
     name: str,
     overrides: Sequence[str],
     duration_s: float | None,
+    namespace: str | None = None,
 ) -> RunDescription:
     node_values, run = layer_files(layers, overrides)
     sources = [*sources, *(f"-p {text}" for text in overrides)]
@@ -236,7 +244,10 @@ def _resolve(
             raise GraphError(str(exc)) from None
     if run.get("duration_s") is None:
         raise GraphError(f"the run has no duration: give --duration S or {RUN_NODE}.duration_s in a parameter file")
-    spec = GraphSpec(node_values, run["duration_s"], tuple(run.get("changes") or ()))
+    if namespace is not None:
+        run["namespace"] = check_namespace(namespace, "--namespace")
+    spec = GraphSpec(node_values, run["duration_s"], tuple(run.get("changes") or ()),
+                     namespace=check_namespace(run.get("namespace", ""), f"{RUN_NODE}.namespace"))
     description = RunDescription(
         name=run.get("name") or name,
         description=run.get("description", ""),
