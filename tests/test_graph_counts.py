@@ -23,10 +23,10 @@ MS = 1_000_000  # ns
 # definition in scenarios.py (section 7.2: 0.1 ms control, 4 ms demand and scan points;
 # section 6: large mirror 4 ms, small mirror 1 ms).
 CASES = {
-    "section7.2": (0.02, {"step": MS // 10, "demand": 4 * MS, "large": MS // 10, "small": MS // 10, "scan": 4 * MS}),
+    "section7.2": (0.02, {"step": MS // 10, "demand": 4 * MS, "large": MS // 10, "small": MS // 10, "scan": 4 * MS, "ideal": 1000 * MS}),
     # a duration that is not a multiple of the demand period: the last sample is at 20 ms
-    "section7.2-odd": (0.0205, {"step": MS // 10, "demand": 4 * MS, "large": MS // 10, "small": MS // 10, "scan": 4 * MS}),
-    "section6": (0.04, {"step": MS, "demand": 4 * MS, "large": 4 * MS, "small": MS, "scan": 4 * MS}),
+    "section7.2-odd": (0.0205, {"step": MS // 10, "demand": 4 * MS, "large": MS // 10, "small": MS // 10, "scan": 4 * MS, "ideal": 1000 * MS}),
+    "section6": (0.04, {"step": MS, "demand": 4 * MS, "large": 4 * MS, "small": MS, "scan": 4 * MS, "ideal": 1000 * MS}),
 }
 TOPIC_PERIOD = {
     "/clock": "step",
@@ -39,6 +39,9 @@ TOPIC_PERIOD = {
     "/small/controller_status": "small",
     "/small/state": "small",
     "/scan/point": "scan",
+    "/joint_states": "scan",
+    "/scan/trail": "scan",
+    "/scan/ideal": "ideal",  # at the start, then once a simulated second
 }
 
 

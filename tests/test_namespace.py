@@ -143,7 +143,9 @@ def test_replay_into_a_node_of_a_namespaced_bag_reproduces_it(tmp_path: Path) ->
     assert spec.namespace == NS
     comparison = replay_into(tmp_path / "bag", ["large_controller", "scan_geometry"], spec)
     assert comparison.identical
-    assert {t.topic for t in comparison.topics} == {"/sc1/large/command", "/sc1/large/controller_status", "/sc1/scan/point"}
+    assert {t.topic for t in comparison.topics} == {
+        "/sc1/large/command", "/sc1/large/controller_status", "/sc1/scan/point", "/sc1/joint_states", "/sc1/scan/trail", "/sc1/scan/ideal",
+    }
     changed = replay_into(tmp_path / "bag", "large_controller", spec, params={"large_controller.u0_v": 10.0})
     assert not changed["/sc1/large/command"].identical
 

@@ -55,7 +55,8 @@ def test_unchanged_node_exits_0_through_the_command(bag: Path, repo: Path, tmp_p
     lines = proc.stdout.splitlines()
     assert lines[0].startswith(f"replayed scan_geometry from {bag}: 101 steps")
     assert lines[2].split() == ["/scan/point", "26", "26", "26", "none"]
-    assert lines[3].startswith("identical:") and lines[4] == f"bag: {out}"
+    assert lines[3].split() == ["/joint_states", "26", "26", "26", "none"]
+    assert lines[6].startswith("identical:") and lines[7] == f"bag: {out}"
     assert (out / "metadata.yaml").is_file()
 
 

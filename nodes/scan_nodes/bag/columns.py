@@ -12,7 +12,8 @@ Column naming (one column per leaf field, by field name):
 - ``rosgraph_msgs/Clock``'s ``clock`` gives ``stamp_ns`` and ``stamp_s``; any other
   ``builtin_interfaces/Time`` or ``Duration`` field ``F`` gives ``F_ns`` and ``F_s``;
 - numeric and bool fields: a numpy array of the field's ROS type (``int8`` -> ``int8``, ...);
-- string fields: a list of ``str``; sequence and fixed-array fields: a list of tuples;
+- string fields: a list of ``str``; sequence and fixed-array fields: a list of tuples (an element
+  that is a message: the tuple of its fields' values);
 - other nested message fields ``F`` are flattened as ``F.<column>``.
 
 Seconds are ``ns / 1e9`` in float64 (about 0.1 us resolution after 10^6 s); use the ``_ns``
@@ -80,6 +81,38 @@ class _ColumnPlan:
     # 'scalar' -> numpy array of dtype; 'time' -> *_ns/*_s pair; 'list' / 'tuple' -> lists
     form: Literal["scalar", "time", "list", "tuple"]
     dtype: np.dtype | None = None
+    element: Callable[[Any], Any] | None = None  # a sequence of messages: each element as plain values
+
+
+def _plain_message(typename: str, specs: MessageSpecs) -> Callable[[Any], tuple]:
+    """A message of ``typename`` as the tuple of its fields' plain values (nested ones as tuples too),
+    so that elements of a sequence of messages compare by value whichever decoder made them."""
+    converters: list[tuple[str, Callable[[Any], Any]]] = []
+    for field in specs[typename]:
+        if field.kind == "message":
+            converters.append((field.name, _plain_message(field.type_name, specs)))
+        elif field.kind == "sequence" and field.type_name in specs:
+            converters.append((field.name, _plain_sequence(_plain_message(field.type_name, specs))))
+        elif field.kind == "sequence":
+            converters.append((field.name, _as_tuple))
+        else:
+            converters.append((field.name, _itself))
+
+    def plain(message: Any) -> tuple:
+        return tuple(convert(getattr(message, name)) for name, convert in converters)
+
+    return plain
+
+
+def _plain_sequence(element: Callable[[Any], tuple]) -> Callable[[Any], tuple]:
+    def plain(values: Any) -> tuple:
+        return tuple(map(element, values))
+
+    return plain
+
+
+def _itself(value: Any) -> Any:
+    return value
 
 
 def _time_ns(value: Any) -> int:
@@ -113,7 +146,8 @@ def _plan_columns(msgtype: str, specs: MessageSpecs) -> list[_ColumnPlan]:
             elif field.kind == "string":
                 plans.append(_ColumnPlan(prefix + field.name, attrgetter(path), "list"))
             elif field.kind == "sequence":
-                plans.append(_ColumnPlan(prefix + field.name, attrgetter(path), "tuple"))
+                element = _plain_message(field.type_name, specs) if field.type_name in specs else None
+                plans.append(_ColumnPlan(prefix + field.name, attrgetter(path), "tuple", element=element))
             elif field.type_name == HEADER_TYPE:
                 plans.append(_ColumnPlan(prefix + "stamp", attrgetter(f"{path}.stamp"), "time"))
                 plans.append(
@@ -151,7 +185,7 @@ class ColumnBuilder:
             if plan.form == "time":
                 values.append(_time_ns(value))
             elif plan.form == "tuple":
-                values.append(_as_tuple(value))
+                values.append(_as_tuple(value) if plan.element is None else tuple(map(plan.element, value)))
             else:
                 values.append(value)
 

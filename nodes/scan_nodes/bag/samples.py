@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from .typesys import SCAN_TOPICS, scanner_typestore
+from .typesys import GRAPH_TOPIC_TYPES, SCAN_TOPICS, scanner_typestore
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -79,7 +79,24 @@ def sample_message(msgtype: str, index: int, typestore: Typestore | None = None)
             header=header, x=value, y=_special(index), range=1000.0 + index,
             large_angle=-value, small_angle=_special(index + 2),
         )
-    raise ValueError(f"msgtype must be one of the scanner types {sorted(set(SCAN_TOPICS.values()))}, "
+    if msgtype == "sensor_msgs/msg/JointState":
+        length = index % 3  # 0..2 joints
+        return types[msgtype](
+            header=header, name=[FRAMES[(index + k) % len(FRAMES)] for k in range(length)],
+            position=np.array([_special(index + k) for k in range(length)], dtype=np.float64),
+            velocity=np.array([value] * length, dtype=np.float64), effort=np.array([-value] * (2 - length), dtype=np.float64),
+        )
+    if msgtype == "sensor_msgs/msg/PointCloud2":
+        width = index % 4  # 0..3 points of (x, y, z) float32
+        field = types["sensor_msgs/msg/PointField"]
+        with np.errstate(over="ignore"):  # 1e300 as float32 is inf: one more awkward value
+            xyz = np.array([_special(index + k) for k in range(3 * width)], dtype="<f4")
+        return types[msgtype](
+            header=header, height=1, width=width,
+            fields=[field(name=n, offset=4 * k, datatype=7, count=1) for k, n in enumerate("xyz")],
+            is_bigendian=False, point_step=12, row_step=12 * width, data=xyz.view(np.uint8), is_dense=index % 2 == 0,
+        )
+    raise ValueError(f"msgtype must be one of the scanner types {sorted(set(GRAPH_TOPIC_TYPES.values()))}, "
                      f"got {msgtype!r}")
 
 
@@ -87,7 +104,7 @@ def sample_stream(
     count: int, topics: dict[str, str] | None = None, typestore: Typestore | None = None,
     *, start_ns: int = 1_000, step_ns: int = 100_000,
 ) -> list[SampleMessage]:
-    """``count`` messages cycling over ``topics`` (default all), strictly increasing times."""
+    """``count`` messages cycling over ``topics`` (default all of :data:`SCAN_TOPICS`), strictly increasing times."""
     if count < 0:
         raise ValueError(f"count must be >= 0, got {count}")
     chosen = list((topics or SCAN_TOPICS).items())

@@ -22,7 +22,8 @@ if TYPE_CHECKING:
 
 SCAN_MSGS_PACKAGE = "scan_msgs"
 
-# Every topic of the scanner graph and its message type; the recorder records all of them.
+# The scanner's own topics (as in the root namespace; under a run's namespace NS each but /clock
+# is NS + name) and their message types.
 SCAN_TOPICS: dict[str, str] = {
     "/clock": "rosgraph_msgs/msg/Clock",
     "/large/demand": "scan_msgs/msg/MirrorDemand",
@@ -35,6 +36,15 @@ SCAN_TOPICS: dict[str, str] = {
     "/small/state": "scan_msgs/msg/MirrorState",
     "/scan/point": "scan_msgs/msg/ScanPoint",
 }
+# The graph's topics of standard types, beside the scanner's own, for the tools that draw them
+# (Foxglove's 3D panel, RViz); recorded too.
+STANDARD_TOPICS: dict[str, str] = {
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/scan/trail": "sensor_msgs/msg/PointCloud2",
+    "/scan/ideal": "sensor_msgs/msg/PointCloud2",
+}
+# Every topic the graph publishes, and its type.
+GRAPH_TOPIC_TYPES: dict[str, str] = {**SCAN_TOPICS, **STANDARD_TOPICS}
 
 # The scan_msgs message names; a missing file is an error, not a silently smaller typestore.
 SCAN_MSG_NAMES = ("ControllerStatus", "MirrorCommand", "MirrorDemand", "MirrorState", "ScanPoint")

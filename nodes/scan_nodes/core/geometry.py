@@ -11,14 +11,20 @@ the beam by twice its mechanical angle.  Exact ray tracing gives (model-facts)::
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, replace
+from typing import Generic, TypeVar
 
 import numpy as np
 
-from .demand import DEMAND_SAMPLE_PERIOD_S, default_demand
+from .actuator import NOMINAL_PARAMS
+from .demand import DEMAND_SAMPLE_PERIOD_S, DemandConfig, default_demand
 from .params import declared, param
 
-__all__ = ["scan_point", "ideal_scan_pattern", "DEFAULT_RANGE_M", "DEFAULT_MIRROR_DISTANCE_M", "GeometryConfig"]
+__all__ = [
+    "scan_point", "ideal_scan_pattern", "ideal_pattern", "DEFAULT_RANGE_M", "DEFAULT_MIRROR_DISTANCE_M", "GeometryConfig",
+    "SCAN_TRAIL_POINTS", "ScanTrail",
+]
 
 DEFAULT_RANGE_M = 200.0  # Table 1
 DEFAULT_MIRROR_DISTANCE_M = 0.30  # e, distance between the mirror axes (model-facts)
@@ -91,7 +97,70 @@ class GeometryConfig:
         False, "queue only the latest state of each mirror (enough when no plant can run ahead of this node, as in one lockstep process)",
         set_by_runner=True,
     )
+    # The plants' Kt, for the motor torque (effort) of joint_states: the run gives each plant's own.
+    large_torque_constant_nm_per_a: float = param(
+        NOMINAL_PARAMS["large"].Kt, "large mirror's Kt, for its joint effort (the run sets the large plant's)", unit="N m/A",
+        low=0.0, high=100.0, low_open=True, set_by_runner=True)
+    small_torque_constant_nm_per_a: float = param(
+        NOMINAL_PARAMS["small"].Kt, "small mirror's Kt, for its joint effort (the run sets the small plant's)", unit="N m/A",
+        low=0.0, high=100.0, low_open=True, set_by_runner=True)
 
     def __post_init__(self) -> None:
         for p in declared(GeometryConfig):
             p.check(getattr(self, p.name))
+
+
+# --- what a 3D viewer draws (Foxglove's 3D panel, RViz): the scan as it forms, the ideal beside it
+
+# The latest points a viewer is sent as the scan forms: 0.2 s at the default 4 ms period, a
+# short trail that moves with the beam; each message carries this many points at most, so the
+# cost stays constant however long the run (a viewer's decay time keeps the older ones).
+SCAN_TRAIL_POINTS = 50
+# The ideal pattern is drawn with this many points per period of the faster mirror, at most
+# IDEAL_PATTERN_MAX_POINTS over one period of the slower one.
+IDEAL_POINTS_PER_PERIOD = 40
+IDEAL_PATTERN_MAX_POINTS = 4000
+P = TypeVar("P")
+
+
+class ScanTrail(Generic[P]):
+    """The latest ``length`` scan points, oldest first (each as its user keeps it: ``(x, y)``, bytes)."""
+
+    def __init__(self, length: int = SCAN_TRAIL_POINTS) -> None:
+        if isinstance(length, bool) or not isinstance(length, int) or length < 1:
+            raise ValueError(f"length must be an integer >= 1 (points), got {length!r}")
+        self._points: deque[P] = deque(maxlen=length)
+
+    def add(self, point: P) -> None:
+        self._points.append(point)
+
+    def points(self) -> list[P]:
+        return list(self._points)
+
+    def __len__(self) -> int:
+        return len(self._points)
+
+
+def ideal_pattern(
+    large: DemandConfig,
+    small: DemandConfig,
+    range_m: float = DEFAULT_RANGE_M,
+    mirror_distance_m: float = DEFAULT_MIRROR_DISTANCE_M,
+    max_points: int = IDEAL_PATTERN_MAX_POINTS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ideal scan pattern of two demands: ``(x, y)`` (m) over one period of the slower mirror.
+
+    Each mirror follows its continuous demand waveform without its phase shift (the pattern the
+    demand aims at, as the analysis' ideal sinusoid); a constant demand gives a line or a point.
+    """
+    periodic = [d.frequency_hz for d in (large, small) if d.waveform != "constant" and d.frequency_hz > 0.0]
+    if not periodic:
+        t = np.zeros(1)
+    else:
+        span_s = 1.0 / min(periodic)
+        n = min(max_points - 1, math.ceil(span_s * max(periodic) * IDEAL_POINTS_PER_PERIOD))
+        t = np.linspace(0.0, span_s, max(n, 1) + 1)
+    theta_large = np.asarray(replace(large, phase_shift_deg=0.0).angle(t), dtype=float) * np.ones_like(t)
+    theta_small = np.asarray(replace(small, phase_shift_deg=0.0).angle(t), dtype=float) * np.ones_like(t)
+    x, y = scan_point(theta_large, theta_small, range_m, mirror_distance_m)
+    return np.asarray(x), np.asarray(y)

@@ -39,6 +39,9 @@ def mirror_topic(mirror: str, kind: str) -> str:
 GRAPH_RELATIVE_TOPICS: tuple[str, ...] = (
     *(mirror_topic(m, kind) for kind in MIRROR_TOPIC_KINDS for m in MIRRORS),
     SCAN_POINT_TOPIC,
+    JOINT_STATES_TOPIC,
+    SCAN_TRAIL_TOPIC,
+    SCAN_IDEAL_TOPIC,
 )
 
 

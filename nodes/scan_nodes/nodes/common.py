@@ -210,8 +210,9 @@ class InputGuard:
         self.rejected += 1
         if topic not in self._said:
             self._said.add(topic)
+            full = self._node.resolve_topic_name(topic)  # named as ROS tools name it: under the namespace
             self._node.get_logger().warning(
-                f"rejected a message on {topic}: {why}; keeping the last valid input "
+                f"rejected a message on {full}: {why}; keeping the last valid input "
                 "(further rejections on this topic are only counted)"
             )
 

@@ -21,7 +21,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from scan_nodes.bag.errors import BagError
-from scan_nodes.bag.typesys import SCAN_TOPICS
+from scan_nodes.bag.typesys import GRAPH_TOPIC_TYPES
 from scan_nodes.bag.writer import BagWriter
 from scan_nodes.core.nodeparams import (
     RUN_CUSTOM_DATA_KEY,
@@ -59,7 +59,7 @@ class RecorderNode(Node):
             raise ParameterError(f"recorder: parameter bag_path must not exist yet, got {bag_path!r}")
         # Relative names resolve under the node's namespace (the run's): the bag holds the full names.
         relative = [recorded_topic_name(t) for t in topics]
-        self.topics = {self.resolve_topic_name(t): SCAN_TOPICS[resolve_topic("", t)] for t in relative}
+        self.topics = {self.resolve_topic_name(t): GRAPH_TOPIC_TYPES[resolve_topic("", t)] for t in relative}
         # In an MCAP metadata record written on open (it survives a killed recorder) and in custom_data;
         # the namespace lets a reader find the graph's topics under it.
         run_metadata = {RUN_NAMESPACE_KEY: self.get_namespace()}

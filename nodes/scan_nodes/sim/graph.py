@@ -230,6 +230,9 @@ class GraphSpec:
         stored = {"run_description": self.run_description} if node_kind(name) == "recorder" and self.run_description else {}
         if self.scheduled_changes(name):
             stored["scheduled_changes"] = list(self.scheduled_changes(name))
+        if node_kind(name) == "scan_geometry":  # each joint's effort with its plant's Kt
+            for m in MIRRORS:
+                stored[f"{m}_torque_constant_nm_per_a"] = self.parameters[f"{m}_plant"]["torque_constant_nm_per_a"]
         for key, value in {**self.resolved().node_parameters(name), **stored, **(extra or {})}.items():
             args += ["-p", f"{key}:={format_value(value)}"]
         return args

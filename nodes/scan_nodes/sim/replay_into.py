@@ -37,7 +37,7 @@ import numpy as np
 
 from scan_nodes.bag.columns import Column
 from scan_nodes.bag.reader import BagReader, bag_namespace, load_bag
-from scan_nodes.bag.typesys import SCAN_TOPICS
+from scan_nodes.bag.typesys import GRAPH_TOPIC_TYPES
 from scan_nodes.core.actuator import MIRRORS
 from scan_nodes.core.nodeparams import TIMER_PERIOD
 from scan_nodes.core.topics import CLOCK_TOPIC, relative_name, resolve_topic
@@ -70,7 +70,7 @@ def node_outputs(name: str, spec: GraphSpec) -> tuple[str, ...]:
     elif executable == "controller":
         relative = (f"{mirror}/command", f"{mirror}/controller_status")
     elif executable == "scan_geometry":
-        relative = ("scan/point",)
+        relative = ("scan/point", "joint_states", "scan/trail", "scan/ideal")
     elif executable == RECORDER:
         relative = ()
     else:
@@ -500,7 +500,7 @@ def _record_replay(
                     # The recorder's topics are relative to the namespace (as the nodes name them).
                     relative = {t: relative_name(spec.namespace, t) for t in recording.msgtypes}
                     recorded = [CLOCK_TOPIC if t == CLOCK_TOPIC else rel for t, rel in relative.items()
-                                if t == CLOCK_TOPIC or (rel is not None and f"/{rel}" in SCAN_TOPICS)]
+                                if t == CLOCK_TOPIC or (rel is not None and f"/{rel}" in GRAPH_TOPIC_TYPES)]
                     recorder_spec = spec.with_overrides({RECORDER: {"topics": recorded}})
                     built.update(build_nodes(recorder_spec, context, bag_path=str(out_path), nodes=(RECORDER,)))
                     if quiet:  # its closing line would name a temporary folder about to go
