@@ -65,6 +65,7 @@ from pathlib import Path
 from scan_nodes.sim.graph import NODE_NAMES, NODE_ORDER, GraphSpec
 from scan_nodes.sim.inprocess import RunFailure, RunSummary, _stop_on_signals, completed_summary
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment, user_domain_id
+from scan_nodes.sim.launch_plan import launch_plan
 from scan_nodes.sim.lockstep import (
     LOCKSTEP_ENV,
     LineChannel,
@@ -353,14 +354,11 @@ def _run(
         clock_node = Node("sim_clock", context=context)
         clock_pub = clock_node.create_publisher(Clock, "/clock", GRAPH_QOS)
         with _stop_on_signals() as stop:
-            for name, exe in NODE_ORDER:
-                if exe == "recorder" and bag_path is None:
-                    continue
-                extra = {"bag_path": bag_path} if exe == "recorder" else None
-                cmd = [str(executable_path(exe)), *spec.ros_args(name, extra=extra), "--disable-external-lib-logs"]
+            for node in launch_plan(spec, bag_path):  # the nodes the launch file starts too
+                cmd = [str(executable_path(node.executable)), *node.arguments, "--disable-external-lib-logs"]
                 proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                         stderr=subprocess.PIPE, start_new_session=True)
-                workers[name] = _Worker(name, proc)
+                workers[node.name] = _Worker(node.name, proc)
             pidfds[:] = [w.pidfd for w in workers.values() if w.pidfd is not None]
             # Each worker connects and says who it is.
             server.settimeout(0.2)
