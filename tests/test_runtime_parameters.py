@@ -79,6 +79,8 @@ def set_parameter(client_node, executor, name: str, value) -> tuple[bool, str]:
 
 @requires_ros
 def test_set_parameters_service_refuses_read_only_and_bad_values_and_applies_u0_at_the_next_instant(controller_and_client, capfd) -> None:
+    from rclpy.parameter import Parameter
+
     node, client_node, executor = controller_and_client
     ok, reason = set_parameter(client_node, executor, "order", 2)
     assert not ok and "read-only" in reason and node.controller.config.order == 3
@@ -86,7 +88,12 @@ def test_set_parameters_service_refuses_read_only_and_bad_values_and_applies_u0_
     assert not ok and "out of range" in reason  # rclpy's own check of the declared range
     ok, reason = set_parameter(client_node, executor, "u0_v", 0.0)
     assert not ok and reason == "parameter u0_v must be a number in (0, 100] V, got 0.0"  # the open end: the table's check
-    ok, reason = set_parameter(client_node, executor, "u0_v", 10)  # an integer, as `ros2 param set` sends 10
+    ok, reason = set_parameter(client_node, executor, "u0_v", 10)  # an integer, as `ros2 param set ... u0_v 10` sends it
+    assert not ok and reason == "Wrong parameter type, expected 'Type.DOUBLE' got 'Type.INTEGER'"  # rclpy's reason
+    ok, reason = set_parameter(client_node, executor, "u0_v", "10.0")
+    assert not ok and reason == "Wrong parameter type, expected 'Type.DOUBLE' got 'Type.STRING'"
+    assert node.get_parameter("u0_v").type_ == Parameter.Type.DOUBLE and node.get_parameter("u0_v").value == 20.0
+    ok, reason = set_parameter(client_node, executor, "u0_v", 10.0)
     assert ok, reason
     assert node.controller.config.u0_v == 20.0  # not before the next control instant
     node.on_control_tick()

@@ -3,8 +3,10 @@
 Parameters come from the core's table (:mod:`scan_nodes.core.nodeparams`): declared with a
 description and their allowed range or choices (visible to ``ros2 param describe``), and
 checked with the table so that a bad value stops the node at start with one message naming
-the parameter and what is allowed, never a traceback. Numbers given as integers on the
-command line (``-p u0_v:=20``) are accepted for float parameters.
+the parameter and what is allowed, never a traceback. Each is typed as the table says (no
+dynamic typing): a double stays a double, so an integer for it (``-p u0_v:=20`` at start,
+``ros2 param set /large_controller u0_v 10`` while running) is refused with rclpy's reason
+(write ``20.0``); the run description passes every double as a double.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -25,9 +28,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from scan_nodes.core.actuator import MIRRORS  # noqa: F401 - the nodes' mirrors are the core's
 from scan_nodes.core.nodeparams import SCHEDULED_CHANGES, build_config, node_params, parse_change, runtime_params
-from scan_nodes.core.params import FLOAT, INT, Param, ParameterError
+from scan_nodes.core.params import BOOL, FLOAT, INT, STRING, STRING_LIST, Param, ParameterError, format_value
 
 MAX_ANGLE_RAD = math.radians(45.0)  # beyond the mechanical range of either mirror
+# The ROS type of each type of the table: every parameter is declared with its type, never dynamically.
+PARAMETER_TYPES = {FLOAT: Parameter.Type.DOUBLE, INT: Parameter.Type.INTEGER, BOOL: Parameter.Type.BOOL,
+                   STRING: Parameter.Type.STRING, STRING_LIST: Parameter.Type.STRING_ARRAY}
 
 # Reliable and deep enough that a lockstep step (or a window of steps over processes) never
 # overflows a queue.
@@ -63,21 +69,34 @@ class Parameters:
         return ParameterError(f"{self._node.get_name()}: parameter {p.name} must be {p.allowed()}, got {value!r}")
 
     def declare(self, p: Param) -> Any:
-        """Declare ``p`` and return its checked value (a double given as an integer becomes a float)."""
-        descriptor = ParameterDescriptor(
-            description=p.description, additional_constraints=p.allowed(), read_only=p.read_only, dynamic_typing=True
-        )
+        """Declare ``p`` with its type and return its checked value (a value of another type is refused)."""
+        descriptor = ParameterDescriptor(description=p.description, additional_constraints=p.allowed(), read_only=p.read_only)
         if p.type == INT and p.choices:
             descriptor.integer_range = [IntegerRange(from_value=min(p.choices), to_value=max(p.choices), step=1)]
         if p.type == FLOAT and p.low is not None and p.high is not None:
             descriptor.floating_point_range = [FloatingPointRange(from_value=p.low, to_value=p.high, step=0.0)]
         default = list(p.default) if isinstance(p.default, tuple) else p.default
+        if p.type == FLOAT and isinstance(default, int) and not isinstance(default, bool):
+            default = float(default)
+        # rclpy types a parameter by its default; without one (or an empty list, which it would
+        # take for a byte array) it is declared by its type and holds a value only when given one.
+        typed = default if default is not None and default != [] else PARAMETER_TYPES[p.type]
         try:
-            value = self._node.declare_parameter(p.name, default, descriptor).value
-        except Exception:  # rclpy refused the value (range, type): say it in the table's words
+            value = self._node.declare_parameter(p.name, typed, descriptor).value
+        except InvalidParameterTypeException as exc:
+            override = getattr(self._node, "_parameter_overrides", {}).get(p.name)
+            given = override.value if override is not None else default
+            hint = f": write {format_value(float(given))}" if p.type == FLOAT and isinstance(given, int) else ""
+            reason = str(exc).rsplit(": ", 1)[0]  # rclpy's words without the parameter's name repeated
+            raise ParameterError(
+                f"{self._node.get_name()}: parameter {p.name} is a {p.type}, {p.allowed()}, got {given!r}{hint} (rclpy: {reason})"
+            ) from None
+        except Exception:  # rclpy refused the value (range): say it in the table's words
             # rclpy has no public accessor for the value it refused; its overrides table holds it.
             override = getattr(self._node, "_parameter_overrides", {}).get(p.name)
             raise self._fail(p, override.value if override is not None else default) from None
+        if value is None:  # declared by its type and not given: the table's default
+            value = p.default
         if p.words and value in p.words:
             raise ParameterError(
                 f"{self._node.get_name()}: parameter {p.name} is {value!r}, which a run description resolves before the run "
