@@ -22,7 +22,7 @@ pytestmark = requires_ros
 
 EXECUTABLES = {
     "demand_generator": ["-p", "large.amplitude_deg:=5.0"],
-    "controller": ["-p", "mirror:=small", "-p", "u0_v:=10"],
+    "controller": ["-p", "mirror:=small", "-p", "u0_v:=10.0"],
     "plant": ["-p", "mirror:=large", "-p", "friction_tc_nm:=0.1"],
     "scan_geometry": ["-p", "range_m:=150.0"],
     "recorder": [],  # bag_path added per test

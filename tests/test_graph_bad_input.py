@@ -118,7 +118,7 @@ def timer_period_ns(node) -> int:
 
 
 def in_use_controller_at_the_upper_ends(node) -> None:
-    # u0_v:=100, control_period_s:=1e-5, order:=2, mirror:=small
+    # u0_v:=100.0, control_period_s:=1e-5, order:=2, mirror:=small
     config = node.config
     assert (config.u0_v, config.control_period_s, config.order, config.mirror) == (100.0, 1e-5, 2, "small")
     solver = node.controller.solver
@@ -129,22 +129,22 @@ def in_use_controller_at_the_upper_ends(node) -> None:
     assert {"/small/state", "/small/demand", "/small/command", "/small/controller_status"} <= topics
 
 
-def in_use_controller_with_an_integer_bound(node) -> None:
-    # u0_v:=20 (an integer), control_period_s:=0.1
+def in_use_controller_slow(node) -> None:
+    # u0_v:=20.0, control_period_s:=0.1 (an integer for a double is refused: test_parameter_types)
     assert node.config.u0_v == 20.0 and isinstance(node.config.u0_v, float)
     assert node.controller.solver.u_max == 20.0
     assert timer_period_ns(node) == 100_000_000
 
 
 def in_use_plant_frictionless_slow_at_the_lower_angle(node) -> None:
-    # friction_tc_nm:=0, period_s:=0.1, initial_angle_deg:=-30.0
+    # friction_tc_nm:=0.0, period_s:=0.1, initial_angle_deg:=-30.0
     assert node.plant.friction_tc_nm == 0.0
     assert node.plant.angle == math.radians(-30.0) and node.plant.velocity == 0.0
     assert node.period_s == 0.1 and timer_period_ns(node) == 100_000_000
 
 
 def in_use_plant_at_the_upper_ends(node) -> None:
-    # friction_tc_nm:=10.0, initial_angle_deg:=30 (an integer), design:=nominal
+    # friction_tc_nm:=10.0, initial_angle_deg:=30.0, design:=nominal
     assert node.plant.friction_tc_nm == 10.0
     assert node.plant.angle == math.radians(30.0)
     assert node.plant.model.design == "nominal" and node.plant.model.mirror == "large"
@@ -168,12 +168,12 @@ def in_use_geometry_at_the_ends(node) -> None:
 
 
 @pytest.mark.parametrize("executable, args, in_use", [
-    ("controller", ["-p", "u0_v:=100", "-p", "control_period_s:=1e-5", "-p", "order:=2", "-p", "mirror:=small"],
+    ("controller", ["-p", "u0_v:=100.0", "-p", "control_period_s:=1e-5", "-p", "order:=2", "-p", "mirror:=small"],
      in_use_controller_at_the_upper_ends),
-    ("controller", ["-p", "u0_v:=20", "-p", "control_period_s:=0.1"], in_use_controller_with_an_integer_bound),
-    ("plant", ["-p", "friction_tc_nm:=0", "-p", "period_s:=0.1", "-p", "initial_angle_deg:=-30.0"],
+    ("controller", ["-p", "u0_v:=20.0", "-p", "control_period_s:=0.1"], in_use_controller_slow),
+    ("plant", ["-p", "friction_tc_nm:=0.0", "-p", "period_s:=0.1", "-p", "initial_angle_deg:=-30.0"],
      in_use_plant_frictionless_slow_at_the_lower_angle),
-    ("plant", ["-p", "friction_tc_nm:=10.0", "-p", "initial_angle_deg:=30", "-p", "design:=nominal"],
+    ("plant", ["-p", "friction_tc_nm:=10.0", "-p", "initial_angle_deg:=30.0", "-p", "design:=nominal"],
      in_use_plant_at_the_upper_ends),
     ("demand_generator", ["-p", "sample_period_s:=1.0", "-p", "large.amplitude_deg:=-30.0", "-p", "small.frequency_hz:=500.0",
                           "-p", "large.phase_shift_deg:=-360.0", "-p", "small.waveform:=square"], in_use_demand_at_the_ends),

@@ -30,7 +30,8 @@ pytestmark = requires_ros
 
 STEP_NS = 100_000  # section 7.2: 0.1 ms control, so the engine steps by 0.1 ms
 DEMAND_NS = 4_000_000
-PERIOD_NS = {"/clock": STEP_NS, "/large/demand": DEMAND_NS, "/small/demand": DEMAND_NS, "/scan/point": DEMAND_NS}
+PERIOD_NS = {"/clock": STEP_NS, "/large/demand": DEMAND_NS, "/small/demand": DEMAND_NS, "/scan/point": DEMAND_NS,
+             "/joint_states": DEMAND_NS, "/scan/trail": DEMAND_NS, "/scan/ideal": 1_000_000_000}
 
 
 def period_of(topic: str) -> int:

@@ -194,6 +194,6 @@ def test_rosbags_and_mcap_ros2_decode_the_same_values(which: str, request: pytes
 
     bag = request.getfixturevalue(f"{which}_bag")
     by_rosbags, by_mcap = load_bag(bag), load_bag_mcap(bag)
-    assert len(by_rosbags.topics) == 10
+    assert len(by_rosbags.topics) == 13  # the scanner's 10 and the 3 of standard types
     assert all(by_rosbags.count(t) > 0 for t in by_rosbags.topics)
     assert_same_columns(by_rosbags, by_mcap)

@@ -68,6 +68,12 @@ class Parameters:
     def _fail(self, p: Param, value: Any) -> ParameterError:
         return ParameterError(f"{self._node.get_name()}: parameter {p.name} must be {p.allowed()}, got {value!r}")
 
+    def _unresolved(self, p: Param, value: Any) -> ParameterError:
+        return ParameterError(
+            f"{self._node.get_name()}: parameter {p.name} is {value!r}, which a run description resolves before the run "
+            f"('./scanner sim --dump-params' prints the value); a node takes {dataclasses.replace(p, words=()).allowed()}"
+        )
+
     def declare(self, p: Param) -> Any:
         """Declare ``p`` with its type and return its checked value (a value of another type is refused)."""
         descriptor = ParameterDescriptor(description=p.description, additional_constraints=p.allowed(), read_only=p.read_only)
@@ -86,6 +92,8 @@ class Parameters:
         except InvalidParameterTypeException as exc:
             override = getattr(self._node, "_parameter_overrides", {}).get(p.name)
             given = override.value if override is not None else default
+            if p.words and given in p.words:
+                raise self._unresolved(p, given) from None
             hint = f": write {format_value(float(given))}" if p.type == FLOAT and isinstance(given, int) else ""
             reason = str(exc).rsplit(": ", 1)[0]  # rclpy's words without the parameter's name repeated
             raise ParameterError(
@@ -98,10 +106,7 @@ class Parameters:
         if value is None:  # declared by its type and not given: the table's default
             value = p.default
         if p.words and value in p.words:
-            raise ParameterError(
-                f"{self._node.get_name()}: parameter {p.name} is {value!r}, which a run description resolves before the run "
-                f"('./scanner sim --dump-params' prints the value); a node takes {dataclasses.replace(p, words=()).allowed()}"
-            )
+            raise self._unresolved(p, value)
         try:
             return p.check(value)
         except ParameterError:
