@@ -26,13 +26,15 @@ from typing import Any
 
 from .actuator import MIRRORS
 from .params import STRING_LIST, Param, ParameterError, check_declared, declared, param, parse_scalar
+from .topics import CLOCK_TOPIC, GRAPH_RELATIVE_TOPICS, SENSING_TOPICS, mirror_topic, sensing_topic
 
 # Each kind's configuration module is imported when that kind is asked for: a node loads only
 # its own (the controller's brings numba, the plant's scipy: seconds per process under load).
 
 __all__ = [
-    "DEMAND_FIELDS", "GRAPH_TOPICS", "RECORDABLE_TOPICS", "ROS_TOPICS", "SENSING_TOPICS", "sensing_topic", "RUN_CUSTOM_DATA_KEY", "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "SCHEDULED_CHANGES",
-    "build_config", "mirror_topic", "node_params", "parse_change", "runtime_params",
+    "DEMAND_FIELDS", "GRAPH_TOPICS", "RECORDABLE_TOPICS", "ROS_TOPICS", "SENSING_TOPICS", "RUN_CUSTOM_DATA_KEY", "RUN_NAMESPACE_KEY",
+    "NODE_KINDS", "TIMER_PERIOD", "RecorderConfig", "SCHEDULED_CHANGES",
+    "build_config", "mirror_topic", "node_params", "parse_change", "recorded_topic_name", "runtime_params", "sensing_topic",
 ]
 
 NODE_KINDS = ("demand_generator", "plant", "controller", "scan_geometry", "recorder", "sensor", "estimator")
@@ -40,44 +42,30 @@ NODE_KINDS = ("demand_generator", "plant", "controller", "scan_geometry", "recor
 TIMER_PERIOD = {"demand_generator": "sample_period_s", "plant": "period_s", "controller": "control_period_s", "scan_geometry": "period_s",
                 "sensor": "period_s", "estimator": "period_s"}
 DEMAND_FIELDS = ("waveform", "amplitude_deg", "frequency_hz", "phase_shift_deg")  # per mirror
-_MIRROR_TOPIC_KINDS = ("demand", "command", "controller_status", "state")
-
-
-def mirror_topic(mirror: str, kind: str) -> str:
-    """``/<mirror>/<kind>``: the topics of one mirror's loop (demand, command, controller_status, state)."""
-    if mirror not in MIRRORS or kind not in _MIRROR_TOPIC_KINDS:
-        raise ValueError(f"no topic {kind!r} for mirror {mirror!r}")
-    return f"/{mirror}/{kind}"
 
 
 # Where a bag keeps the parameter file of the run that recorded it (rosbag2 metadata.yaml custom_data).
 RUN_CUSTOM_DATA_KEY = "scanner.run"
+# ... and the namespace its graph ran under ("/" for none), so that readers find the topics under it.
+RUN_NAMESPACE_KEY = "scanner.namespace"
 # Chunk compressions of the recorded MCAP files (names as rosbag2 gives them); none is rosbag2's default.
 BAG_COMPRESSIONS = ("none", "zstd", "lz4")
 DEFAULT_BAG_COMPRESSION = "none"
 
-# Every topic of the graph, and /clock.
-GRAPH_TOPICS: tuple[str, ...] = (
-    "/clock",
-    *(mirror_topic(m, kind) for kind in _MIRROR_TOPIC_KINDS for m in MIRRORS),
-    "/scan/point",
-)
-# The topics of a mirror's sensor and estimator (relative names), which run only when the
-# mirror's controller reads the estimate: a recorder records them then (by default).
-SENSING_TOPIC_KINDS = ("measurement", "estimate")
+# Every topic of the graph as the nodes name it (relative to the run's namespace), and /clock.
+GRAPH_TOPICS: tuple[str, ...] = (CLOCK_TOPIC, *GRAPH_RELATIVE_TOPICS)
+# The graph's topics with a leading '/', as files written before namespaces name them: the
+# recorder takes each as the graph topic it names (under the run's namespace).
+_LEGACY_TOPICS = tuple(f"/{t}" for t in GRAPH_RELATIVE_TOPICS)
 
 
-def sensing_topic(mirror: str, kind: str) -> str:
-    """``<mirror>/<kind>`` (relative): a mirror's measurement or estimate."""
-    if mirror not in MIRRORS or kind not in SENSING_TOPIC_KINDS:
-        raise ValueError(f"no sensing topic {kind!r} for mirror {mirror!r}")
-    return f"{mirror}/{kind}"
-
-
-SENSING_TOPICS: tuple[str, ...] = tuple(sensing_topic(m, kind) for kind in SENSING_TOPIC_KINDS for m in MIRRORS)
+def recorded_topic_name(name: str) -> str:
+    """A ``recorder.topics`` entry as the recorder subscribes to it: ``/large/state`` -> ``large/state``."""
+    return name[1:] if name in _LEGACY_TOPICS else name
 # The standard topics of every ROS 2 graph: the nodes' log messages and their parameter changes.
 # Recordable (recorder.topics), not recorded by default.
 ROS_TOPICS: tuple[str, ...] = ("/rosout", "/parameter_events")
+# The measurement and estimate of a mirror are recorded when the run has its sensing nodes.
 RECORDABLE_TOPICS: tuple[str, ...] = (*GRAPH_TOPICS, *SENSING_TOPICS, *ROS_TOPICS)
 
 
@@ -86,9 +74,10 @@ class RecorderConfig:
     """The recorder node's parameters."""
 
     bag_path: str = param("", "directory of the bag to create (must not exist)", set_by_runner=True)
-    topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record (default: every topic of the graph and /clock; a run adds "
-                                    "the measurement and estimate of a mirror whose controller reads the estimate; "
-                                    "/rosout and /parameter_events too when named)", type=STRING_LIST, choices=RECORDABLE_TOPICS)
+    topics: tuple[str, ...] = param(GRAPH_TOPICS, "topics to record, relative to the run's namespace (default: every topic "
+                                    "of the graph and /clock; a run adds the measurement and estimate of a mirror whose "
+                                    "controller reads the estimate; /rosout and /parameter_events too when named)",
+                                    type=STRING_LIST, choices=(*RECORDABLE_TOPICS, *_LEGACY_TOPICS))
     compression: str = param(DEFAULT_BAG_COMPRESSION, "chunk compression of the bag (none as rosbag2, zstd, lz4)", choices=BAG_COMPRESSIONS)
     run_description: str = param("", f"the resolved run (a parameter file's text), stored in the bag: an MCAP metadata record "
                                      f"and metadata.yaml custom_data, both {RUN_CUSTOM_DATA_KEY!r}", set_by_runner=True)

@@ -17,8 +17,8 @@ from rclpy.node import Node
 
 from scan_msgs.msg import MirrorCommand, MirrorEstimate, MirrorMeasurement
 from scan_nodes.core.estimator import EstimatorConfig, KalmanEstimator, warm_up
-from scan_nodes.core.nodeparams import sensing_topic
 from scan_nodes.core.sensor import NOTHING, Measurement
+from scan_nodes.core.topics import mirror_topic, sensing_topic
 from scan_nodes.nodes.common import GRAPH_QOS, MAX_ANGLE_RAD, InputGuard, Parameters, now_ns, run_node
 from scan_nodes.nodes.fastcdr import codec
 
@@ -49,7 +49,7 @@ class EstimatorNode(Node):
         self.guard = InputGuard(self)
         self._voltage = 0.0  # at rest with u = 0 until the first command
         self._measurement: Measurement = NOTHING
-        self._command_topic = f"/{self.mirror}/command"
+        self._command_topic = mirror_topic(self.mirror, "command")
         self._measurement_topic = sensing_topic(self.mirror, "measurement")
         self.create_subscription(MirrorCommand, self._command_topic, self.on_command, GRAPH_QOS, raw=True)
         self.create_subscription(MirrorMeasurement, self._measurement_topic, self.on_measurement, GRAPH_QOS, raw=True)

@@ -4,6 +4,8 @@ Each topic is stored as rosbag2 stores it: the QoS its publishers offer (``offer
 :data:`PUBLISHER_QOS`), the installed ``.msg`` text and rosidl's type hash. ``recorder.topics``
 names the topics (default: the graph's and ``/clock``; ``/rosout`` and ``/parameter_events``
 when named); a :class:`MessageSink` given to the node sees every recorded message too.
+Topics are named relative to the node's namespace (the run's: ``/sc1/large/state`` under
+``/sc1``); the bag stores the full names and the namespace (metadata ``scanner.namespace``).
 
 Subscribes with ``raw=True`` (the CDR bytes are written as received, never deserialised),
 reliable and deep enough that nothing is dropped in lockstep, and stamps each record with the
@@ -35,7 +37,13 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from scan_nodes.bag.errors import BagError
 from scan_nodes.bag.typesys import RECORDABLE_TOPICS
 from scan_nodes.bag.writer import BagWriter
-from scan_nodes.core.nodeparams import RUN_CUSTOM_DATA_KEY, RecorderConfig
+from scan_nodes.core.nodeparams import (
+    RUN_CUSTOM_DATA_KEY,
+    RUN_NAMESPACE_KEY,
+    RecorderConfig,
+    recorded_topic_name,
+)
+from scan_nodes.core.topics import resolve_topic
 from scan_nodes.nodes.common import GRAPH_QOS, ParameterError, Parameters, run_node
 
 RECORD_QOS = QoSProfile(
@@ -122,10 +130,14 @@ class RecorderNode(Node):
             raise ParameterError("recorder: parameter bag_path must name a directory to create, got ''")
         if Path(bag_path).exists():
             raise ParameterError(f"recorder: parameter bag_path must not exist yet, got {bag_path!r}")
-        # Relative names (the sensing topics) are recorded as the node resolves them, as rosbag2 does.
-        self.topics = {self.resolve_topic_name(t): RECORDABLE_TOPICS[t] for t in topics}
-        # In an MCAP metadata record written on open (it survives a killed recorder) and in custom_data.
-        run_metadata = {RUN_CUSTOM_DATA_KEY: config.run_description} if config.run_description else None
+        # Relative names resolve under the node's namespace (the run's): the bag holds the full names.
+        relative = [recorded_topic_name(t) for t in topics]
+        self.topics = {self.resolve_topic_name(t): RECORDABLE_TOPICS[resolve_topic("", t)] for t in relative}
+        # In an MCAP metadata record written on open (it survives a killed recorder) and in custom_data;
+        # the namespace lets a reader find the graph's topics under it.
+        run_metadata = {RUN_NAMESPACE_KEY: self.get_namespace()}
+        if config.run_description:
+            run_metadata[RUN_CUSTOM_DATA_KEY] = config.run_description
         try:
             qos = {t: [bag_qos(offered_qos(t))] for t in self.topics}
             self.writer = BagWriter(

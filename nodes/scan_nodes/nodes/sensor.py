@@ -13,8 +13,8 @@ from collections.abc import Callable
 from rclpy.node import Node
 
 from scan_msgs.msg import MirrorMeasurement, MirrorState
-from scan_nodes.core.nodeparams import sensing_topic
 from scan_nodes.core.sensor import Sensor, SensorConfig, warm_up
+from scan_nodes.core.topics import mirror_topic, sensing_topic
 from scan_nodes.nodes.common import GRAPH_QOS, MAX_ANGLE_RAD, InputGuard, Parameters, now_ns, run_node
 from scan_nodes.nodes.fastcdr import codec
 
@@ -38,7 +38,7 @@ class SensorNode(Node):
         self.sensor = Sensor(config)
         self.guard = InputGuard(self)
         self._state: tuple[float, float] | None = None
-        self._state_topic = f"/{self.mirror}/state"
+        self._state_topic = mirror_topic(self.mirror, "state")
         self._waiting_said = False
         self.create_subscription(MirrorState, self._state_topic, self.on_state, GRAPH_QOS, raw=True)
         self.measurement_pub = self.create_publisher(MirrorMeasurement, sensing_topic(self.mirror, "measurement"), GRAPH_QOS)

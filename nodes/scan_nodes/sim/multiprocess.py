@@ -75,6 +75,7 @@ from scan_nodes.sim import shm
 from scan_nodes.sim.graph import NODE_NAMES, NODE_ORDER, GraphSpec
 from scan_nodes.sim.inprocess import RunFailure, RunSummary, completed_summary
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment, user_domain_id
+from scan_nodes.sim.launch_plan import NodeLaunch, launch_plan
 from scan_nodes.sim.lockstep import LOCKSTEP_ENV, reduce_timer_slack
 from scan_nodes.sim.protocol import (
     Abort,
@@ -149,11 +150,10 @@ def executable_path(exe: str) -> Path:
     return Path(get_package_prefix("scan_nodes")) / "lib" / "scan_nodes" / exe
 
 
-def node_command(spec: GraphSpec, name: str, exe: str, bag_path: str | None) -> list[str]:
-    """The command line that starts node ``name`` (executable ``exe``) of ``spec``, as
-    ``ros2 run scan_nodes <exe> --ros-args ...`` would."""
-    extra = {"bag_path": bag_path} if exe == "recorder" else None
-    return [str(executable_path(exe)), *spec.ros_args(name, extra=extra), "--disable-external-lib-logs"]
+def node_command(node: NodeLaunch) -> list[str]:
+    """The command line that starts ``node`` of a launch plan, as ``ros2 run scan_nodes <exe>
+    --ros-args ...`` would."""
+    return [str(executable_path(node.executable)), *node.arguments, "--disable-external-lib-logs"]
 
 
 class _Worker:
@@ -376,13 +376,11 @@ class Coordinator:
 
     def start_nodes(self) -> None:
         """Start every node's executable (the recorder only with a bag)."""
-        for name, exe in self.spec.node_order():
-            if exe == "recorder" and self.bag_path is None:
-                continue
-            proc = subprocess.Popen(node_command(self.spec, name, exe, self.bag_path), env=self.env,
+        for node in launch_plan(self.spec, self.bag_path):  # the nodes the launch file starts too
+            proc = subprocess.Popen(node_command(node), env=self.env,
                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                     start_new_session=True)
-            self.workers[name] = _Worker(name, proc)
+            self.workers[node.name] = _Worker(node.name, proc)
         self.pidfds = [w.pidfd for w in self.workers.values() if w.pidfd is not None]
 
     def connect(self) -> None:
