@@ -56,7 +56,7 @@ EIGENVALUES = [
 def test_eigenvalues_as_printed(mirror, design, order, re, im):
     ev = linear_model(mirror, design, order).eigenvalues()
     assert len(ev) == len(re)
-    for value, printed_re, printed_im in zip(ev, re, im):
+    for value, printed_re, printed_im in zip(ev, re, im, strict=True):
         assert_printed(value.real, printed_re)
         if printed_im == "0":
             assert value.imag == 0.0
@@ -112,7 +112,7 @@ def test_transfer_function_as_printed(mirror, design, order, gain, den):
     assert_printed(k, gain)
     if den is not None:
         assert len(coefficients) == len(den)
-        for value, printed in zip(coefficients, den):
+        for value, printed in zip(coefficients, den, strict=True):
             if printed in ("0", "1"):
                 assert value == float(printed)  # exact by the normalisation
             else:

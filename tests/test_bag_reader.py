@@ -14,7 +14,14 @@ import numpy as np
 import pytest
 
 from scan_nodes.bag import (
-    SCAN_TOPICS, BagError, BagReader, BagWriter, bag_msgtypes, iter_raw, load_bag, load_bag_mcap,
+    SCAN_TOPICS,
+    BagError,
+    BagReader,
+    BagWriter,
+    bag_msgtypes,
+    iter_raw,
+    load_bag,
+    load_bag_mcap,
 )
 from scan_nodes.bag.columns import compare_columns
 from scan_nodes.bag.samples import SampleMessage, sample_stream

@@ -17,7 +17,6 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from conftest import requires_ros
 from test_graph_determinism import differences
 
@@ -71,7 +70,7 @@ def test_simultaneous_runs_each_record_the_solo_runs_values(repo: Path, tmp_path
             if p.poll() is None:
                 p.kill()
                 p.wait()
-    for p, (out, err) in zip(procs, results):
+    for p, (out, err) in zip(procs, results, strict=True):
         assert p.returncode == 0, err
         assert "done:" in out and "501 steps" in out, out
     for bag in bags:

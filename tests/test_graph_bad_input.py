@@ -15,7 +15,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
-
 from conftest import requires_ros
 
 pytestmark = requires_ros
@@ -233,7 +232,6 @@ def run_controller(bad: dict[int, list[tuple[str, dict]]]) -> tuple[list, int]:
     """Steps 0..5 ms of large_controller with a valid state and demand at every step, plus
     the ``bad`` messages (topic, fields) injected at the given step after the valid ones."""
     from scan_msgs.msg import ControllerStatus, MirrorCommand, MirrorDemand, MirrorState
-
     from scan_nodes.nodes.common import GRAPH_QOS
 
     types = {"/large/state": MirrorState, "/large/demand": MirrorDemand}
@@ -279,7 +277,6 @@ def test_controller_rejects_nan_state_and_huge_demand_and_keeps_the_last_valid(c
 def run_plant(bad: dict[int, list[float]]) -> tuple[list, int]:
     """large_plant for steps 0..5 ms, a valid command at every step, plus ``bad`` voltages."""
     from scan_msgs.msg import MirrorCommand, MirrorState
-
     from scan_nodes.nodes.common import GRAPH_QOS
 
     with single_node("large_plant") as (executor, injector, node, probe):
@@ -310,7 +307,6 @@ def test_plant_rejects_inf_and_huge_voltage_and_holds_the_last_valid(capfd) -> N
 def run_geometry(bad: dict[int, float]) -> tuple[list, int]:
     """scan_geometry for 5 ticks of 4 ms; at a step in ``bad`` the large state's angle is that."""
     from scan_msgs.msg import MirrorState, ScanPoint
-
     from scan_nodes.nodes.common import GRAPH_QOS
 
     with single_node("scan_geometry") as (executor, injector, node, probe):

@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import requires_ros
 
 pytestmark = requires_ros
@@ -46,8 +45,8 @@ def step_with_a_foreign_publisher(graph_check_every: int, steps: int = 40) -> tu
     command at every step. Returns the step that failed, the error, and the voltages the large
     plant holds or has pending then."""
     from rclpy.node import Node
-    from scan_msgs.msg import MirrorCommand
 
+    from scan_msgs.msg import MirrorCommand
     from scan_nodes.nodes.common import GRAPH_QOS
     from scan_nodes.sim.inprocess import graph_in_process
 

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import requires_ros
 
 pytestmark = requires_ros
@@ -122,11 +121,11 @@ def test_small_mirror_sine_tracking_is_the_independently_predicted_sinusoid(sine
     core.phaselead.steady_lag_deg). What is left is the chattering band plus what the 1 ms
     sample-and-hold demand moves in one sample (the fit absorbs the mean delay): 0.52 deg on
     3.57 deg, where the error against the demand itself includes the whole lag (~2.4 deg)."""
-    from scan_nodes.core.phaselead import steady_lag_deg
     from scan_nodes.bag import load_bag
     from scan_nodes.core.closedloop import MirrorScenario
     from scan_nodes.core.controller import ControllerConfig
     from scan_nodes.core.demand import DemandConfig
+    from scan_nodes.core.phaselead import steady_lag_deg
 
     mirror = "small"
     amplitude, frequency = DEMAND_AMPLITUDE_DEG[mirror], DEMAND_FREQUENCY_HZ[mirror]

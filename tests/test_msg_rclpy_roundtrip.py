@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from conftest import requires_ros
 
 pytestmark = requires_ros

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
-from scan_nodes.bag import SCAN_TOPICS, scan_msgs_msg_dir, scanner_typestore
+from scan_nodes.bag import SCAN_TOPICS, scanner_typestore
 from scan_nodes.bag.samples import SPECIAL_FLOATS, sample_message
 from scan_nodes.bag.typesys import SCAN_MSG_NAMES, scan_msgs_types
 
@@ -65,7 +65,7 @@ def assert_same_plain(rosbags_value: object, decoded: object, where: str = "msg"
                               f"{where}.{name}")
     elif isinstance(rosbags_value, np.ndarray):
         assert len(rosbags_value) == len(decoded), where
-        for i, (a, b) in enumerate(zip(rosbags_value.tolist(), decoded)):
+        for i, (a, b) in enumerate(zip(rosbags_value.tolist(), decoded, strict=True)):
             assert_same_plain(a, b, f"{where}[{i}]")
     elif isinstance(rosbags_value, float):
         assert struct.pack("<d", rosbags_value) == struct.pack("<d", decoded), where

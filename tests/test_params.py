@@ -17,7 +17,16 @@ from scan_nodes.core.controller import BANG_TIE_S, ControllerConfig
 from scan_nodes.core.demand import DEMAND_SAMPLE_PERIOD_S, REPORT_DEMANDS, DemandConfig
 from scan_nodes.core.geometry import DEFAULT_MIRROR_DISTANCE_M, DEFAULT_RANGE_M
 from scan_nodes.core.nodeparams import GRAPH_TOPICS, NODE_KINDS, build_config, node_params
-from scan_nodes.core.params import FLOAT, INT, Param, ParameterError, declared, did_you_mean, format_value, parse_scalar
+from scan_nodes.core.params import (
+    FLOAT,
+    INT,
+    Param,
+    ParameterError,
+    declared,
+    did_you_mean,
+    format_value,
+    parse_scalar,
+)
 from scan_nodes.core.stickslip import DEFAULT_FRICTION_TC_NM
 
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import requires_ros
+
 from scan_nodes.core.actuator import NOMINAL_PARAMS
 from scan_nodes.core.plant import PlantConfig
 

@@ -91,7 +91,7 @@ def test_voltage_and_friction_plots_draw_the_closed_form_signals(run: Run, tmp_p
     t = np.arange(0, 8001) * 1e-4
     path_u, _ = plots.plot_voltage_current(m, tmp_path / "u.png")
     path_f, _ = plots.plot_friction(m, tmp_path / "f.png")
-    (ax_u, ax_i), (ax_f, ax_s, ax_v) = figures[0].axes, figures[1].axes
+    (ax_u, ax_i), (ax_f, ax_s, _) = figures[0].axes, figures[1].axes
     voltage, current = ax_u.get_lines()[0], ax_i.get_lines()[0]
     np.testing.assert_array_equal(voltage.get_xdata(), t)
     np.testing.assert_array_equal(voltage.get_ydata(), np.where(np.sin(300 * t) > 0, 20.0, -20.0))

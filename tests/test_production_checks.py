@@ -14,7 +14,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import requires_ros
 
 PACKAGE = Path(__file__).resolve().parent.parent / "nodes" / "scan_nodes"
@@ -32,7 +31,6 @@ def test_no_production_module_uses_assert() -> None:
 @requires_ros
 def test_a_layout_the_node_was_not_written_for_is_refused_naming_it() -> None:
     from scan_msgs.msg import MirrorState
-
     from scan_nodes.nodes.fastcdr import CdrError, codec
 
     state = codec(MirrorState)

@@ -15,8 +15,8 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import requires_ros
+
 from scan_nodes.cli import replay
 
 NO_BAG = "/nonexistent/bag"

@@ -18,7 +18,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from scan_nodes.core.phaselead import auto_phase_shift_deg, steady_lag_deg
 from scan_nodes.analysis.report_numbers import PHASE_LEADS_7_2, SMALL_MIRROR_ACCURACY, TRANSFER_FUNCTIONS
 from scan_nodes.analysis.reproduce import (
     LEAD_TOLERANCE_DEG,
@@ -39,6 +38,7 @@ from scan_nodes.core.actuator import SMALL_MIRROR
 from scan_nodes.core.closedloop import MirrorScenario, ScenarioConfig, simulate
 from scan_nodes.core.controller import ControllerConfig
 from scan_nodes.core.demand import default_demand
+from scan_nodes.core.phaselead import auto_phase_shift_deg, steady_lag_deg
 
 KEYS = {"claim", "report", "project", "unit", "definition", "difference", "tolerance", "within", "status", "explanation",
         "evidence"}

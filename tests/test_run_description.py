@@ -12,8 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from conftest import requires_ros
+
 from scan_nodes.sim.graph import MAX_DURATION_S, NODE_NAMES, GraphError, GraphSpec
 from scan_nodes.sim.run import resolve_run, scenario_dir, scenario_names
 from scan_nodes.sim.scenarios import scenario

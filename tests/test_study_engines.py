@@ -13,7 +13,6 @@ import math
 from pathlib import Path
 
 import pytest
-
 from conftest import requires_ros
 
 pytestmark = requires_ros
@@ -49,7 +48,7 @@ def test_core_and_graph_engines_give_equal_metrics(tmp_path: Path) -> None:
     outcome = run_plan(plan, tmp_path / "out", workers=2)
     assert outcome.complete and outcome.failed == 0
     rows = pq.read_table(tmp_path / "out" / "results.parquet").to_pylist()
-    for row, point in zip(rows, plan.points):
+    for row, point in zip(rows, plan.points, strict=True):
         assert (tmp_path / "out" / "bags" / point.id / "metadata.yaml").is_file()
         core = run_point(PointTask(point.id, plan.study.base, point.overrides(plan.study.fixed), plan.study.duration_s, "core"))
         assert core["status"] == "ok"

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import requires_ros
 
 GOOD_HEAD = "base: sine-1ms-u20\nduration_s: 0.05\n"
@@ -122,20 +121,20 @@ def test_study_the_nodes_refuse_is_refused_with_one_line(case: str, text: str, e
 
 @requires_ros
 def test_a_parameter_the_core_does_not_model_runs_on_the_graph_engine(tmp_path: Path) -> None:
+    import yaml
+
     from scan_nodes.study.check import check_study
     from scan_nodes.study.spec import parse_study
-
-    import yaml
 
     study = parse_study(yaml.safe_load(GOOD_HEAD + "grid:\n  large_plant.initial_angle_deg: [0.0, 1.0]\n"), "x.yaml", "x")
     assert len(check_study(study, "graph").points) == 2
 
 
 def test_grid_larger_than_the_limit_needs_yes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import yaml
+
     from scan_nodes.study.errors import StudyError
     from scan_nodes.study.spec import POINT_LIMIT, parse_study
-
-    import yaml
 
     values = list(range(1, POINT_LIMIT // 10 + 2))  # 11 x (limit/10 + 1) > limit
     data = yaml.safe_load(GOOD_HEAD + f"grid:\n  large_controller.u0_v: {values}\n  small_controller.u0_v: {list(range(1, 12))}\n")

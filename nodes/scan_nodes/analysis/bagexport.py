@@ -43,7 +43,7 @@ def write_closedloop_bag(result: ClosedLoopResult, path: str | Path) -> Path:
         cfg = tr.demand_config
         for name in ("demand", "state", "command", "controller_status"):
             topics[f"/{m}/{name}"] = SCAN_TOPICS[f"/{m}/{name}"]
-        for t, value in zip(tr.t_demand, tr.demand_samples):
+        for t, value in zip(tr.t_demand, tr.demand_samples, strict=True):
             n = _ns(t)
             messages.append((n, _ORDER["demand"], f"/{m}/demand", demand_t(
                 header=header(n, m), angle=float(value), waveform=cfg.waveform,

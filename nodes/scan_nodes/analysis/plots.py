@@ -66,8 +66,8 @@ def _scan_pass_data(run: Run, parity: str, mirror_distance_m: float) -> PlotData
     t_pts = (first - 1) * pass_duration + np.arange(0.0, pass_duration + 0.5 * scan_dt, scan_dt)
     t_line = np.linspace((first - 1) * pass_duration, first * pass_duration, 801)
     range_m = float(np.median(s.range_m))
-    data["ideal_line"] = dict(zip(("x", "y"), ideal_points(t_line, large.ideal(), small.ideal(), range_m, mirror_distance_m)))
-    data["ideal_points"] = dict(zip(("x", "y"), ideal_points(t_pts, large.ideal(), small.ideal(), range_m, mirror_distance_m)))
+    data["ideal_line"] = dict(zip(("x", "y"), ideal_points(t_line, large.ideal(), small.ideal(), range_m, mirror_distance_m), strict=True))
+    data["ideal_points"] = dict(zip(("x", "y"), ideal_points(t_pts, large.ideal(), small.ideal(), range_m, mirror_distance_m), strict=True))
     data["range_m"] = range_m
     return data
 
@@ -104,7 +104,7 @@ def plot_scan_comparison(
         raise ValueError(f"need one label per run, got {len(runs)} runs and {len(labels)} labels")
     datas = [_scan_pass_data(r, parity, mirror_distance_m) for r in runs]
     fig, axes = plt.subplots(1, len(runs), figsize=(7.5 * len(runs), 5.5), sharex=True, sharey=True, squeeze=False)
-    for ax, data, label in zip(axes[0], datas, labels):
+    for ax, data, label in zip(axes[0], datas, labels, strict=True):
         _draw_scan(ax, data, parity, f"{label}: {parity} passes at {data['range_m']:g} m")
     return _save(fig, Path(path)), datas
 
@@ -127,7 +127,7 @@ def plot_mirror_tracking(mirror: MirrorRun, path: str | Path) -> tuple[Path, Plo
     }
     windows = _windows(mirror)
     fig, axes = plt.subplots(len(windows), 1, figsize=(10, 6.5), squeeze=False)
-    for ax, (a, b) in zip(axes[:, 0], windows):
+    for ax, (a, b) in zip(axes[:, 0], windows, strict=True):
         m = (t >= a) & (t <= b)
         ax.step(t[m], data["held_demand_deg"][m], where="post", color="tab:orange", lw=1.0, label="held demand")
         if data["ideal_deg"] is not None:

@@ -112,7 +112,7 @@ def plan_angle(model: LinearModel, plan: Plan, t: np.ndarray) -> np.ndarray:
     out = np.empty(len(t))
     for n, instant in enumerate(np.asarray(t, dtype=float)):
         intervals, voltages, elapsed = [], [], 0.0
-        for duration, u in zip(plan.intervals_s, plan.u_values):
+        for duration, u in zip(plan.intervals_s, plan.u_values, strict=True):
             take = min(duration, max(0.0, instant - elapsed))
             elapsed += duration
             if take > 0.0:

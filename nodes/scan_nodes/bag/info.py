@@ -11,7 +11,7 @@ scanner records simulated time, so its bags start near the epoch.
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -123,7 +123,7 @@ def format_size(size_bytes: int) -> str:
 def format_time(time_ns: int) -> str:
     """``Jan  1 1970 00:00:01.500000000 (1.500000000)``, UTC."""
     seconds, nanoseconds = divmod(time_ns, 1_000_000_000)
-    moment = datetime.fromtimestamp(seconds, tz=timezone.utc)
+    moment = datetime.fromtimestamp(seconds, tz=UTC)
     return (
         f"{moment.strftime('%b')} {moment.day:2d} {moment.strftime('%Y %H:%M:%S')}"
         f".{nanoseconds:09d} ({seconds}.{nanoseconds:09d})"

@@ -131,7 +131,7 @@ def _describe(args: argparse.Namespace, stiffness: float, phi_f: float, plan: Pl
         u_e = holding_voltage(linear_model(args.mirror, args.design, args.order), phi_f)
         lines.append(f"holding voltage u_e = {u_e:.4f} V (shifted bounds [{-args.u0 - u_e:.4f}, {args.u0 - u_e:.4f}] V)")
     lines.append(f"first sign: {plan.first_sign:+d}" if plan.first_sign else "first sign: 0 (already at the target)")
-    for k, (d, u) in enumerate(zip(plan.intervals_s, plan.u_values), start=1):
+    for k, (d, u) in enumerate(zip(plan.intervals_s, plan.u_values, strict=True), start=1):
         lines.append(f"interval {k}: {d:.9f} s at {u:+g} V")
     lines.append(f"total time: {plan.total_time_s:.9f} s")
     lines.append(f"terminal error: {plan.terminal_error:.3g} (max |x(T) - target|, SI, exact matrix-exponential check)")

@@ -27,7 +27,12 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 
 from scan_nodes.core.closedloop import MirrorScenario, ScenarioConfig, simulate
-from scan_nodes.core.sinusoid import DEFAULT_STEADY_START_S, reference_sinusoid, sinusoid_tracking, steady_window
+from scan_nodes.core.sinusoid import (
+    DEFAULT_STEADY_START_S,
+    reference_sinusoid,
+    sinusoid_tracking,
+    steady_window,
+)
 
 DEFAULT_TOLERANCE_DEG = 0.01
 DEFAULT_MAX_ITERATIONS = 8

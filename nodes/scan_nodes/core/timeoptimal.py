@@ -24,8 +24,8 @@ A solver is not thread-safe: it keeps its scratch space and warm-start state in 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 from scipy.linalg import expm
@@ -322,7 +322,7 @@ def simulate_plan(model: LinearModel, x0: Sequence[float], plan: Plan) -> np.nda
     m = np.zeros((n + 1, n + 1))
     m[:n, :n] = model.A
     m[:n, n] = model.B
-    for duration, u in zip(plan.intervals_s, plan.u_values):
+    for duration, u in zip(plan.intervals_s, plan.u_values, strict=True):
         e = expm(m * duration)
         x = e[:n, :n] @ x + e[:n, n] * u
     return x

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from scan_nodes.sim.graph import GraphError, GraphSpec
-from scan_nodes.study.errors import StudyError
 from scan_nodes.study.base import nominal_value, resolve_base
+from scan_nodes.study.errors import StudyError
 from scan_nodes.study.spec import Point, Scalar, Study
 
 ENGINES = ("core", "graph")
@@ -64,7 +64,7 @@ def _variants(study: Study, first: Mapping[str, Scalar], points: Sequence[Point]
     """(owner, what, values): the first point with one axis value or one drawn extreme changed."""
     out = []
     for axis in study.grid:
-        for label, setting in zip(axis.labels[1:], axis.settings[1:]):
+        for label, setting in zip(axis.labels[1:], axis.settings[1:], strict=True):
             out.append((f"grid.{axis.name}", f"grid.{axis.name} = {label}", {**first, **setting}))
     if study.monte_carlo:
         for name in study.monte_carlo.params:
@@ -116,7 +116,7 @@ def _check_core(study: Study, first: Mapping[str, Scalar], variants: Sequence[tu
         except (ValueError, TypeError, KeyError) as exc:
             raise StudyError(f"{study.source}: {what}: the pure closed loop (--engine core) refuses it: {exc}") from None
 
-    for point, spec in zip(points, specs):
+    for point, spec in zip(points, specs, strict=True):
         config(spec, f"point {point.id}")
     reference = config(checker.resolve(first, "base"), "base")
     for owner, what, values in variants:
