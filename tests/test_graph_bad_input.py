@@ -263,7 +263,10 @@ def test_controller_rejects_nan_state_and_huge_demand_and_keeps_the_last_valid(c
     bad_velocity = ("/large/state", {"angle": 0.0, "velocity": math.inf, "current": 0.0})
     out, rejected = run_controller({2: [bad_state, huge_demand], 4: [bad_velocity]})
     assert rejected == 3
-    strip = lambda rows: [r[:3] if r[0] == "status" else r for r in rows]  # noqa: E731
+
+    def strip(rows):
+        return [r[:3] if r[0] == "status" else r for r in rows]
+
     assert strip(out) == strip(reference)
     counts = [r[3] for r in out if r[0] == "status"]
     assert counts == [0, 0, 2, 2, 3, 3]

@@ -22,12 +22,12 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")  # files only: never needs a display
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402 - imported after matplotlib.use("Agg")
+import numpy as np  # noqa: E402 - imported after matplotlib.use("Agg")
 
-from scan_nodes.analysis.metrics import held_values  # noqa: E402
-from scan_nodes.analysis.runs import MirrorRun, Run  # noqa: E402
-from scan_nodes.analysis.scan import DEFAULT_MIRROR_DISTANCE_M, ideal_points, pass_numbers  # noqa: E402
+from scan_nodes.analysis.metrics import held_values  # noqa: E402 - imported after matplotlib.use("Agg")
+from scan_nodes.analysis.runs import MirrorRun, Run  # noqa: E402 - imported after matplotlib.use("Agg")
+from scan_nodes.analysis.scan import DEFAULT_MIRROR_DISTANCE_M, ideal_points, pass_numbers  # noqa: E402 - imported after matplotlib.use("Agg")
 
 PlotData = dict[str, Any]
 DPI = 110
@@ -77,7 +77,7 @@ def _draw_scan(ax: plt.Axes, data: PlotData, parity: str, title: str) -> None:
     ax.plot(data["ideal_points"]["x"], data["ideal_points"]["y"], "o", mfc="none", mec="0.4", ms=6, label="ideal points")
     for i, (k, p) in enumerate(data["passes"].items()):
         # The first pass (the transient) in black; the cycle's colours for the rest.
-        style = {"color": "k", "lw": 1.6} if i == 0 else {"color": f"C{i % 10}", "lw": 0.9}
+        style: dict[str, Any] = {"color": "k", "lw": 1.6} if i == 0 else {"color": f"C{i % 10}", "lw": 0.9}
         ax.plot(p["x"], p["y"], "-o", ms=2.5, label=f"pass {k}" if i < 6 else None, **style)
     ax.set_xlabel("horizontal position x [m]")
     ax.set_ylabel("vertical position y [m]")

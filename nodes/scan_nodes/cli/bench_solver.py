@@ -25,6 +25,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +53,7 @@ class Row:
     mean_newton_iterations: float
 
 
-def _demand(mirror: str):  # type: ignore[no-untyped-def]
+def _demand(mirror: str) -> Callable[[float], float]:
     """The report's demand of ``mirror`` as a scalar function of t (the core's, without numpy per call)."""
     demand = default_demand(mirror)
     amplitude, frequency = math.radians(demand.amplitude_deg), demand.frequency_hz

@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import sys
+from typing import NoReturn
 
 import numpy as np
 
@@ -30,7 +31,7 @@ EXIT_NO_PLAN = 1
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         # argparse's own message names the option and the allowed values; no traceback
         self.print_usage(sys.stderr)
         print(f"scanner solve: {message}", file=sys.stderr)

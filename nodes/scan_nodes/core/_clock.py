@@ -20,10 +20,10 @@ try:
     from numba.extending import intrinsic
 
     @intrinsic
-    def monotonic_ns(typingctx):  # type: ignore[no-untyped-def]
+    def monotonic_ns(typingctx):
         """Nanoseconds of the monotonic clock (int64), from compiled code only."""
 
-        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        def codegen(context, builder, signature, args):
             i64 = ir.IntType(64)
             timespec = ir.LiteralStructType([i64, i64])  # struct timespec {time_t tv_sec; long tv_nsec;}
             fnty = ir.FunctionType(ir.IntType(32), [ir.IntType(32), timespec.as_pointer()])
@@ -38,5 +38,5 @@ try:
 
 except ImportError:  # pragma: no cover - numba is a locked dependency; the kernels then run as Python
 
-    def monotonic_ns() -> int:
+    def monotonic_ns() -> int:  # type: ignore[misc]  # stands in for the numba intrinsic above, a different type
         return time.clock_gettime_ns(_CLOCK_ID)

@@ -48,7 +48,7 @@ def new_workspace() -> np.ndarray:
 
 
 @_jit
-def problem(ws, x0, x1, x2, phi_d, committed):  # type: ignore[no-untyped-def]
+def problem(ws, x0, x1, x2, phi_d, committed):
     """``(s0, s1, s2, f2, hold)``: the solver's start, the target's third component, the holding voltage.
 
     ``x`` is the measured state (``x2`` ignored for order 2), ``committed`` the voltage applied
@@ -73,7 +73,7 @@ def problem(ws, x0, x1, x2, phi_d, committed):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _output(ws, solver_ws, sign, hold):  # type: ignore[no-untyped-def]
+def _output(ws, solver_ws, sign, hold):
     """The period's voltage from the plan in ``solver_ws`` (``sign`` of its first interval)."""
     u0 = ws[U0]
     if sign == 0:
@@ -116,7 +116,7 @@ def _output(ws, solver_ws, sign, hold):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def decide(ws, solver_ws, sign, ok, hold, committed, last_sign, last_output):  # type: ignore[no-untyped-def]
+def decide(ws, solver_ws, sign, ok, hold, committed, last_sign, last_output):
     """``(voltage, new_voltage, saturated, committed, last_sign, failed)`` after a solve.
 
     ``voltage`` is applied from this instant, ``new_voltage`` is the output of the plan solved now

@@ -32,7 +32,7 @@ import numpy as np
 try:  # numba refuses cache=True at decoration time when no cache directory is writable
     from numba import njit
 
-    def _jit(function):  # type: ignore[no-untyped-def]
+    def _jit(function):
         try:
             return njit(cache=True)(function)
         except RuntimeError:  # "cannot cache function ...: no locator available"
@@ -40,7 +40,7 @@ try:  # numba refuses cache=True at decoration time when no cache directory is w
 
 except ImportError:  # pragma: no cover - numba is a locked dependency; keeps pure-Python debugging possible
 
-    def _jit(function):  # type: ignore[no-untyped-def]
+    def _jit(function):
         return function
 
 
@@ -92,7 +92,7 @@ MAX_ROOT = 200
 
 
 @_jit
-def _phi(lam, s):  # type: ignore[no-untyped-def]
+def _phi(lam, s):
     # integral_0^s exp(lam r) dr, accurate for small lam*s through expm1
     if lam == 0.0:
         return s
@@ -100,7 +100,7 @@ def _phi(lam, s):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _phi_inv(lam, p):  # type: ignore[no-untyped-def]
+def _phi_inv(lam, p):
     # s with phi(s) = p; inf when p is beyond the mode's reach (p >= 1/|lam| for lam < 0)
     if lam == 0.0:
         return p
@@ -111,7 +111,7 @@ def _phi_inv(lam, p):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _bounds(ws, sign):  # type: ignore[no-untyped-def]
+def _bounds(ws, sign):
     # (u_1, u_2): the first interval's voltage and the other bound
     if sign > 0:
         return ws[WS_UMAX], ws[WS_UMIN]
@@ -119,7 +119,7 @@ def _bounds(ws, sign):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _to_modal(ws, x0, x1, x2, base):  # type: ignore[no-untyped-def]
+def _to_modal(ws, x0, x1, x2, base):
     n = int(ws[WS_N])
     for j in range(n):
         r = WS_W + 3 * j
@@ -130,7 +130,7 @@ def _to_modal(ws, x0, x1, x2, base):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _pair_g(ws, sign, s1, s2):  # type: ignore[no-untyped-def]
+def _pair_g(ws, sign, s1, s2):
     """Residual of mode 1 with s_0 eliminated through mode 0, at (s_1, fixed s_2).
 
     Returns (g, dg/ds1, s0); s0 = inf where mode 0 cannot be satisfied.
@@ -158,7 +158,7 @@ def _pair_g(ws, sign, s1, s2):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _pair_solve(ws, sign, s2, s1_start):  # type: ignore[no-untyped-def]
+def _pair_solve(ws, sign, s2, s1_start):
     """Exact (s_0, s_1) of the two slowest modes at fixed s_2, with s_0 >= s_1 >= s_2.
 
     The feasible s_1 form one interval (every constraint is monotone in s_1) whose ends are found
@@ -270,7 +270,7 @@ def _pair_solve(ws, sign, s2, s1_start):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _fast_s2(ws, sign, s0, s1):  # type: ignore[no-untyped-def]
+def _fast_s2(ws, sign, s0, s1):
     # s_2 from the fastest mode's equation at fixed (s_0, s_1); clamped to [0, s_1]
     u1, u2 = _bounds(ws, sign)
     d = u2 - u1
@@ -288,7 +288,7 @@ def _fast_s2(ws, sign, s0, s1):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _residual(ws, sign, s0, s1, s2, jac):  # type: ignore[no-untyped-def]
+def _residual(ws, sign, s0, s1, s2, jac):
     """F_j = w_j(T) - wf_j into ws[WS_SCR + j]; Jacobian dF_j/ds_k into ws[WS_SCR + 3 + 3j + k]."""
     n = int(ws[WS_N])
     u1, u2 = _bounds(ws, sign)
@@ -323,7 +323,7 @@ def _residual(ws, sign, s0, s1, s2, jac):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _terminal_error(ws):  # type: ignore[no-untyped-def]
+def _terminal_error(ws):
     # max |x(T) - target| = max |WINV F| from the last _residual call
     n = int(ws[WS_N])
     err = 0.0
@@ -336,7 +336,7 @@ def _terminal_error(ws):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _solve_linear(ws, n, jac):  # type: ignore[no-untyped-def]
+def _solve_linear(ws, n, jac):
     """Newton step J delta = -F by Gaussian elimination with partial pivoting (n <= 3).
 
     F at ws[WS_SCR:], J (row-major 3x3) at ws[jac:].  Returns (ok, d0, d1, d2).
@@ -390,7 +390,7 @@ def _solve_linear(ws, n, jac):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _newton(ws, sign, s0, s1, s2, max_iterations):  # type: ignore[no-untyped-def]
+def _newton(ws, sign, s0, s1, s2, max_iterations):
     """Damped Newton on all n equations from (s0, s1, s2).
 
     Damping by the natural monotonicity test (Deuflhard): a step is accepted when the simplified
@@ -450,7 +450,7 @@ def _newton(ws, sign, s0, s1, s2, max_iterations):  # type: ignore[no-untyped-de
 
 
 @_jit
-def _cold_guess(ws, sign, sweeps, s1_seed):  # type: ignore[no-untyped-def]
+def _cold_guess(ws, sign, sweeps, s1_seed):
     """Block solve: exact slow pair at fixed s_2, fast s_2 at fixed (s_0, s_1); ``sweeps`` times.
 
     Returns (ok, s0, s1, s2).  ok False: the slow pair has no root with non-negative intervals
@@ -484,7 +484,7 @@ def _cold_guess(ws, sign, sweeps, s1_seed):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _one_interval(ws, sign):  # type: ignore[no-untyped-def]
+def _one_interval(ws, sign):
     # (ok, length, error) of one interval at the bound of ``sign`` to the target
     u1, _ = _bounds(ws, sign)
     lam0 = ws[WS_LAM]
@@ -499,7 +499,7 @@ def _one_interval(ws, sign):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _prune(ws, sign, d1, d2, d3, err):  # type: ignore[no-untyped-def]
+def _prune(ws, sign, d1, d2, d3, err):
     """Re-solve without a tie-short interval; keep the shorter plan if it meets the tolerance."""
     n = int(ws[WS_N])
     tie = ws[WS_TIE]
@@ -526,7 +526,7 @@ def _prune(ws, sign, d1, d2, d3, err):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _accept(ws, sign, s0, s1, s2):  # type: ignore[no-untyped-def]
+def _accept(ws, sign, s0, s1, s2):
     """Check a converged (s0, s1, s2) for sign: non-negative intervals, error within tolerance.
 
     Lengths within (-tie, tie) are rounding noise: negative ones are set to 0, and the plan without
@@ -566,7 +566,7 @@ def _accept(ws, sign, s0, s1, s2):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _remember(ws, slot, s0, s1, s2, g0, g1, g2):  # type: ignore[no-untyped-def]
+def _remember(ws, slot, s0, s1, s2, g0, g1, g2):
     ws[WS_CORR + 3 * slot] = s0 - g0
     ws[WS_CORR + 3 * slot + 1] = s1 - g1
     ws[WS_CORR + 3 * slot + 2] = s2 - g2
@@ -578,7 +578,7 @@ def _remember(ws, slot, s0, s1, s2, g0, g1, g2):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _run(ws, sign, s0, s1, s2, budget, g0, g1, g2):  # type: ignore[no-untyped-def]
+def _run(ws, sign, s0, s1, s2, budget, g0, g1, g2):
     """Newton from (s0, s1, s2) for ``sign``; (g0, g1, g2) is the cold guess it came from.
 
     Returns 0: plan found (result written, warm data kept); 1: converged to a root with a negative
@@ -603,7 +603,7 @@ def _run(ws, sign, s0, s1, s2, budget, g0, g1, g2):  # type: ignore[no-untyped-d
 
 
 @_jit
-def _try_sign(ws, sign, warm, budget):  # type: ignore[no-untyped-def]
+def _try_sign(ws, sign, warm, budget):
     """Find the plan starting with ``sign`` (status as :func:`_run`; 2 also for no cold guess)."""
     slot = 0 if sign > 0 else 1
     status = 2
@@ -652,7 +652,7 @@ def _try_sign(ws, sign, warm, budget):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _flip_guess(ws, sign):  # type: ignore[no-untyped-def]
+def _flip_guess(ws, sign):
     """A start for ``-sign`` from the root of ``sign`` that has a negative interval.
 
     A root with a small negative interval means the state lies just across a switching surface
@@ -689,7 +689,7 @@ def _flip_guess(ws, sign):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _multistart(ws, sign, budget):  # type: ignore[no-untyped-def]
+def _multistart(ws, sign, budget):
     """Last resort for short plans near the target: starts on the fast mode's time scale."""
     n = int(ws[WS_N])
     tau = 1.0 / abs(ws[WS_LAM + n - 1])
@@ -705,7 +705,7 @@ def _multistart(ws, sign, budget):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _try_one_interval(ws, sign):  # type: ignore[no-untyped-def]
+def _try_one_interval(ws, sign):
     # x0 on the last switching curve: one interval at the bound of ``sign`` reaches the target
     ok, length, err = _one_interval(ws, sign)
     if not (ok and err <= ws[WS_TOL]):
@@ -722,7 +722,7 @@ def _try_one_interval(ws, sign):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def solve_kernel(ws, x0, x1, x2, f0, f1, f2, first_try):  # type: ignore[no-untyped-def]
+def solve_kernel(ws, x0, x1, x2, f0, f1, f2, first_try):
     """Time-optimal plan from x = (x0, x1, x2) to target (f0, f1, f2) (x2, f2 ignored for n = 2).
 
     first_try: the sign tried first (+1/-1; 0 = the last sign found in a warm mode, else +1).
@@ -795,7 +795,7 @@ def solve_kernel(ws, x0, x1, x2, f0, f1, f2, first_try):  # type: ignore[no-unty
 
 
 @_jit
-def solve_batch(ws, states, targets, out):  # type: ignore[no-untyped-def]
+def solve_batch(ws, states, targets, out):
     """Solve many problems in one call (tests, benchmarks): out[k] = (sign, d1, d2, d3, T, err, ok)."""
     for k in range(states.shape[0]):
         x2 = states[k, 2] if states.shape[1] > 2 else 0.0

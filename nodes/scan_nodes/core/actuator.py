@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import overload
 
 import numpy as np
 
@@ -179,6 +180,10 @@ def transfer_function(model: LinearModel) -> tuple[float, tuple[float, ...]]:
     return p.Kt / scale, tuple(coef / scale for coef in den)
 
 
+@overload
+def frequency_response(model: LinearModel, omega_rad_s: float) -> complex: ...
+@overload
+def frequency_response(model: LinearModel, omega_rad_s: np.ndarray) -> np.ndarray: ...
 def frequency_response(model: LinearModel, omega_rad_s: float | np.ndarray) -> complex | np.ndarray:
     """``W(j omega)`` of the angle output ``phi`` (rad per V), for scalar or array ``omega``."""
     k, den = transfer_function(model)

@@ -89,7 +89,10 @@ def phase_shift_iterations(
         raise ValueError(f"tolerance_deg must be > 0 deg, got {tolerance_deg}")
     if max_iterations < 1:
         raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
-    run = lambda shift: steady_lag_deg(mirror_config, shift, steady_start_s)  # noqa: E731
+
+    def run(shift: float) -> PhaseIteration:
+        return steady_lag_deg(mirror_config, shift, steady_start_s)
+
     history = [run(0.0)]
     low = high = None  # bracket ends: lag > 0 (shift too small) and lag < 0
     side = 0  # Illinois: which end was kept last time

@@ -24,10 +24,11 @@ A solver is not thread-safe: it keeps its scratch space and warm-start state in 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 from scipy.linalg import expm
 
 from scan_nodes.core import _timeoptimal_kernel as _k
@@ -67,7 +68,7 @@ class Plan:
         return self.u_values[0] if self.u_values else 0.0
 
 
-def _format_vector(values: Sequence[float]) -> str:
+def _format_vector(values: Iterable[float]) -> str:
     return "[" + ", ".join(f"{v:.10g}" for v in values) + "]"
 
 
@@ -230,7 +231,7 @@ class TimeOptimalSolver:
         return int(self._ws[_k.WS_OUT_ITER])
 
     # ---- checked path ------------------------------------------------------------------------
-    def _vector(self, name: str, value: Sequence[float]) -> np.ndarray:
+    def _vector(self, name: str, value: npt.ArrayLike) -> np.ndarray:
         try:
             arr = np.asarray(value, dtype=float).reshape(-1)
         except (TypeError, ValueError):
@@ -243,7 +244,7 @@ class TimeOptimalSolver:
         m = self.model
         return f"{m.mirror}/{m.design}, order {m.order}, u in [{self.u_min:g}, {self.u_max:g}] V"
 
-    def solve(self, x0: Sequence[float], target: Sequence[float], *, hint: Plan | None = None) -> Plan:
+    def solve(self, x0: npt.ArrayLike, target: npt.ArrayLike, *, hint: Plan | None = None) -> Plan:
         """The time-optimal plan from ``x0`` to ``target`` (SI), verified by :func:`simulate_plan`.
 
         ``hint``: a plan whose first sign is tried first (e.g. the previous one); only a speed-up.
@@ -312,7 +313,7 @@ def _make_plan(sign: int, lengths: Sequence[float], u_min: float, u_max: float, 
     return Plan(signs[0], tuple(intervals), float(sum(intervals)), error, u_values)
 
 
-def simulate_plan(model: LinearModel, x0: Sequence[float], plan: Plan) -> np.ndarray:
+def simulate_plan(model: LinearModel, x0: npt.ArrayLike, plan: Plan) -> np.ndarray:
     """Exact state after ``plan`` from ``x0``: matrix exponential of the augmented ``[[A, B], [0, 0]]``.
 
     Independent of the solver's modal formulas (used to check them).
@@ -354,7 +355,7 @@ def simulate_plans(model: LinearModel, states: np.ndarray, rows: np.ndarray, u_m
 
 
 def time_optimal_plan(
-    model: LinearModel, x0: Sequence[float], target: Sequence[float], u_min: float, u_max: float
+    model: LinearModel, x0: npt.ArrayLike, target: npt.ArrayLike, u_min: float, u_max: float
 ) -> Plan:
     """Convenience: one checked solve with a fresh cold solver."""
     return TimeOptimalSolver(model, u_min, u_max).solve(x0, target)
