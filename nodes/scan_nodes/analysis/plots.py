@@ -22,12 +22,12 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")  # files only: never needs a display
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402 - imported after matplotlib.use("Agg")
+import numpy as np  # noqa: E402 - imported after matplotlib.use("Agg")
 
-from scan_nodes.analysis.metrics import held_values  # noqa: E402
-from scan_nodes.analysis.runs import MirrorRun, Run  # noqa: E402
-from scan_nodes.analysis.scan import DEFAULT_MIRROR_DISTANCE_M, ideal_points, pass_numbers  # noqa: E402
+from scan_nodes.analysis.metrics import held_values  # noqa: E402 - imported after matplotlib.use("Agg")
+from scan_nodes.analysis.runs import MirrorRun, Run  # noqa: E402 - imported after matplotlib.use("Agg")
+from scan_nodes.analysis.scan import DEFAULT_MIRROR_DISTANCE_M, ideal_points, pass_numbers  # noqa: E402 - imported after matplotlib.use("Agg")
 
 PlotData = dict[str, Any]
 DPI = 110
@@ -66,8 +66,8 @@ def _scan_pass_data(run: Run, parity: str, mirror_distance_m: float) -> PlotData
     t_pts = (first - 1) * pass_duration + np.arange(0.0, pass_duration + 0.5 * scan_dt, scan_dt)
     t_line = np.linspace((first - 1) * pass_duration, first * pass_duration, 801)
     range_m = float(np.median(s.range_m))
-    data["ideal_line"] = dict(zip(("x", "y"), ideal_points(t_line, large.ideal(), small.ideal(), range_m, mirror_distance_m)))
-    data["ideal_points"] = dict(zip(("x", "y"), ideal_points(t_pts, large.ideal(), small.ideal(), range_m, mirror_distance_m)))
+    data["ideal_line"] = dict(zip(("x", "y"), ideal_points(t_line, large.ideal(), small.ideal(), range_m, mirror_distance_m), strict=True))
+    data["ideal_points"] = dict(zip(("x", "y"), ideal_points(t_pts, large.ideal(), small.ideal(), range_m, mirror_distance_m), strict=True))
     data["range_m"] = range_m
     return data
 
@@ -77,7 +77,7 @@ def _draw_scan(ax: plt.Axes, data: PlotData, parity: str, title: str) -> None:
     ax.plot(data["ideal_points"]["x"], data["ideal_points"]["y"], "o", mfc="none", mec="0.4", ms=6, label="ideal points")
     for i, (k, p) in enumerate(data["passes"].items()):
         # The first pass (the transient) in black; the cycle's colours for the rest.
-        style = {"color": "k", "lw": 1.6} if i == 0 else {"color": f"C{i % 10}", "lw": 0.9}
+        style: dict[str, Any] = {"color": "k", "lw": 1.6} if i == 0 else {"color": f"C{i % 10}", "lw": 0.9}
         ax.plot(p["x"], p["y"], "-o", ms=2.5, label=f"pass {k}" if i < 6 else None, **style)
     ax.set_xlabel("horizontal position x [m]")
     ax.set_ylabel("vertical position y [m]")
@@ -104,7 +104,7 @@ def plot_scan_comparison(
         raise ValueError(f"need one label per run, got {len(runs)} runs and {len(labels)} labels")
     datas = [_scan_pass_data(r, parity, mirror_distance_m) for r in runs]
     fig, axes = plt.subplots(1, len(runs), figsize=(7.5 * len(runs), 5.5), sharex=True, sharey=True, squeeze=False)
-    for ax, data, label in zip(axes[0], datas, labels):
+    for ax, data, label in zip(axes[0], datas, labels, strict=True):
         _draw_scan(ax, data, parity, f"{label}: {parity} passes at {data['range_m']:g} m")
     return _save(fig, Path(path)), datas
 
@@ -127,7 +127,7 @@ def plot_mirror_tracking(mirror: MirrorRun, path: str | Path) -> tuple[Path, Plo
     }
     windows = _windows(mirror)
     fig, axes = plt.subplots(len(windows), 1, figsize=(10, 6.5), squeeze=False)
-    for ax, (a, b) in zip(axes[:, 0], windows):
+    for ax, (a, b) in zip(axes[:, 0], windows, strict=True):
         m = (t >= a) & (t <= b)
         ax.step(t[m], data["held_demand_deg"][m], where="post", color="tab:orange", lw=1.0, label="held demand")
         if data["ideal_deg"] is not None:

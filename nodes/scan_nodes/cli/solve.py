@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import sys
+from typing import NoReturn
 
 import numpy as np
 
@@ -30,7 +31,7 @@ EXIT_NO_PLAN = 1
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         # argparse's own message names the option and the allowed values; no traceback
         self.print_usage(sys.stderr)
         print(f"scanner solve: {message}", file=sys.stderr)
@@ -131,7 +132,7 @@ def _describe(args: argparse.Namespace, stiffness: float, phi_f: float, plan: Pl
         u_e = holding_voltage(linear_model(args.mirror, args.design, args.order), phi_f)
         lines.append(f"holding voltage u_e = {u_e:.4f} V (shifted bounds [{-args.u0 - u_e:.4f}, {args.u0 - u_e:.4f}] V)")
     lines.append(f"first sign: {plan.first_sign:+d}" if plan.first_sign else "first sign: 0 (already at the target)")
-    for k, (d, u) in enumerate(zip(plan.intervals_s, plan.u_values), start=1):
+    for k, (d, u) in enumerate(zip(plan.intervals_s, plan.u_values, strict=True), start=1):
         lines.append(f"interval {k}: {d:.9f} s at {u:+g} V")
     lines.append(f"total time: {plan.total_time_s:.9f} s")
     lines.append(f"terminal error: {plan.terminal_error:.3g} (max |x(T) - target|, SI, exact matrix-exponential check)")
