@@ -13,6 +13,7 @@ import sys
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("sim", "run a scenario of the node graph in simulated time, record it to an MCAP bag, analyse it"),
     "test": ("test", "run the whole test suite, or the tests at PATH (pytest)"),
+    "check": ("check", "the checks CI runs before the tests: lint (ruff) and types (mypy), clean"),
     "solve": ("solve", "solve one time-optimal positioning problem and print the plan"),
     "bench": ("bench", "benchmarks: 'bench solver' (solve times), 'bench graph' (real-time factors)"),
     "replay": ("replay", "republish a recorded bag with /clock; --into NODE: replay it into graph nodes and compare"),
