@@ -29,13 +29,15 @@ def test_the_plan_names_every_node_with_its_namespace_and_parameters(tmp_path: P
 
     spec = resolve_run("section6", namespace="/sc1").spec
     plan = launch_plan(spec, str(tmp_path / "bag"))
-    assert [(n.name, n.executable) for n in plan] == list(NODE_ORDER)
+    # section 6 reads the true state: no sensor or estimator nodes (they run with feedback: estimate)
+    unsensed = [(name, exe) for name, exe in NODE_ORDER if exe not in ("sensor", "estimator")]
+    assert [(n.name, n.executable) for n in plan] == unsensed == list(spec.node_order())
     for node in plan:
         assert node.namespace == "/sc1"
         assert node.arguments == tuple(spec.ros_args(node.name, extra={"bag_path": str(tmp_path / "bag")} if node.name == "recorder" else None))
         assert node.arguments[:5] == ("--ros-args", "-r", f"__node:={node.name}", "-r", "__ns:=/sc1")
     assert plan[3].name == "large_controller" and "u0_v:=20.0" in " ".join(plan[3].arguments)
-    assert [n.name for n in launch_plan(spec)] == [name for name, _ in NODE_ORDER if name != "recorder"]
+    assert [n.name for n in launch_plan(spec)] == [name for name, _ in unsensed if name != "recorder"]
     wall = launch_plan(spec, use_sim_time=False)[0].arguments
     assert wall[-2:] == ("-p", "use_sim_time:=false")  # after use_sim_time:=true: rcl takes the last
 
