@@ -98,7 +98,7 @@ class _Runs:
         from scan_nodes.sim.replay_into import replay_into
         from scan_nodes.sim.run import recorded_run, resolve_run
 
-        path = Path(getattr(bag, "path", bag))
+        path = Path(bag) if isinstance(bag, str | Path) else bag.path
         if scenario is not None:
             spec = resolve_run(scenario).spec
         else:

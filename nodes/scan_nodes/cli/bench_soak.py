@@ -167,7 +167,10 @@ def compare(soaked: Path, straight: Path, total: int) -> tuple[bool, bool]:
     def rows(path: Path) -> tuple[Any, list[dict[str, Any]]]:
         table = pq.read_table(path)
         table = table.select([c for c in table.column_names if not is_wall_clock(c)])
-        nan = lambda v: "NaN" if isinstance(v, float) and math.isnan(v) else v  # noqa: E731
+
+        def nan(v: Any) -> Any:
+            return "NaN" if isinstance(v, float) and math.isnan(v) else v
+
         return table.schema, [{k: nan(v) for k, v in r.items()} for r in table.to_pylist()]
 
     (schema_a, a), (schema_b, b) = rows(soaked), rows(straight)

@@ -259,7 +259,7 @@ class InputGuard:
 
 
 def run_node(
-    factory: Callable[[], Node], args: Sequence[str] | None = None, *, spin: Callable[[Node], None] | None = None
+    factory: Callable[[], Node], args: list[str] | None = None, *, spin: Callable[[Node], None] | None = None
 ) -> int:
     """``main`` of every node executable: init, build, spin (or ``spin(node)``), and shut down cleanly.
 

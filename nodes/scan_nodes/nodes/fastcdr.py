@@ -85,7 +85,7 @@ class CdrCodec:
     ``str`` and ``sequence<double>`` fields tuples of floats.
     """
 
-    def __init__(self, msg_class: type) -> None:
+    def __init__(self, msg_class: type[Any]) -> None:
         self.msg_class = msg_class
         self.fields = _flatten(msg_class.get_fields_and_field_types())
         self.names = tuple(name for name, _ in self.fields)
@@ -169,7 +169,7 @@ class CdrCodec:
                 parts.append(f"b{k}")
                 i += 1
         lines.append(f"    return b''.join(({', '.join(parts)},))")
-        exec("\n".join(lines), env)  # noqa: S102 - code generated from the message's own field list
+        exec("\n".join(lines), env)  # code generated from the message's own field list
         return env["encode"]
 
     def _compile_decoder(self) -> Callable[[bytes], tuple]:
@@ -203,7 +203,7 @@ class CdrCodec:
                 lines.append("        off += 4 + n")
                 parts.append(f"a{k}")
         lines += ["    except _error as exc:", "        _malformed(exc)", f"    return {' + '.join(parts) or '()'}"]
-        exec("\n".join(lines), env)  # noqa: S102 - code generated from the message's own field list
+        exec("\n".join(lines), env)  # code generated from the message's own field list
         return env["decode"]
 
     def _header_error(self, data: bytes) -> None:

@@ -63,9 +63,9 @@ class PlantNode(Node):
         ):
             self._pending.append((sec * 1_000_000_000 + nanosec, voltage))
 
-    def _integrate_to(self, t_ns: int) -> None:
-        """Integrate from the last instant to ``t_ns``, switching voltage at command stamps."""
-        t = self._last_ns
+    def _integrate(self, t_from_ns: int, t_ns: int) -> None:
+        """Integrate from ``t_from_ns`` to ``t_ns``, switching voltage at command stamps."""
+        t = t_from_ns
         pending = self._pending
         if pending:
             pending.sort(key=lambda item: item[0])
@@ -80,10 +80,11 @@ class PlantNode(Node):
 
     def on_tick(self) -> None:
         t_ns = now_ns(self)
-        if self._last_ns is not None:
+        last_ns = self._last_ns
+        if last_ns is not None:
             if self._disturbed:  # held over the whole plant step, taken at its start
-                self.plant.disturbance_nm = self.disturbance.torque(self._last_ns)
-            self._integrate_to(t_ns)
+                self.plant.disturbance_nm = self.disturbance.torque(last_ns)
+            self._integrate(last_ns, t_ns)
         self._last_ns = t_ns
         plant = self.plant
         sec, nanosec = divmod(t_ns, 1_000_000_000)

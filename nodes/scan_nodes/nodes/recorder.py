@@ -140,21 +140,22 @@ class RecorderNode(Node):
             run_metadata[RUN_CUSTOM_DATA_KEY] = config.run_description
         try:
             qos = {t: [bag_qos(offered_qos(t))] for t in self.topics}
-            self.writer = BagWriter(
+            writer = BagWriter(
                 bag_path, self.topics, compression=config.compression, run_metadata=run_metadata, offered_qos_profiles=qos
             ).open()
         except BagError as exc:
             raise ParameterError(f"recorder: cannot create the bag at {bag_path!r}: {exc}") from None
+        self.writer: BagWriter | None = writer  # None once closed
         self.bag_path = bag_path
         self.counts = dict.fromkeys(self.topics, 0)
         self.sink = sink
         if sink is not None:
-            sink.open({t: (msgtype, self.writer.schema_text(t)) for t, msgtype in self.topics.items()})
+            sink.open({t: (msgtype, writer.schema_text(t)) for t, msgtype in self.topics.items()})
         for topic, msgtype in self.topics.items():
-            self.create_subscription(message_class(msgtype), topic, self._writer_for(topic), RECORD_QOS, raw=True)
+            self.create_subscription(message_class(msgtype), topic, self._writer_for(topic, writer), RECORD_QOS, raw=True)
 
-    def _writer_for(self, topic: str):
-        write = self.writer.write
+    def _writer_for(self, topic: str, writer: BagWriter):
+        write = writer.write
         counts = self.counts
         clock = self.get_clock().handle  # read directly: this runs for every message of the graph
         sink = self.sink

@@ -46,6 +46,7 @@ import rclpy
 from rclpy.clock import ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 
@@ -154,7 +155,7 @@ class LockstepExecutor(Executor):
         self.graph_check_every = graph_check_every
         self._entries: list[_NodeEntry] = []
         self._clock_node: Node | None = None
-        self._clock_pub = None
+        self._clock_pub: Publisher | None = None
         self._publish_clock = publish_clock
         self._published: dict[str, int] = {}
         self._tracked_publishers: dict[str, set[int]] = {}

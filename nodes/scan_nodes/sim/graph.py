@@ -306,7 +306,7 @@ class GraphSpec:
         """The ``--ros-args`` of node ``name``, as ``ros2 run scan_nodes <exe>`` would get them."""
         args = ["--ros-args", "-r", f"__node:={name}", *(["-r", f"__ns:={self.namespace}"] if self.namespace else []),
                 "-p", "use_sim_time:=true"]
-        stored = {"run_description": self.run_description} if node_kind(name) == "recorder" and self.run_description else {}
+        stored: dict[str, Any] = {"run_description": self.run_description} if node_kind(name) == "recorder" and self.run_description else {}
         if self.scheduled_changes(name):
             stored["scheduled_changes"] = list(self.scheduled_changes(name))
         if node_kind(name) == "scan_geometry":  # each joint's effort with its plant's Kt

@@ -19,27 +19,28 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from scan_nodes.sim.engine import LockstepExecutor
+from scan_nodes.sim.engine import GRAPH_CHECK_EVERY, LockstepExecutor
 from scan_nodes.sim.errors import GraphError, SimError
 from scan_nodes.sim.graph import GraphSpec
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment
 from scan_nodes.sim.signals import stop_on_signals
 
 if TYPE_CHECKING:
-    from scan_nodes.nodes.recorder import MessageSink
+    from scan_nodes.nodes.recorder import MessageSink, RecorderNode
 
 # The step loop stops at the end of a step on a signal (the shared mechanism of every command).
 
 
 def node_class(executable: str) -> type[Node]:
     """The node class behind executable ``executable`` of scan_nodes."""
+    cls: type[Node]
     if executable == "demand_generator":
         from scan_nodes.nodes.demand_generator import DemandGeneratorNode as cls
     elif executable == "plant":
@@ -156,7 +157,7 @@ def build_nodes(
         for name, executable in spec.node_order():
             if nodes is not None and name not in nodes:
                 continue
-            extra = {}
+            extra: dict[str, Any] = {}
             if executable == "scan_geometry":
                 # In one lockstep process no plant runs ahead of geometry: the latest state is all
                 # it needs (the values are the same; the older states are not even taken).
@@ -171,6 +172,11 @@ def build_nodes(
         close_nodes(built)
         raise
     return built
+
+
+def recorder_of(nodes: dict[str, Node]) -> RecorderNode | None:
+    """The recorder among ``nodes`` built by :func:`build_nodes` (None: the graph records nothing)."""
+    return cast("RecorderNode | None", nodes.get("recorder"))
 
 
 def close_nodes(nodes: dict[str, Node]) -> None:
@@ -223,8 +229,9 @@ def graph_in_process(
 ) -> Iterator[tuple[LockstepExecutor, dict[str, Node]]]:
     """Build the graph's nodes in a private context; yield ``(executor, nodes by name)``."""
     with private_context(domain_id=domain_id) as context:
-        checks = {} if graph_check_every is None else {"graph_check_every": graph_check_every}
-        executor = LockstepExecutor(context=context, **checks)
+        executor = LockstepExecutor(
+            context=context, graph_check_every=GRAPH_CHECK_EVERY if graph_check_every is None else graph_check_every
+        )
         clock_node = Node("sim_clock", context=context, cli_args=["--ros-args", "-p", "use_sim_time:=true"])
         executor.enable_clock(clock_node)
         executor.add_node(clock_node)
@@ -260,11 +267,11 @@ def run_in_process(
     n_steps = spec.n_steps()
     k = 0
     start = time.perf_counter()
-    recorder = None
+    recorder: RecorderNode | None = None
     stepping = False  # a failure before (a bad parameter, no domain) is raised as it is
     try:
         with stop_on_signals() as stop, graph_in_process(spec, bag_path=bag_path, domain_id=domain_id, sink=sink) as (executor, nodes):
-            recorder = nodes.get("recorder")
+            recorder = recorder_of(nodes)
             stepping = True
             start = time.perf_counter()
             next_report = start  # the first report at the first step: the run has started

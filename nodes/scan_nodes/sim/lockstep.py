@@ -38,7 +38,7 @@ import sys
 import time
 
 import rclpy
-from rclpy.clock import ClockType
+from rclpy.clock import ClockType, ROSClock
 from rclpy.node import Node
 from rclpy.time import Time
 
@@ -130,7 +130,9 @@ class LockstepWorker:
         self.steps = 0
         self._answers: list[bytes] = []  # of the steps run since the last window end
         self._wait_set = WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, node.context.handle)
-        self._clock = node.get_clock()
+        clock = node.get_clock()
+        assert isinstance(clock, ROSClock), "an rclpy Node's clock is a ROSClock (get_clock() is annotated Clock)"
+        self._clock = clock
 
     def _take(self, box: Inbox, upto: int | None) -> bool:
         """Deliver ``box``'s waiting messages up to publication ``upto`` (all when None);

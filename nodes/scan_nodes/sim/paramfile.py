@@ -132,6 +132,8 @@ def parse_value(text: str, where: str) -> Any:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError as exc:
         raise ParamFileError(f"{where}: value is not valid YAML ({getattr(exc, 'problem', None) or exc})") from None
+    if node is None:  # only a comment
+        raise ParamFileError(f"{where} has no value")
     return _value(node, where)
 
 

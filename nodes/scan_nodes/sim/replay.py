@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import TYPE_CHECKING
 
 from rclpy.node import Node
+from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 
 from scan_nodes.bag.reader import BagReader, RawMessage, RawMessageFeed
@@ -63,7 +64,7 @@ class BagPlayer(Node):
         # Sees every message published, beside ROS (./scanner replay --foxglove): a MessageSink.
         self.sink: MessageSink | None = None
         # In the lockstep engine a timer at the graph's step drives publish_due().
-        self._timer = None
+        self._timer: Timer | None = None
 
     def _peek(self) -> RawMessage | None:
         if isinstance(self._next, _NotRead):

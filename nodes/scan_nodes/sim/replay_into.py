@@ -145,13 +145,14 @@ def format_comparison(comparison: ReplayComparison) -> str:
         first = "none" if t.first_difference_ns is None else f"t = {t.first_difference_ns * 1e-9:.6g} s"
         lines.append(f"  {t.topic:<{width}}  {t.replayed:>8}  {t.recorded:>8}  {t.equal:>8}  {first}")
         for f in t.fields:
-            size = "" if f.largest is None else f", largest |difference| {f.largest:.6g} at t = {f.largest_at_ns * 1e-9:.6g} s"
+            size = "" if f.largest is None or f.largest_at_ns is None else f", largest |difference| {f.largest:.6g} at t = {f.largest_at_ns * 1e-9:.6g} s"
             lines.append(f"      {f.field}: {f.differing} differ from t = {f.first_at_ns * 1e-9:.6g} s{size}")
     not_compared = f"not compared: {', '.join(c.ignored_fields)}, wall-clock time"
-    if c.identical:
+    first_difference_ns = c.first_difference_ns  # None exactly when c.identical
+    if first_difference_ns is None:
         lines.append(f"identical: every output equals the recorded one ({not_compared})")
     else:
-        lines.append(f"DIFFERENT: first at t = {c.first_difference_ns * 1e-9:.6g} s "
+        lines.append(f"DIFFERENT: first at t = {first_difference_ns * 1e-9:.6g} s "
                      f"(differences in the messages' SI units; {not_compared})")
     if c.out_bag is not None:
         lines.append(f"bag: {c.out_bag}")

@@ -16,7 +16,7 @@ from rosgraph_msgs.msg import Clock
 
 from scan_nodes.nodes.common import GRAPH_QOS
 from scan_nodes.sim.graph import GraphSpec
-from scan_nodes.sim.inprocess import RunSummary, build_nodes, close_nodes, private_context
+from scan_nodes.sim.inprocess import RunSummary, build_nodes, close_nodes, private_context, recorder_of
 
 
 def _spin_until_idle(executor: SingleThreadedExecutor) -> None:
@@ -24,7 +24,7 @@ def _spin_until_idle(executor: SingleThreadedExecutor) -> None:
     idle_passes = 0
     while idle_passes < 2:
         try:
-            handler, _entity, _node = executor.wait_for_ready_callbacks(timeout_sec=0)
+            handler = executor.wait_for_ready_callbacks(timeout_sec=0)[0]
         except TimeoutException:  # nothing ready in this pass
             idle_passes += 1
             continue
@@ -51,7 +51,7 @@ def run_stock(spec: GraphSpec, bag_path: str | None, *, max_steps: int | None = 
                 clock_pub.publish(msg)
                 _spin_until_idle(executor)
             wall = time.perf_counter() - start
-            recorder = nodes.get("recorder")
+            recorder = recorder_of(nodes)
             received = dict(recorder.counts) if recorder is not None else {}
         finally:
             close_nodes(nodes)
