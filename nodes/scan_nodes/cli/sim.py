@@ -13,10 +13,17 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from scan_nodes.core.params import shorten
 from scan_nodes.sim.graph import GraphError
 from scan_nodes.sim.run import DEFAULT_SCENARIO, resolve_run, scenario_names
+
+if TYPE_CHECKING:
+    from scan_nodes.bag.live import FoxgloveServer
+    from scan_nodes.sim.graph import GraphSpec
+    from scan_nodes.sim.inprocess import RunSummary
+    from scan_nodes.sim.run import RunDescription
 
 # Paced runs: 1/100 .. 1000 x real time (as ./scanner replay --rate).
 RATE_RANGE = (0.01, 1000.0)
@@ -137,6 +144,77 @@ def _bag_contents(bag: Path) -> str:
     return f"bag {bag} holds {counts}{state}"
 
 
+def _usage_problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with the live view or domain asked for (checked before a bag is made)."""
+    if problem := live_problem(args):
+        return problem
+    if args.domain_id is not None:
+        return _domain_problem(args.domain_id)
+    return None
+
+
+def _announce(run: RunDescription, bag: Path, server: FoxgloveServer | None) -> None:
+    """Say on stderr what is about to run, and where it records."""
+    spec = run.spec
+    print(f"run {shorten(run.name)}: {shorten(run.description)}", file=sys.stderr)
+    if server is not None:
+        print(f"  live view: {server.url} (Foxglove: Open connection -> Foxglove WebSocket; "
+              "layout docs/foxglove/scanner-layout.json)", file=sys.stderr, flush=True)
+    for mirror, lead in run.auto_leads_deg.items():
+        print(f"  {mirror} mirror: automatic phase lead {lead:.4f} deg", file=sys.stderr)
+    print(f"  {spec.duration_s:g} s simulated in steps of {spec.step_ns() * 1e-6:g} ms, recording to {bag}", file=sys.stderr)
+
+
+def _simulate(args: argparse.Namespace, spec: GraphSpec, bag: Path, server: FoxgloveServer | None) -> RunSummary | int:
+    """Run ``spec`` recording to ``bag``: its summary, or the exit code of a failure (said on stderr)."""
+    from scan_nodes.bag.errors import BagError
+    from scan_nodes.nodes.common import ParameterError
+    from scan_nodes.sim.errors import SimError
+    from scan_nodes.sim.inprocess import RunFailure, failure_reason
+    from scan_nodes.sim.isolation import IsolationError
+
+    try:
+        if args.processes:
+            from scan_nodes.sim.multiprocess import run_in_processes
+
+            return run_in_processes(spec, str(bag), progress=_progress, domain_id=args.domain_id)
+        from scan_nodes.sim.inprocess import run_in_process
+
+        return run_in_process(spec, str(bag), progress=_progress, domain_id=args.domain_id, sink=server,
+                              rate=args.rate)
+    except ParameterError as exc:
+        print(f"\nscanner sim: {exc}", file=sys.stderr)
+        return 2
+    except IsolationError as exc:
+        print(f"\nscanner sim: {exc}", file=sys.stderr)
+        return 2 if args.domain_id is not None else 1
+    except (SimError, BagError, OSError) as exc:  # RunFailure (a node failed or died, a foreign publisher), or before stepping
+        if os.environ.get("SCANNER_DEBUG"):
+            raise
+        print(f"\nscanner sim: {failure_reason(exc)}", file=sys.stderr)
+        if isinstance(exc, RunFailure) and exc.summary is not None:
+            # Counted from the bag as 'bag info' reads it (RunFailure does that).
+            contents = exc.summary.describe_bag() if bag.exists() else "no bag was written"
+            print(f"{exc.summary.describe_completed(spec.n_steps())}; {contents}", file=sys.stderr)
+        elif bag.exists():
+            print(_bag_contents(bag), file=sys.stderr)
+        if bag.exists():
+            print(f"bag so far: {bag} ('./scanner bag info {bag}' reads it)", file=sys.stderr)
+        return 1
+    finally:
+        if server is not None:
+            server.close()  # the recorder closed it with its bag; not if the run failed before
+
+
+def _print_summary(summary: RunSummary, bag: Path) -> None:
+    state = "interrupted" if summary.interrupted else "done"
+    print(f"{state}: {summary.simulated_s:.4f} s simulated in {summary.wall_s:.2f} s wall "
+          f"({summary.real_time_factor:.2f}x real time, {summary.steps} steps)")
+    print(f"bag: {bag}")
+    for topic, count in summary.received.items():
+        print(f"  {topic:<28} {count:>8} messages")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.list:
@@ -153,15 +231,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.dump_params:
         sys.stdout.write(run.to_yaml())
         return 0
-    if problem := live_problem(args):
+    if problem := _usage_problem(args):
         print(f"scanner sim: {problem}", file=sys.stderr)
         return 2
-    if args.domain_id is not None:
-        problem = _domain_problem(args.domain_id)
-        if problem:
-            print(f"scanner sim: {problem}", file=sys.stderr)
-            return 2
-    spec = run.spec
     bag = Path(args.bag) if args.bag else default_bag_dir(run.name)
     problem = _bag_problem(bag)
     if problem:
@@ -178,59 +250,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"scanner sim: --foxglove {args.foxglove}: {exc}", file=sys.stderr)
             return 2
     bag.parent.mkdir(parents=True, exist_ok=True)
-    print(f"run {shorten(run.name)}: {shorten(run.description)}", file=sys.stderr)
-    if server is not None:
-        print(f"  live view: {server.url} (Foxglove: Open connection -> Foxglove WebSocket; "
-              "layout docs/foxglove/scanner-layout.json)", file=sys.stderr, flush=True)
-    for mirror, lead in run.auto_leads_deg.items():
-        print(f"  {mirror} mirror: automatic phase lead {lead:.4f} deg", file=sys.stderr)
-    print(f"  {spec.duration_s:g} s simulated in steps of {spec.step_ns() * 1e-6:g} ms, recording to {bag}", file=sys.stderr)
-    from scan_nodes.bag.errors import BagError
-    from scan_nodes.nodes.common import ParameterError
-    from scan_nodes.sim.errors import SimError
-    from scan_nodes.sim.inprocess import RunFailure, failure_reason
-    from scan_nodes.sim.isolation import IsolationError
+    _announce(run, bag, server)
     from scan_nodes.sim.signals import stop_on_signals
 
     with stop_on_signals() as stop:
-        try:
-            if args.processes:
-                from scan_nodes.sim.multiprocess import run_in_processes
-
-                summary = run_in_processes(spec, str(bag), progress=_progress, domain_id=args.domain_id)
-            else:
-                from scan_nodes.sim.inprocess import run_in_process
-
-                summary = run_in_process(spec, str(bag), progress=_progress, domain_id=args.domain_id, sink=server,
-                                         rate=args.rate)
-        except ParameterError as exc:
-            print(f"\nscanner sim: {exc}", file=sys.stderr)
-            return 2
-        except IsolationError as exc:
-            print(f"\nscanner sim: {exc}", file=sys.stderr)
-            return 2 if args.domain_id is not None else 1
-        except (SimError, BagError, OSError) as exc:  # RunFailure (a node failed or died, a foreign publisher), or before stepping
-            if os.environ.get("SCANNER_DEBUG"):
-                raise
-            print(f"\nscanner sim: {failure_reason(exc)}", file=sys.stderr)
-            if isinstance(exc, RunFailure) and exc.summary is not None:
-                # Counted from the bag as 'bag info' reads it (RunFailure does that).
-                contents = exc.summary.describe_bag() if bag.exists() else "no bag was written"
-                print(f"{exc.summary.describe_completed(spec.n_steps())}; {contents}", file=sys.stderr)
-            elif bag.exists():
-                print(_bag_contents(bag), file=sys.stderr)
-            if bag.exists():
-                print(f"bag so far: {bag} ('./scanner bag info {bag}' reads it)", file=sys.stderr)
-            return 1
-        finally:
-            if server is not None:
-                server.close()  # the recorder closed it with its bag; not if the run failed before
-        state = "interrupted" if summary.interrupted else "done"
-        print(f"{state}: {summary.simulated_s:.4f} s simulated in {summary.wall_s:.2f} s wall "
-              f"({summary.real_time_factor:.2f}x real time, {summary.steps} steps)")
-        print(f"bag: {bag}")
-        for topic, count in summary.received.items():
-            print(f"  {topic:<28} {count:>8} messages")
+        summary = _simulate(args, run.spec, bag, server)
+        if isinstance(summary, int):
+            return summary
+        _print_summary(summary, bag)
         if summary.interrupted or stop.requested:
             return stop.exit_code or 130
         if not args.no_analysis:
@@ -239,7 +266,6 @@ def main(argv: list[str] | None = None) -> int:
             result = analyze_bag(bag, plots_dir=bag / "plots")
             print(format_summary(result))
     return stop.exit_code
-
 
 if __name__ == "__main__":
     sys.exit(main())
