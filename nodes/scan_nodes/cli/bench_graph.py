@@ -124,7 +124,8 @@ def measure_startup(name: str, tmp: str) -> tuple[float, float | None]:
                "--bag", str(Path(tmp) / f"{name}-startup")]
     start = time.perf_counter()
     proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    assert proc.stderr is not None
+    if proc.stderr is None:  # opened with stderr=PIPE
+        raise RuntimeError("the start-up probe has no stderr pipe")
     seen = b""
     first = cpu = None
     while first is None:

@@ -156,7 +156,8 @@ class FloorReplay:
 
     def drain(self) -> None:
         """Take what is left (at the end of the schedule, so that each pass starts with empty queues)."""
-        assert self._node is not None
+        if self._node is None:
+            raise SimError("FloorReplay.run outside its with block")
         for sub in self._node.subscriptions:
             take = raw_take(sub)
             while take() is not None:

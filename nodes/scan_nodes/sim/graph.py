@@ -135,9 +135,9 @@ def check_namespace(namespace: object, label: str = "namespace") -> str:
     if namespace in ("", "/"):
         return ""
     full = namespace if namespace.startswith("/") else f"/{namespace}"  # relative: under the root, as rcl makes it
-    from rclpy.impl.implementation_singleton import rclpy_implementation
+    from scan_nodes.sim.rclpy_internals import namespace_validation_error
 
-    problem = rclpy_implementation.rclpy_get_validation_error_for_namespace(full)
+    problem = namespace_validation_error(full)
     if problem is not None:
         raise GraphError(f"{label} must be a ROS namespace such as /sc1: {problem[0]}, got {namespace!r}")
     return full
@@ -246,7 +246,8 @@ class GraphSpec:
             controller = everything[f"{mirror}_controller"]
             out.update(design=controller["design"], order=controller["order"], period_s=controller["control_period_s"])
             sensor = build_config("sensor", everything[f"{mirror}_sensor"])
-            assert isinstance(sensor, SensorConfig)
+            if not isinstance(sensor, SensorConfig):
+                raise GraphError(f"{name}: the sensor of a sensed mirror has no sensor configuration")
             if out["angle_std_deg"] == 0.0:
                 out["angle_std_deg"] = math.degrees(sensor.angle_std_rad)
             if out["current_std_a"] == 0.0:

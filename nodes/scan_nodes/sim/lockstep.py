@@ -131,7 +131,8 @@ class LockstepWorker:
         self._answers: list[bytes] = []  # of the steps run since the last window end
         self._wait_set = WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, node.context.handle)
         clock = node.get_clock()
-        assert isinstance(clock, ROSClock), "an rclpy Node's clock is a ROSClock (get_clock() is annotated Clock)"
+        if not isinstance(clock, ROSClock):  # an rclpy Node's clock is one (get_clock() is annotated Clock)
+            raise LockstepError(f"node {node.get_name()}: its clock is not a ROS clock")
         self._clock = clock
 
     def _take(self, box: Inbox, upto: int | None) -> bool:

@@ -106,7 +106,8 @@ WINDOWS_IN_FLIGHT = 2  # windows sent ahead of the answers
 # the steps committed, so a sink may lag the committed steps by what is left: here one window
 # (3 x 32 = 96 publications per topic unacknowledged at most, within the depth of 100).
 SINK_LAG_STEPS = GRAPH_QOS.depth - 4 - WINDOWS_IN_FLIGHT * PIPELINE_STEPS
-assert SINK_LAG_STEPS >= 0, "the windows in flight alone exceed the publishers' history"
+if SINK_LAG_STEPS < 0:
+    raise LockstepError("the windows in flight alone exceed the publishers' history (GRAPH_QOS.depth)")
 _WINDOW_END = encode(WindowEnd())
 _SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
 _CLOSE_TIMEOUT_S = 5.0  # a node asked to close that has not exited by then is interrupted
@@ -178,7 +179,8 @@ class _Worker:
 
     @property
     def sock(self) -> socket.socket:
-        assert self.channel is not None, "a worker is stepped only once connected"
+        if self.channel is None:  # stepped only once connected
+            raise LockstepError(f"node {self.name} is not connected")
         return self.channel.sock
 
     def failure(self, what: str) -> NodeFailure:
@@ -188,14 +190,18 @@ class _Worker:
         self.send_raw(encode(message))
 
     def send_raw(self, data: bytes) -> None:
-        assert self.channel is not None
+        if self.channel is None:  # stepped only once connected
+            raise LockstepError(f"node {self.name} is not connected")
         try:
             self.channel.send_raw(data)
-        except OSError:
-            raise self.failure("is gone") from None
+        except OSError:  # a node killed meanwhile died; one still running closed its end
+            exit_text = self.describe_exit()
+            verb = "is gone" if exit_text == "is running" else "died"
+            raise NodeFailure(f"node {self.name} {verb} ({exit_text})") from None
 
     def fill(self) -> None:
-        assert self.channel is not None
+        if self.channel is None:  # stepped only once connected
+            raise LockstepError(f"node {self.name} is not connected")
         try:
             self.channel.fill()
         except (LockstepError, OSError):
@@ -557,7 +563,8 @@ class Coordinator:
         """Take what a worker whose socket refused a send said before it went (with windows in
         flight, a node that failed may be sent the next window before its failure is read):
         the failure it reported is raised as it is, naming the cause, not as 'is gone'."""
-        assert worker.channel is not None
+        if worker.channel is None:  # stepped only once connected
+            raise LockstepError(f"node {worker.name} is not connected")
         try:
             while select.select([worker.sock], [], [], 0.1)[0]:
                 worker.channel.fill()
@@ -627,7 +634,8 @@ class Coordinator:
 
     def receive(self, worker: _Worker) -> None:
         """Take ``worker``'s next answer (a complete line is in its buffer)."""
-        assert worker.channel is not None
+        if worker.channel is None:  # stepped only once connected
+            raise LockstepError(f"node {worker.name} is not connected")
         try:
             message = worker.channel.recv()
         except ProtocolError as exc:
@@ -732,7 +740,8 @@ class Coordinator:
     def _closing_answer(w: _Worker) -> tuple[str | None, Message | None]:
         """The answer to a close request (answers to steps still open come first and are
         skipped): its line and message (None: no answer, or not one of the protocol's)."""
-        assert w.channel is not None
+        if w.channel is None:  # stepped only once connected
+            raise LockstepError(f"node {w.name} is not connected")
         try:
             deadline = time.monotonic() + _CLOSE_TIMEOUT_S
             w.sock.settimeout(_SLICE_S)

@@ -63,6 +63,7 @@ REQUIRED: tuple[tuple[str, str, str], ...] = (
     ("rclpy.impl.implementation_singleton", "rclpy_implementation.WaitSet", "clear_entities"),
     ("rclpy.impl.implementation_singleton", "rclpy_implementation.WaitSet", "add_subscription"),
     ("rclpy.impl.implementation_singleton", "rclpy_implementation.WaitSet", "wait"),
+    ("rclpy.impl.implementation_singleton", "rclpy_implementation", "rclpy_get_validation_error_for_namespace"),
     ("rclpy.subscription", "Subscription.CallbackType", "MessageOnly"),
     ("rclpy.subscription", "Subscription.callback.fset", "_callback_type"),
     ("rclpy.node", "Node.__init__", "_time_source"),
@@ -104,6 +105,14 @@ def _check() -> None:
 _check()
 
 WaitSet = _rclpy.WaitSet
+
+
+def namespace_validation_error(namespace: str) -> str | None:
+    """rcl's reason why ``namespace`` (absolute) is not a valid ROS namespace, or None."""
+    problem = _rclpy.rclpy_get_validation_error_for_namespace(namespace)
+    return None if problem is None else str(problem[0])
+
+
 _TimePoint = _rclpy.rcl_time_point_t
 _ROS_TIME = ClockType.ROS_TIME
 _MESSAGE_ONLY = Subscription.CallbackType.MessageOnly
