@@ -139,7 +139,7 @@ def check_namespace(namespace: object, label: str = "namespace") -> str:
 
     problem = namespace_validation_error(full)
     if problem is not None:
-        raise GraphError(f"{label} must be a ROS namespace such as /sc1: {problem[0]}, got {namespace!r}")
+        raise GraphError(f"{label} must be a ROS namespace such as /sc1: {problem}, got {namespace!r}")
     return full
 
 
