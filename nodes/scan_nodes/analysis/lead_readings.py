@@ -176,12 +176,12 @@ def phase_delay(trace: MirrorTrace, reading: LeadReading, steady_start_s: float 
         neg = samples < 0.0
         j = np.flatnonzero(neg[:-1] != neg[1:]) + 1
         ref_t, ref_rising = trace.t_demand[j], neg[j - 1]
-        delays = []
-        for tt, up in zip(tc, rising):
+        crossing_delays: list[float] = []
+        for tt, up in zip(tc, rising, strict=True):
             same = ref_t[ref_rising == up]
             nearest = same[np.argmin(np.abs(same - tt))]
-            delays.append(wrap_angle(w * (tt - nearest)))
-        delays = np.array(delays)
+            crossing_delays.append(float(wrap_angle(w * (tt - nearest))))
+        delays = np.array(crossing_delays)
     return _stats(np.degrees(delays))
 
 
@@ -244,7 +244,7 @@ class LeadStudy:
 
     def result(self, reading: LeadReading) -> LeadResult:
         before = len(self._cache)
-        measure: Callable[[float], DelayMeasurement] = lambda s: self.delay(reading, s)  # noqa: E731
+        measure: Callable[[float], DelayMeasurement] = lambda s: self.delay(reading, s)  # noqa: E731 -- a one-line binding of this reading
         start = self.automatic_lead(reading.friction)
         if reading.is_automatic:
             history = [(start, measure(start))]

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,6 +39,9 @@ from scan_nodes.core.sinusoid import (  # noqa: F401 - part of this module's int
     steady_window,
     wrap_angle,
 )
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 # Band for "time to steady tracking": the residual must stay within BAND_FACTOR times its
 # steady-state maximum, and never less than BAND_FLOOR_RAD (so an ideal, ripple-free output
@@ -121,7 +125,7 @@ def stick_phases(t: np.ndarray, stuck: np.ndarray) -> list[StickPhase]:
     edges = np.diff(np.concatenate([[False], s, [False]]).astype(np.int8))
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     phases = []
-    for i0, i1 in zip(starts, stops):
+    for i0, i1 in zip(starts, stops, strict=True):  # the padding closes every run it opens
         open_ended = i1 >= t.size
         end = float(t[-1]) if open_ended else float(t[i1])
         phases.append(StickPhase(float(t[i0]), end, end - float(t[i0]), bool(open_ended)))
@@ -163,6 +167,6 @@ def error_at_samples(
     return error
 
 
-def as_dict(obj: object) -> dict:
+def as_dict(obj: DataclassInstance) -> dict:
     """A dataclass result as a plain dict (for JSON)."""
-    return asdict(obj)  # type: ignore[arg-type]
+    return asdict(obj)

@@ -113,7 +113,10 @@ def explain(row: Row, explains: bool, explanation: str, evidence: dict[str, Any]
 
 def half_unit(printed: str) -> float:
     """Half a unit of the last printed digit of ``printed`` ('0.0205' -> 5e-5)."""
-    return 0.5 * 10.0 ** Decimal(printed).as_tuple().exponent
+    exponent = Decimal(printed).as_tuple().exponent
+    if not isinstance(exponent, int):  # 'n', 'N', 'F': NaN, sNaN, infinity
+        raise ValueError(f"printed must be a finite decimal number, got {printed!r}")
+    return 0.5 * 10.0 ** exponent
 
 
 def printed_row(section: str, claim: str, printed: str, value: float, unit: str, definition: str) -> Row:
@@ -149,8 +152,8 @@ def equal_row(section: str, claim: str, report: Any, value: Any, unit: str, defi
 def table_2_rows() -> list[Row]:
     """Table 2: the geometry fed with the exact sinusoids, column by column (worst row shown)."""
     t = np.array([float(r[0]) for r in TABLE_2])
-    large = default_demand("large").angle(t)
-    small = default_demand("small").angle(t)
+    large = np.asarray(default_demand("large").angle(t))
+    small = np.asarray(default_demand("small").angle(t))
     x, y = scan_point(large, small, DEFAULT_RANGE_M, DEFAULT_MIRROR_DISTANCE_M)
     ours = {"large mirror position": np.degrees(large), "small mirror position": np.degrees(small), "horizontal position": x,
             "vertical position": y}
@@ -165,7 +168,7 @@ def table_2_rows() -> list[Row]:
                           "section-2 geometry H = R tan 2 theta_L, V = (sqrt(R^2+H^2)+e) tan 2 theta_S, R = 200 m, e = 0.30 m, "
                           "exact 8.35 cos(2 pi 2.5 t) / -3.57 sin(2 pi 20 t) deg")
         # Every row must round to its print, not only the worst one.
-        row.within = bool(all(abs(d) <= half_unit(p) * (1 + 1e-9) for d, p in zip(diffs, printed)))
+        row.within = bool(all(abs(d) <= half_unit(p) * (1 + 1e-9) for d, p in zip(diffs, printed, strict=True)))
         rows.append(row)
     return rows
 
@@ -207,7 +210,7 @@ def model_rows() -> list[Row]:
         for key, printed in figures.items():
             rows.append(printed_row(sec, f"{key} of the simplified {mirror} mirror model", printed, values[key][0], values[key][1],
                                     "second-order form K/(T^2 p^2 + 2 T xi p + 1), resonance omega sqrt(1 - 2 xi^2)"))
-    eig = [
+    eig: list[tuple[str, str, str, int, list[str], list[str | None]]] = [
         ("3.3.2", "small", "nominal", 3, ["-29.282", "-29.282", "-1651"], ["129.93", "129.93", None]),
         ("3.3.2", "small", "nominal", 2, ["-29.056", "-29.056"], ["129.33", "129.33"]),
         ("3.4.4", "large", "nominal", 3, ["-3.1345", "-3.1345", "-1664.5"], ["17.46", "17.46", None]),
@@ -220,7 +223,7 @@ def model_rows() -> list[Row]:
     for sec, mirror, design, order, re_p, im_p in eig:
         ev = linear_model(mirror, design, order).eigenvalues()
         seen = set()
-        for n, (value, rp, ip) in enumerate(zip(ev, re_p, im_p)):
+        for n, (value, rp, ip) in enumerate(zip(ev, re_p, im_p, strict=True)):
             if (rp, ip) in seen:
                 continue  # a conjugate pair is one claim
             seen.add((rp, ip))
@@ -286,11 +289,14 @@ def bode_rows() -> list[Row]:
         w_claim = f"|W(j 2 pi {freq:g})| of the {mirror} mirror"
         a_claim = f"steady amplitude of the {mirror} mirror under 5 V at {freq:g} Hz"
 
-        def w_row(order: int, printed: str, suffix: str) -> Row:
+        # This iteration's mirror, bound as defaults (the rows are made within the iteration).
+        def w_row(order: int, printed: str, suffix: str, *, w_claim: str = w_claim, mirror: str = mirror,
+                  omega: float = omega) -> Row:
             return printed_row("3.4.4", f"{w_claim}, {suffix}", printed,
                                abs(frequency_response(linear_model(mirror, "nominal", order), omega)), "rad/V", "Bode amplitude")
 
-        def a_row(order: int, suffix: str) -> Row:
+        def a_row(order: int, suffix: str, *, a_claim: str = a_claim, amplitude: str = amplitude, mirror: str = mirror,
+                  omega: float = omega) -> Row:
             return printed_row("3.4.4", a_claim + suffix, amplitude,
                                math.degrees(steady_amplitude(linear_model(mirror, "nominal", order), omega, 5.0)), "deg",
                                "5 |W| in degrees")
@@ -333,7 +339,10 @@ def friction_rows(quick: bool) -> list[Row]:
     definition = (f"large mirror, order 3, T_C = {FRICTION_TC_NM} N m, exact stick-slip; u = (T_C Rm/Kt + u0) 1(t) held, "
                   "final (stuck) angle after 1 s / u0")
     for u0 in (1.0, 2.0, 3.0, 4.0):
-        run = _drive(StickSlipPlant(model, FRICTION_TC_NM), lambda t: breakaway + u0, 1.0, 1e-4)
+        def held_step(t: float, level: float = breakaway + u0) -> float:  # this iteration's level, bound as a default
+            return level
+
+        run = _drive(StickSlipPlant(model, FRICTION_TC_NM), held_step, 1.0, 1e-4)
         ratio = math.degrees(run["angle"][-1]) / u0
         row = printed_row("3.5", f"phi(inf) = 2.2026 u0 for u0 = {u0:g} V", "2.2026", ratio, "deg/V", definition)
         row.within = row.within and bool(run["stuck"][-1])
@@ -376,7 +385,7 @@ def table_rows() -> list[Row]:
              f"|u| <= {u0:g} V, first interval at +u0")
         values = [plan.intervals_s[n] if n < len(plan.intervals_s) else float("nan") for n in range(len(intervals))]
         labels = [f"interval {n + 1}" for n in range(len(intervals))] + ["total time"]
-        for label, printed, value in zip(labels, intervals + [total], values + [plan.total_time_s]):
+        for label, printed, value in zip(labels, intervals + [total], values + [plan.total_time_s], strict=True):
             rows.append(plan_row(sec, f"{mirror} {design} order {order}, u0 = {u0:g} V: {label}", printed, value, d))
     return rows
 
@@ -499,13 +508,13 @@ def positioning_rows(quick: bool) -> list[Row]:
             for u0, vel in ((10.0, 50.0), (20.0, 100.0)):
                 tr, tr_f = traces[(u0, 0.0)], traces[(u0, FRICTION_TC_NM)]
                 steady = tr.t >= 0.15
-                candidates = oscillation_candidates(tr, phi)
-                amp = candidates[primary_oscillation]
+                oscillations = oscillation_candidates(tr, phi)
+                amp = oscillations[primary_oscillation]
                 row = tolerance_row("5.1.2.1", f"small, u0 = {u0:g} V, linear: steady oscillation 'around 0.5 deg'", 0.5, amp,
                                     half_unit(OSCILLATION_PRINTED), "deg", d,
                                     "'around 0.5' read as what prints as 0.5: half a unit of its last printed digit")
-                explains, text = printed_candidates_explanation(OSCILLATION_PRINTED, candidates, "deg")
-                rows.append(explain(row, explains, text, candidates))
+                explains, text = printed_candidates_explanation(OSCILLATION_PRINTED, oscillations, "deg")
+                rows.append(explain(row, explains, text, oscillations))
                 v = float(np.max(np.abs(np.degrees(tr.velocity[steady]))))
                 rows.append(tolerance_row("5.1.2.1", f"small, u0 = {u0:g} V, linear: velocity oscillation {vel:g} deg/s", vel, v, 0.5 * vel,
                                           "deg/s", d, "'around' read as +/- 50 %"))

@@ -181,7 +181,7 @@ class ColumnBuilder:
     def add(self, log_time_ns: int, message: Any) -> None:
         """Append one decoded message received at bag time ``log_time_ns``."""
         self._log_times.append(log_time_ns)
-        for plan, values in zip(self._plans, self._values):
+        for plan, values in zip(self._plans, self._values, strict=True):
             value = plan.getter(message)
             if plan.form == "time":
                 values.append(_time_ns(value))
@@ -199,7 +199,7 @@ class ColumnBuilder:
             "log_time_ns": log_ns[order],
             "log_time_s": log_ns[order] / 1e9,
         }
-        for plan, values in zip(self._plans, self._values):
+        for plan, values in zip(self._plans, self._values, strict=True):
             if not in_order:
                 values = [values[i] for i in order]
             if plan.form == "scalar":
@@ -251,7 +251,7 @@ def compare_columns(
                 if len(x) != len(y):
                     differences.append(f"{topic}.{name}: lengths {len(x)} vs {len(y)}")
                 else:
-                    bad = [i for i, (p, q) in enumerate(zip(x, y)) if not _same_value(p, q)]
+                    bad = [i for i, (p, q) in enumerate(zip(x, y, strict=True)) if not _same_value(p, q)]
                     if bad:
                         differences.append(f"{topic}.{name}: {len(bad)} differ, first at {bad[0]}")
             else:

@@ -13,9 +13,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import BagArgumentError, BagError
+
+if TYPE_CHECKING:
+    from foxglove.channel import Channel
 
 DEFAULT_HOST = "127.0.0.1"
 # After a client's first subscription, how long no further one must come before a replay starts: a
@@ -74,8 +77,8 @@ class FoxgloveServer:
         except RuntimeError as err:
             raise BagError(f"cannot serve Foxglove on {host}:{port}: {err}") from None
         self.host = host
-        self._channels: dict[str, object] = {}
-        self._log: dict[str, object] = {}
+        self._channels: dict[str, Channel] = {}
+        self._log: dict[str, Callable[..., None]] = {}
 
     @property
     def port(self) -> int:
@@ -110,12 +113,12 @@ class FoxgloveServer:
 
     def write(self, topic: str, timestamp_ns: int, cdr: bytes) -> None:
         """Send one message (its CDR bytes as recorded) to the clients subscribed to ``topic``."""
-        self._log[topic](bytes(cdr), log_time=timestamp_ns)  # type: ignore[operator]
+        self._log[topic](bytes(cdr), log_time=timestamp_ns)
 
     def close(self) -> None:
         """Stop serving (idempotent)."""
         server, self._server = getattr(self, "_server", None), None
         if server is not None:
             for channel in self._channels.values():
-                channel.close()  # type: ignore[attr-defined]
+                channel.close()
             server.stop()

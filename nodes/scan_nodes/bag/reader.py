@@ -37,6 +37,8 @@ if TYPE_CHECKING:
     from rosbags.interfaces import Connection
     from rosbags.typesys.store import Typestore
 
+    from .repair import RepairReport
+
 
 class RawMessage(NamedTuple):
     """One recorded message as stored: topic, bag time and CDR bytes."""
@@ -151,7 +153,7 @@ class BagReader:
         self._reader: AnyReader | None = None
         self._connections: dict[str, Connection] = {}
         self._resources = ExitStack()
-        self.repair_report = None
+        self.repair_report: RepairReport | None = None
 
     def open(self) -> BagReader:
         from .repair import recovered_copy  # repair imports this package's writer

@@ -199,7 +199,7 @@ class _Recovery:
         if schema.encoding != "ros2msg":
             raise BagError(f"topic {channel.topic}: schema encoding {schema.encoding} unsupported")
         text = schema.data.decode("utf-8")
-        self.writer.add_topic(  # type: ignore[union-attr]
+        self._open().add_topic(  # open already: _open registers the channels after creating the writer
             channel.topic, schema.name, offered_qos_profiles=qos_list(channel.metadata),
             msgdef=text, rihs01=channel_type_hash(channel.metadata, schema.name, text),
         )
@@ -207,6 +207,7 @@ class _Recovery:
         self.counts[channel.topic] += 0
 
     def _records(self, data: bytes) -> None:
+        writer = self._open()  # open already: every caller opens it first
         offset, size = 0, len(data)
         while offset + RECORD_HEADER.size <= size:
             opcode, length = RECORD_HEADER.unpack_from(data, offset)
@@ -220,7 +221,7 @@ class _Recovery:
                 if topic is None:
                     self.orphans[channel_id] += 1
                     continue
-                self.writer.write(  # type: ignore[union-attr]
+                writer.write(
                     topic, log_time, data[body_at + _MESSAGE_HEAD.size:offset]
                 )
                 self.counts[topic] += 1

@@ -62,10 +62,18 @@ from collections.abc import Callable, Mapping, Sequence
 from io import BytesIO
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
+from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.storage_mcap import Channel, McapWriter, PendingChunk, write_channel, write_schema
+from rosbags.rosbag2.storage_mcap import (
+    Channel,
+    CompressionMode,
+    McapWriter,
+    PendingChunk,
+    write_channel,
+    write_schema,
+)
 
 from scan_nodes.core.nodeparams import DEFAULT_BAG_COMPRESSION as DEFAULT_COMPRESSION
 
@@ -105,7 +113,7 @@ MAX_CHUNK_SIZE = 2**20
 MIN_CHUNK_SIZE = 1024
 DEFAULT_CHUNK_SIZE = 256 * 1024
 DEFAULT_FLUSH_INTERVAL_S = 1.0
-ROSBAG2_VERSION = 9
+ROSBAG2_VERSION: Final = 9
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")
 _CHUNK_HEAD = struct.Struct("<QQQI")  # message start, message end, uncompressed size, crc
 _CHANNEL_ID = struct.Struct("<H")
@@ -136,11 +144,12 @@ class _CheckedMcapWriter(McapWriter):
     on_chunk_flushed: Callable[[int], None] | None = None
     compression: str = ""
 
-    def __init__(self, path: Path, compression: object) -> None:
-        super().__init__(path, compression)  # type: ignore[arg-type]
+    def __init__(self, path: Path, compression: CompressionMode) -> None:
+        super().__init__(path, compression)
         # rosbags wrote the magic and the Header record; the data-section CRC starts there.
         self.bio.flush()
-        self.bio = CrcFile(self.bio, zlib.crc32(self.path.read_bytes()))  # type: ignore[assignment]
+        self._crc_bio = CrcFile(self.bio, zlib.crc32(self.path.read_bytes()))
+        self.bio = self._crc_bio  # type: ignore[assignment]  # rosbags types it BufferedWriter; CrcFile writes like one
         self.compression = ""
         self.pending_messages = 0
         self.flushed_messages = 0
@@ -159,9 +168,10 @@ class _CheckedMcapWriter(McapWriter):
         metadata = string_map({
             "offered_qos_profiles": offered_qos_profiles, "topic_type_hash": connection.digest,
         })[_U32.size:]  # rosbags' Channel keeps the map's entries without their length prefix
+        if not isinstance(connection.ext, ConnectionExtRosbag2):
+            raise BagError(f"topic {connection.topic}: a rosbag2 writer got a {type(connection.ext).__name__} connection")
         self.channels.append(Channel(
-            connection.id, connection.msgtype, connection.topic,
-            connection.ext.serialization_format, metadata,  # type: ignore[union-attr]
+            connection.id, connection.msgtype, connection.topic, connection.ext.serialization_format, metadata,
         ))
         self.channel_stats[connection.id] = 0
         before = self.chunk.bio.tell()
@@ -256,7 +266,7 @@ class _CheckedMcapWriter(McapWriter):
         if self.chunk.bio.tell():
             self.close_chunk()
         self.write_metadata("rosbag2", {"serialized_metadata": metadata})
-        bio = self.bio
+        bio = self._crc_bio
         bio.write(record_bytes(OP_DATA_END, _U32.pack(bio.crc)))
         summary_start = bio.tell()
         bio.crc = 0  # from here on: the summary CRC
@@ -304,7 +314,7 @@ class _CheckedMcapWriter(McapWriter):
 
 
 class _Rosbag2Writer(Writer):
-    STORAGE_PLUGINS = {StoragePlugin.MCAP: _CheckedMcapWriter}  # type: ignore[dict-item]
+    STORAGE_PLUGINS = {StoragePlugin.MCAP: _CheckedMcapWriter}
 
 
 class BagWriter:
@@ -542,9 +552,10 @@ class BagWriter:
             timestamp_ns: the bag (log) time of the message, integer ns >= 0.
             cdr: the CDR bytes including the 4-byte encapsulation header.
         """
-        writer = self._writer
-        if writer is None:
+        writer, storage = self._writer, self._storage
+        if writer is None or storage is None:  # open() sets both
             self._require_open()
+            raise BagError(f"bag writer for {self.path} has no storage open")
         try:
             connection = self._connections[topic]
         except KeyError:
@@ -555,12 +566,12 @@ class BagWriter:
             raise BagError(f"timestamp_ns must be >= 0 ns, got {timestamp_ns} on {topic}")
         # rosbags' Writer.write only checks the connection (ours are registered) and counts;
         # going to the storage directly skips its per-message list scan.
-        self._storage.write(connection, timestamp_ns, cdr)  # type: ignore[union-attr]
-        writer.counts[connection.id] += 1  # type: ignore[union-attr]
-        if timestamp_ns < writer.min_timestamp:  # type: ignore[union-attr]
-            writer.min_timestamp = timestamp_ns  # type: ignore[union-attr]
-        if timestamp_ns > writer.max_timestamp:  # type: ignore[union-attr]
-            writer.max_timestamp = timestamp_ns  # type: ignore[union-attr]
+        storage.write(connection, timestamp_ns, cdr)
+        writer.counts[connection.id] += 1
+        if timestamp_ns < writer.min_timestamp:
+            writer.min_timestamp = timestamp_ns
+        if timestamp_ns > writer.max_timestamp:
+            writer.max_timestamp = timestamp_ns
         self._counts[topic] += 1
 
     def write_message(self, topic: str, timestamp_ns: int, message: object) -> None:
@@ -589,9 +600,11 @@ class BagWriter:
         The record goes to the file at once, between chunks: it survives a kill of the writer.
         """
         self._require_open()
+        if self._storage is None:
+            raise BagError(f"bag writer for {self.path} has no storage open")
         if not isinstance(name, str) or not name:
             raise BagArgumentError(f"metadata record name must be a non-empty string, got {name!r}")
-        self._storage.write_metadata(name, _checked_text_map(f"metadata {name}", values))  # type: ignore[union-attr]
+        self._storage.write_metadata(name, _checked_text_map(f"metadata {name}", values))
 
     @property
     def run_metadata(self) -> dict[str, str]:

@@ -73,7 +73,7 @@ SENSOR_SIZE = 7
 
 
 @_jit
-def run_mirror(  # type: ignore[no-untyped-def]
+def run_mirror(
     plant_ws,
     plant_cws,
     plant_events,

@@ -78,7 +78,7 @@ def new_workspaces() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 # ---- dynamics helpers --------------------------------------------------------------------------
 @_jit
-def _linear_torque(ws, x0, x1, x2, u):  # type: ignore[no-untyped-def]
+def _linear_torque(ws, x0, x1, x2, u):
     # T_RL = J (a_1 . x + b_1 u) + T_D: every torque but friction's
     acc = 0.0
     acc += ws[A + 3] * x0
@@ -92,7 +92,7 @@ def _linear_torque(ws, x0, x1, x2, u):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _derivative(ws, x0, x1, x2, u, friction):  # type: ignore[no-untyped-def]
+def _derivative(ws, x0, x1, x2, u, friction):
     # dx/dt = A x + B u - e_1 (friction - T_D) / J
     n = int(ws[N])
     y0 = 0.0
@@ -116,7 +116,7 @@ def _derivative(ws, x0, x1, x2, u, friction):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _cdot(cws, base, y0, y1, y2, n):  # type: ignore[no-untyped-def]
+def _cdot(cws, base, y0, y1, y2, n):
     # sum_j c[base + j] y_j (y real or complex), formed as Python's sum() forms it
     acc = 0j
     acc = acc + cws[base] * y0
@@ -127,7 +127,7 @@ def _cdot(cws, base, y0, y1, y2, n):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _expm1_over(lam, tau):  # type: ignore[no-untyped-def]
+def _expm1_over(lam, tau):
     """``(exp(lam tau) - 1) / lam`` (``tau`` for ``lam = 0``), accurate for small ``lam tau``."""
     z = lam * tau
     if abs(z) < 1e-3:
@@ -137,7 +137,7 @@ def _expm1_over(lam, tau):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def store_outputs(ws):  # type: ignore[no-untyped-def]
+def store_outputs(ws):
     """Refresh the outputs (current, ``T_RL``, ``T_CF``) from the state: after every step, and
     after the Python class set the initial state."""
     n = int(ws[N])
@@ -162,7 +162,7 @@ def store_outputs(ws):  # type: ignore[no-untyped-def]
 
 # ---- the fast paths ----------------------------------------------------------------------------
 @_jit
-def _sign_kept(ws, cws, n, x0, x1, x2, n0, n1, n2, u, fr, s, dt):  # type: ignore[no-untyped-def]
+def _sign_kept(ws, cws, n, x0, x1, x2, n0, n1, n2, u, fr, s, dt):
     """True when ``s omega > 0`` is PROVEN on (0, dt] (rigorous, conservative).
 
     With ``|omega''| <= M`` on the step, ``s omega(t) >= s omega(0) + s omega'(0) t - M t^2/2``
@@ -206,7 +206,7 @@ def _sign_kept(ws, cws, n, x0, x1, x2, n0, n1, n2, u, fr, s, dt):  # type: ignor
 
 
 @_jit
-def plant_step(ws, cws, events, u, dt):  # type: ignore[no-untyped-def]
+def plant_step(ws, cws, events, u, dt):
     """Hold ``u`` (V) for ``dt`` (s, the prepared step length) and integrate exactly.
 
     Returns the number of events written to ``events``.  The caller checks ``u`` and ``dt``.
@@ -259,7 +259,7 @@ def plant_step(ws, cws, events, u, dt):  # type: ignore[no-untyped-def]
 
 # ---- the exact event path ----------------------------------------------------------------------
 @_jit
-def _event_step(ws, cws, events, u, dt):  # type: ignore[no-untyped-def]
+def _event_step(ws, cws, events, u, dt):
     """Integrate ``dt`` with events (stick, break-away, reversal), exactly; returns the event count."""
     n = int(ws[N])
     tc = ws[TC]
@@ -326,7 +326,7 @@ def _event_step(ws, cws, events, u, dt):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _break_time(ws, x0, x1, x2, u, horizon):  # type: ignore[no-untyped-def]
+def _break_time(ws, x0, x1, x2, u, horizon):
     """``(found, t, direction)``: the first instant in [0, horizon] at which a stuck mirror breaks away."""
     tc = ws[TC]
     torque0 = _linear_torque(ws, x0, x1, x2, u)
@@ -362,7 +362,7 @@ def _break_time(ws, x0, x1, x2, u, horizon):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _flow(cws, n, x0, x1, x2, z0, z1, z2, tau):  # type: ignore[no-untyped-def]
+def _flow(cws, n, x0, x1, x2, z0, z1, z2, tau):
     """Exact affine flow: ``x(tau) = x0 + V diag((e^{l tau}-1)/l) Vinv y0``."""
     c0 = _expm1_over(cws[C_LAM], tau) * z0
     c1 = _expm1_over(cws[C_LAM + 1], tau) * z1
@@ -374,7 +374,7 @@ def _flow(cws, n, x0, x1, x2, z0, z1, z2, tau):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _omega_term(lam, q, tau, w, d):  # type: ignore[no-untyped-def]
+def _omega_term(lam, q, tau, w, d):
     # one mode's contribution to omega(tau) and omega'(tau)
     if q != 0j:
         w += (q * _expm1_over(lam, tau)).real
@@ -383,7 +383,7 @@ def _omega_term(lam, q, tau, w, d):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _at(cws, n, omega0, q0, q1, q2, s, tau):  # type: ignore[no-untyped-def]
+def _at(cws, n, omega0, q0, q1, q2, s, tau):
     # (s omega(tau), s omega'(tau)) on the closed-form solution
     w = omega0
     d = 0.0
@@ -395,13 +395,13 @@ def _at(cws, n, omega0, q0, q1, q2, s, tau):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _square(z):  # type: ignore[no-untyped-def]
+def _square(z):
     # CPython's z ** 2 (binary powering from 1 + 0j)
     return complex(1.0, 0.0) * (z * z)
 
 
 @_jit
-def _first_zero(ws, cws, n, x0, x1, x2, y1, z0, z1, z2, s, horizon):  # type: ignore[no-untyped-def]
+def _first_zero(ws, cws, n, x0, x1, x2, y1, z0, z1, z2, s, horizon):
     """``(found, tau)``: the first ``tau`` in (0, horizon] with ``omega(tau) = 0`` (sliding in direction ``s``)."""
     lam0 = cws[C_LAM]
     lam1 = cws[C_LAM + 1]
@@ -458,7 +458,7 @@ def _first_zero(ws, cws, n, x0, x1, x2, y1, z0, z1, z2, s, horizon):  # type: ig
 
 
 @_jit
-def _search(cws, n, omega0, q0, q1, q2, s, a, b, wa, da, wb, db, m2):  # type: ignore[no-untyped-def]
+def _search(cws, n, omega0, q0, q1, q2, s, a, b, wa, da, wb, db, m2):
     """``(found, tau)``: the first zero of ``w`` in (a, b] given ``w(a) > 0`` and ``|w''| <= m2``."""
     stack = np.empty((_STACK_SIZE, 6))  # rows (a, b, w(a), w'(a), w(b), w'(b)), depth first
     stack[0, 0] = a
@@ -509,7 +509,7 @@ def _search(cws, n, omega0, q0, q1, q2, s, a, b, wa, da, wb, db, m2):  # type: i
 
 
 @_jit
-def _refine(cws, n, omega0, q0, q1, q2, s, a, b, wa, wb):  # type: ignore[no-untyped-def]
+def _refine(cws, n, omega0, q0, q1, q2, s, a, b, wa, wb):
     """Safeguarded Newton for the unique zero of the decreasing ``w`` in (a, b]."""
     lo = a
     hi = b

@@ -286,6 +286,7 @@ class TrackingController:
         ``start`` is the solver's start padded to 3 entries and ``f2`` the target's third entry
         (both cut to the model order here); numbers are Python floats, ``sign`` an int.
         """
+        target: tuple[float, ...]
         if self._n == 3:
             solved_from = start if len(start) == 3 else tuple(start[:3])
             target = (demand_angle, 0.0, f2)

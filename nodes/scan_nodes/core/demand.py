@@ -117,4 +117,4 @@ def default_demand(mirror: str, **overrides: float | str) -> DemandConfig:
     """
     if mirror not in REPORT_DEMANDS:
         raise ValueError(f"mirror must be one of {', '.join(REPORT_DEMANDS)}, got {mirror!r}")
-    return DemandConfig(**{**REPORT_DEMANDS[mirror], **overrides})  # type: ignore[arg-type]
+    return DemandConfig(**{**REPORT_DEMANDS[mirror], **overrides})  # type: ignore[arg-type]  # the table's values are typed per field only by DemandConfig

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, replace
-from typing import Generic, TypeVar
+from typing import Generic, TypeVar, overload
 
 import numpy as np
 
@@ -44,6 +44,22 @@ def _check_angles(name: str, theta: np.ndarray) -> None:
         raise ValueError(f"{name} must be finite with |angle| < 45 deg (pi/4 rad), got up to {worst} rad")
 
 
+@overload
+def scan_point(
+    theta_large: float, theta_small: float, range_m: float = ..., mirror_distance_m: float = ...,
+) -> tuple[float, float]: ...
+@overload
+def scan_point(
+    theta_large: np.ndarray, theta_small: float | np.ndarray, range_m: float = ..., mirror_distance_m: float = ...,
+) -> tuple[np.ndarray, np.ndarray]: ...
+@overload
+def scan_point(
+    theta_large: float | np.ndarray, theta_small: np.ndarray, range_m: float = ..., mirror_distance_m: float = ...,
+) -> tuple[np.ndarray, np.ndarray]: ...
+@overload
+def scan_point(
+    theta_large: float | np.ndarray, theta_small: float | np.ndarray, range_m: float = ..., mirror_distance_m: float = ...,
+) -> tuple[float, float] | tuple[np.ndarray, np.ndarray]: ...
 def scan_point(
     theta_large: float | np.ndarray,
     theta_small: float | np.ndarray,
@@ -52,7 +68,8 @@ def scan_point(
 ) -> tuple[float, float] | tuple[np.ndarray, np.ndarray]:
     """Horizontal and vertical beam position ``(x, y)`` (m) for mirror angles in rad.
 
-    Accepts scalars (returns floats) or broadcastable numpy arrays (returns arrays).
+    Accepts scalars (returns floats) or broadcastable numpy arrays (returns arrays; a 0-d array
+    counts as a scalar).
     """
     _check_geometry(range_m, mirror_distance_m)
     large = np.asarray(theta_large, dtype=float)

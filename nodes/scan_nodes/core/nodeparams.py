@@ -99,7 +99,7 @@ def parse_change(text: str) -> tuple[float, str, Any]:
     """``"0.5 u0_v=10.0"`` -> ``(0.5, "u0_v", 10.0)`` (the value typed as rcl types it)."""
     match = _CHANGE.fullmatch(text)
     t = parse_scalar(match.group(1)) if match else None
-    if match is None or isinstance(t, (bool, str)) or not math.isfinite(t) or t < 0.0:
+    if match is None or isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0.0:
         raise ParameterError(f"a scheduled change is 'T_S name=value' with T_S >= 0 s (e.g. '0.5 u0_v=10.0'), got {text!r}")
     return float(t), match.group(2), parse_scalar(match.group(3))
 

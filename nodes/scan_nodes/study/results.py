@@ -162,7 +162,7 @@ class ResultsTable:
             array = _column([row.get(name) for row in rows], text=name in ("id", "status", "error"))
             arrays.append(array)
             fields.append(pa.field(name, array.type))
-        meta = {METADATA_KEY: json.dumps(self._metadata, sort_keys=True).encode()}
+        meta: dict[bytes | str, bytes | str] = {METADATA_KEY: json.dumps(self._metadata, sort_keys=True).encode()}
         return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
 
     def _write(self) -> None:

@@ -201,7 +201,7 @@ class Axis:
         if self.named:
             text = value if isinstance(value, str) else format_value(value)
             return text if text in self.labels else None
-        for label, setting in zip(self.labels, self.settings):
+        for label, setting in zip(self.labels, self.settings, strict=True):
             v = setting[self.name]
             if v == value and isinstance(v, bool) == isinstance(value, bool):
                 return label
@@ -215,17 +215,18 @@ def _axis(source: str, name: Any, values: Any) -> Axis:
         if not values:
             raise StudyError(f"{source}: {where}: give at least one value")
         checked = [_check_scalar(source, where, v) for v in values]
-        labels = tuple(format_value(v) for v in checked)
-        if len(set(labels)) != len(labels):
+        value_labels = tuple(format_value(v) for v in checked)
+        if len(set(value_labels)) != len(value_labels):
             raise StudyError(f"{source}: {where}: a value is listed twice: {values!r}")
-        return Axis(param, False, labels, tuple({param: v} for v in checked))
+        return Axis(param, False, value_labels, tuple({param: v} for v in checked))
     if isinstance(values, Mapping):
         if not isinstance(name, str) or not name or "." in name or name in RESERVED_COLUMNS:
             raise StudyError(f"{source}: grid: a named axis needs a plain name without dots (not one of "
                              f"{', '.join(RESERVED_COLUMNS)}), got {name!r}")
         if not values:
             raise StudyError(f"{source}: {where}: give at least one value")
-        labels, settings = [], []
+        labels: list[str] = []
+        settings: list[dict[str, Scalar]] = []
         for label, setting in values.items():
             if isinstance(label, bool) or not isinstance(label, (str, int, float)):
                 raise StudyError(f"{source}: {where}: value names are texts, got {label!r} "
@@ -237,7 +238,7 @@ def _axis(source: str, name: Any, values: Any) -> Axis:
                              for k, v in setting.items()})
             labels.append(text)
         first = set(settings[0])
-        for label, setting in zip(labels, settings):
+        for label, setting in zip(labels, settings, strict=True):
             if set(setting) != first:
                 raise StudyError(f"{source}: {where}: every value must set the same parameters "
                                  f"({labels[0]} sets {', '.join(sorted(first))}; {label} sets {', '.join(sorted(setting))})")
@@ -388,11 +389,11 @@ class Study:
         samples = self._samples(nominal)
         width_g = max(3, len(str(len(combos) - 1)))
         width_m = max(3, len(str(len(samples) - 1)))
-        points = []
+        points: list[Point] = []
         for g, combo in enumerate(combos):
-            labels = {a.name: a.labels[i] for a, i in zip(self.grid, combo) if a.named}
+            labels = {a.name: a.labels[i] for a, i in zip(self.grid, combo, strict=True) if a.named}
             grid_values: dict[str, Scalar] = {}
-            for a, i in zip(self.grid, combo):
+            for a, i in zip(self.grid, combo, strict=True):
                 grid_values.update(a.settings[i])
             for s, drawn in enumerate(samples):
                 parts = ([f"g{g:0{width_g}d}"] if self.grid else []) + ([f"m{s:0{width_m}d}"] if self.monte_carlo else [])
@@ -548,7 +549,7 @@ def describe(study: Study) -> Iterable[str]:
     for a in study.grid:
         if a.named:
             yield f"grid {a.name}: " + "; ".join(
-                f"{label} ({', '.join(f'{k}={format_value(v)}' for k, v in s.items())})" for label, s in zip(a.labels, a.settings))
+                f"{label} ({', '.join(f'{k}={format_value(v)}' for k, v in s.items())})" for label, s in zip(a.labels, a.settings, strict=True))
         else:
             yield f"grid {a.name}: {', '.join(a.labels)}"
     if study.monte_carlo:

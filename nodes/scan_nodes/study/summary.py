@@ -129,7 +129,7 @@ def _plot_axes(study: Study) -> list[Axis]:
 
 def _panels(study: Study, fixed_axes: Sequence[Axis]) -> list[dict[str, str]]:
     rest = [a for a in study.grid if a not in fixed_axes]
-    return [dict(zip((a.name for a in rest), combo)) for combo in itertools.product(*(a.labels for a in rest))] or [{}]
+    return [dict(zip((a.name for a in rest), combo, strict=True)) for combo in itertools.product(*(a.labels for a in rest))] or [{}]
 
 
 def _panel_title(panel: Mapping[str, str]) -> str:
@@ -155,15 +155,16 @@ def plot_metric_vs_axis(study: Study, rows: Sequence[Mapping[str, Any]], metric:
     panels = _panels(study, [x_axis] + ([line_axis] if line_axis else []))
     cells = _grid_cells(study, rows)
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels) + 1, 3.6), squeeze=False, sharey=True)
-    for ax, panel in zip(axes[0], panels):
+    for ax, panel in zip(axes[0], panels, strict=True):
         for line in (line_axis.labels if line_axis else [None]):
             ys = []
             for x in x_axis.labels:
                 choice = {**panel, x_axis.name: x}
-                if line_axis is not None:
+                if line_axis is not None and line is not None:  # both or neither
                     choice[line_axis.name] = line
                 ys.append(_cell_value(cells, study, choice, metric))
-            ax.plot(range(len(x_axis.labels)), ys, marker="o", label=None if line is None else f"{_short(line_axis.name)} = {line}")
+            label = None if line is None or line_axis is None else f"{_short(line_axis.name)} = {line}"
+            ax.plot(range(len(x_axis.labels)), ys, marker="o", label=label)
         ax.set_xticks(range(len(x_axis.labels)), [_short(x) for x in x_axis.labels], rotation=20)
         ax.set_xlabel(_short(x_axis.name))
         ax.set_title(_panel_title(panel), fontsize=9)
@@ -189,7 +190,7 @@ def plot_heatmap(study: Study, rows: Sequence[Mapping[str, Any]], metric: str, p
     low, high = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     fig, axes = plt.subplots(1, len(panels), figsize=(1.3 * len(xa.labels) * len(panels) + 2.5, 0.7 * len(ya.labels) + 2.2),
                              squeeze=False)
-    for ax, panel, grid in zip(axes[0], panels, grids):
+    for ax, panel, grid in zip(axes[0], panels, grids, strict=True):
         # One colour scale for every panel, so that panels compare by colour too.
         image = ax.imshow(grid, cmap="viridis", aspect="auto", vmin=low, vmax=high)
         for (i, j), v in np.ndenumerate(grid):
@@ -218,9 +219,9 @@ def plot_histogram(study: Study, rows: Sequence[Mapping[str, Any]], metric: str,
     bins = np.histogram_bin_edges(everything, bins=min(30, max(5, int(math.sqrt(everything.size)))))
     for key, values in series.items():
         label = ", ".join(key) if key else None
-        ax.hist(values, bins=bins, histtype="step" if len(series) > 1 else "bar", alpha=0.8, label=label)
+        ax.hist(values, bins=bins.tolist(), histtype="step" if len(series) > 1 else "bar", alpha=0.8, label=label)
     if len(series) == 1:
-        for q, v in zip(QUANTILES, np.percentile(everything, QUANTILES)):
+        for q, v in zip(QUANTILES, np.percentile(everything, QUANTILES), strict=True):
             ax.axvline(v, color="k", linestyle="--", linewidth=0.8)
             ax.text(v, ax.get_ylim()[1] * 0.95, f" {q} %", fontsize=7, va="top")
     elif len(series) <= 8:
