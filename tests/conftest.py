@@ -48,7 +48,7 @@ def repo() -> Path:
 
 def ros_available() -> bool:
     try:
-        import rclpy  # noqa: F401
+        import rclpy  # noqa: F401 - imported only to see whether it imports
         from ament_index_python.packages import get_package_prefix
 
         get_package_prefix("scan_nodes")

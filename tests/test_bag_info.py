@@ -53,7 +53,7 @@ def test_formatted_text_like_ros2_bag_info(bag: Path) -> None:
     topic_lines = [line for line in lines if "Topic: " in line]
     assert len(topic_lines) == len(SCAN_TOPICS)
     assert topic_lines[0].startswith("Topic information: Topic: /clock ")
-    for line, (topic, msgtype) in zip(topic_lines, SCAN_TOPICS.items()):
+    for line, (topic, msgtype) in zip(topic_lines, SCAN_TOPICS.items(), strict=True):
         fields = [part.strip() for part in line.split("|")]
         assert fields[0].endswith(f"Topic: {topic}")
         assert fields[1:] == [f"Type: {msgtype}", "Count: 25", "Serialization Format: cdr"]

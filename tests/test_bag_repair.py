@@ -70,7 +70,7 @@ def damaged_copy(source: Path, target_parent: Path, size: int | None) -> Path:
 
 
 def recoverable(chunk_ends: list[int], flushed: list[int], cut: int) -> int:
-    complete = [count for end, count in zip(chunk_ends, flushed) if end <= cut]
+    complete = [count for end, count in zip(chunk_ends, flushed, strict=True) if end <= cut]
     return complete[-1] if complete else 0
 
 

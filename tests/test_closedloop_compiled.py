@@ -73,7 +73,7 @@ def stepped_like_the_nodes(name: str, ms: MirrorScenario, duration_s: float) -> 
     return rec, decisions
 
 
-def without_solve_time(decision):  # type: ignore[no-untyped-def]
+def without_solve_time(decision):
     return dataclasses.replace(decision, solve_time_s=0.0)
 
 

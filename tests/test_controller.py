@@ -37,7 +37,7 @@ def open_loop_angle(model, plan, tau):
     """Angle of the open-loop plan from rest after ``tau`` seconds (exact, expm)."""
     x = np.zeros(model.order)
     done = 0.0
-    for d, u in zip(plan.intervals_s, plan.u_values):
+    for d, u in zip(plan.intervals_s, plan.u_values, strict=True):
         take = min(d, tau - done)
         if take <= 0.0:
             break
@@ -207,7 +207,7 @@ def test_output_rules_average_and_rounded():
                                   computation_delay=False)
         out[rule] = TrackingController(config).step([0.0, 0.0, 0.0], phi_f)
     assert out["bang"].voltage == 20.0 and out["bang"].saturated
-    mean = sum(d * u for d, u in zip(plan.intervals_s, plan.u_values)) / ts
+    mean = sum(d * u for d, u in zip(plan.intervals_s, plan.u_values, strict=True)) / ts
     assert out["average"].voltage == pytest.approx(mean, rel=1e-9)
     assert abs(out["average"].voltage) < 20.0 and not out["average"].saturated
     # Rounded: every switching instant of a plan shorter than Ts/2 rounds to 0: hold (0 V).
@@ -300,7 +300,7 @@ def test_step_validation():
     with pytest.raises(ValueError, match="must be finite"):
         ctrl.step([0.0, float("nan"), 0.0], 0.1)
     with pytest.raises(ValueError, match="config must be a ControllerConfig"):
-        TrackingController("large")  # type: ignore[arg-type]
+        TrackingController("large")  # type: ignore[arg-type]  # the point of the test: a wrong type refused
 
 
 def test_deterministic():

@@ -31,7 +31,7 @@ SPECIAL = [0.0, -0.0, math.inf, -math.inf, math.nan, 5e-324, 1.7976931348623157e
 
 def random_values(codec, rng: random.Random) -> list:
     values = []
-    for name, kind in codec.fields:
+    for _name, kind in codec.fields:
         if kind == "double":
             values.append(rng.choice(SPECIAL + [rng.uniform(-1e3, 1e3)]))
         elif kind == "boolean":
@@ -55,13 +55,13 @@ def same(a, b) -> bool:
     if isinstance(a, float):
         return struct.pack("<d", a) == struct.pack("<d", b)
     if isinstance(a, tuple):
-        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))
     return a == b
 
 
 def to_message(cls, codec, values):
     msg = cls()
-    for name, value in zip(codec.names, values):
+    for name, value in zip(codec.names, values, strict=True):
         target = msg
         *path, last = name.split(".")
         for part in path:

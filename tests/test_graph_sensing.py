@@ -27,7 +27,7 @@ HARDER = {
 }
 
 
-def run(tmp_path: Path, name: str, overrides: dict, duration_s: float):  # type: ignore[no-untyped-def]
+def run(tmp_path: Path, name: str, overrides: dict, duration_s: float):
     from scan_nodes.bag.reader import load_bag
     from scan_nodes.sim.inprocess import run_in_process
     from scan_nodes.sim.scenarios import scenario

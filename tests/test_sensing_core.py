@@ -143,7 +143,7 @@ def test_disturbance_is_a_held_sine_plus_seeded_noise() -> None:
     (lambda: EstimatorConfig(process_torque_nm=math.nan), "process_torque_nm must be a number in [0, 10] N m"),
     (lambda: ControllerConfig(feedback="measurement"), "feedback must be one of state, estimate"),
 ])
-def test_bad_sensing_parameters_are_refused_with_their_name(bad, words: str) -> None:  # type: ignore[no-untyped-def]
+def test_bad_sensing_parameters_are_refused_with_their_name(bad, words: str) -> None:
     with pytest.raises(ValueError, match=None) as info:
         bad()
     assert words in str(info.value)
@@ -152,12 +152,12 @@ def test_bad_sensing_parameters_are_refused_with_their_name(bad, words: str) -> 
 # --- the stick-slip plant under a disturbance torque --------------------------------------
 
 
-def reference_with_torque(model, tc: float, td: float, u: float, x0, duration: float):  # type: ignore[no-untyped-def]
+def reference_with_torque(model, tc: float, td: float, u: float, x0, duration: float):
     """Sliding only: scipy's DOP853 on ``dx/dt = A x + B u + e_1 (T_D - s T_C)/J``."""
     a, b, j = np.array(model.A), np.array(model.B), model.params.J
     s = 1.0 if x0[1] > 0 else -1.0
 
-    def rhs(t, y):  # type: ignore[no-untyped-def]
+    def rhs(t, y):
         dy = a @ y + b * u
         dy[1] += (td - s * tc) / j
         return dy

@@ -17,7 +17,13 @@ import pytest
 from conftest import requires_ros
 
 from scan_nodes.core.demand import DemandConfig, default_demand
-from scan_nodes.core.geometry import IDEAL_PATTERN_MAX_POINTS, SCAN_TRAIL_POINTS, ScanTrail, ideal_pattern, scan_point
+from scan_nodes.core.geometry import (
+    IDEAL_PATTERN_MAX_POINTS,
+    SCAN_TRAIL_POINTS,
+    ScanTrail,
+    ideal_pattern,
+    scan_point,
+)
 
 
 def test_the_trail_keeps_the_latest_points_oldest_first() -> None:

@@ -53,10 +53,11 @@ class ReferenceStickSlip:
 
                 phi = self.x[0]
 
-                def upper(t, y):
+                # This step's stuck angle, bound as a default (the events run within the step).
+                def upper(t, y, phi=phi):
                     return self.j * (self.a[1, 0] * phi + self.a[1, 2] * y[0]) - self.tc
 
-                def lower(t, y):
+                def lower(t, y, phi=phi):
                     return self.j * (self.a[1, 0] * phi + self.a[1, 2] * y[0]) + self.tc
 
                 upper.terminal = lower.terminal = True
@@ -70,7 +71,7 @@ class ReferenceStickSlip:
                 continue
             s = self.s
 
-            def rhs(t, y):
+            def rhs(t, y, s=s):  # this step's slip sign, bound as a default
                 dy = self.a @ y + self.b * u
                 dy[1] -= s * self.tc / self.j
                 return dy
@@ -127,7 +128,7 @@ def test_agrees_with_independent_event_simulation(mirror, design, order):
     ours = plant.pop_events()
     assert [k for _, k in ours] == [k for _, k in ref.events]
     assert {k for _, k in ours} >= {"break", "stick"}  # the sequence exercises sticking
-    for (t_ours, _), (t_ref, _) in zip(ours, ref.events):
+    for (t_ours, _), (t_ref, _) in zip(ours, ref.events, strict=True):
         # Event times by root-finding on the exact solution vs. the integrator's event
         # location (tolerance-limited): 1e-9 s is far below any physical time scale here.
         assert t_ours == pytest.approx(t_ref, abs=1e-9)
@@ -221,7 +222,7 @@ def test_sine_drive_has_exactly_three_sticking_phases():
     # model-facts: 0-0.45 ms, 89.9-119.3 ms, 284.6-296.1 ms.  Tolerance = half a unit of the
     # printed digit (0.005 ms / 0.05 ms) plus 0.005 ms for the held-voltage discretisation.
     expected = [(0.45, 0.01), (89.9, 0.055), (119.3, 0.055), (284.6, 0.055), (296.1, 0.055)]
-    for value, (target, tol) in zip(times_ms, expected):
+    for value, (target, tol) in zip(times_ms, expected, strict=True):
         assert abs(value - target) <= tol, (value, target)
     # No sticking in the steady oscillation: only reversals after the third phase.
     later = [kind for t, kind in events if t > sticking[-1][0]]
@@ -301,7 +302,7 @@ def test_initial_state_and_validation():
     with pytest.raises(ValueError, match="voltage must be finite"):
         StickSlipPlant(model, TC).step(float("nan"), 1e-3)
     with pytest.raises(ValueError, match="model must be a LinearModel"):
-        StickSlipPlant("large", TC)  # type: ignore[arg-type]
+        StickSlipPlant("large", TC)  # type: ignore[arg-type]  # the point of the test: a wrong type refused
 
 
 def test_changing_dt_keeps_exact_time_and_results():
@@ -338,4 +339,4 @@ def test_closed_loop_chattering_replay_agrees_with_reference(mirror):
     ours = plant.pop_events()
     assert sum(kind == "stick" for _, kind in ours) > 100  # the case really chatters through sticking
     assert [k for _, k in ours] == [k for _, k in ref.events]
-    assert max(abs(a[0] - b[0]) for a, b in zip(ours, ref.events)) <= 1e-9
+    assert max(abs(a[0] - b[0]) for a, b in zip(ours, ref.events, strict=True)) <= 1e-9

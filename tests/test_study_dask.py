@@ -51,7 +51,7 @@ def deterministic(path: Path) -> tuple[object, list[dict]]:
 
     table = pq.read_table(path)
     table = table.select([c for c in table.column_names if not is_wall_clock(c)])
-    nan = lambda v: "NaN" if isinstance(v, float) and math.isnan(v) else v  # noqa: E731
+    nan = lambda v: "NaN" if isinstance(v, float) and math.isnan(v) else v  # noqa: E731 -- a one-line helper of this comparison
     return table.schema, [{k: nan(v) for k, v in row.items()} for row in table.to_pylist()]
 
 

@@ -108,7 +108,7 @@ def test_a_write_that_fails_leaves_the_previous_table(tmp_path: Path, monkeypatc
         table.add([_row(0)])
 
         def half_write(table_: object, where: object, **kwargs: object) -> None:
-            where.write(b"PAR1 half a file")  # type: ignore[attr-defined]
+            where.write(b"PAR1 half a file")  # type: ignore[attr-defined]  # pyarrow hands the open file as where
             raise OSError(28, "No space left on device")
 
         monkeypatch.setattr(pq, "write_table", half_write)

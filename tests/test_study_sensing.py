@@ -11,7 +11,7 @@ import pytest
 from conftest import requires_ros
 
 
-def small_study(threshold: dict) -> object:  # type: ignore[no-untyped-def]
+def small_study(threshold: dict) -> object:
     from scan_nodes.study.spec import parse_study
 
     data = {

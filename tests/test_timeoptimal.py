@@ -12,6 +12,7 @@ Tolerances (justified where used):
 
 from __future__ import annotations
 
+import itertools
 import math
 from decimal import Decimal
 
@@ -53,7 +54,7 @@ def test_report_tables(case: PositioningTable) -> None:
     assert plan.first_sign == +1  # the report's first interval is at +u0
     assert plan.u_values == tuple(u0 * (-1) ** k for k in range(order))
     assert len(plan.intervals_s) == len(intervals)
-    for k, (got, printed) in enumerate(zip(plan.intervals_s, intervals)):
+    for k, (got, printed) in enumerate(zip(plan.intervals_s, intervals, strict=True)):
         if float(printed) >= 1e-3:
             tol = printed_tolerance(printed, 1e-4)
         else:  # the short third interval: 5e-6 s absolute, or the rounding if that is larger
@@ -150,7 +151,7 @@ def test_robustness_10000_random_states(mirror: str, design: str, order: int) ->
         initial = np.empty_like(states)
         goal = np.zeros_like(states)
         batches = []
-        for p, idx in zip(phi_f, rows):
+        for p, idx in zip(phi_f, rows, strict=True):
             initial[idx] = states[idx] - equilibrium_target(model, p)
             u_e = holding_voltage(model, p)
             batches.append((idx, -u0 - u_e, u0 - u_e))
@@ -180,7 +181,7 @@ def test_vectorised_check_matches_single_plan_check() -> None:
         np.testing.assert_allclose(simulate_plan(model, states[k], plan), many[k], atol=1e-12)
 
 
-def augmented_backward(model, x_end: np.ndarray, u: float, duration: float) -> np.ndarray:  # type: ignore[no-untyped-def]
+def augmented_backward(model, x_end: np.ndarray, u: float, duration: float) -> np.ndarray:
     """The state from which ``duration`` seconds at ``u`` end in ``x_end`` (exact expm)."""
     n = model.order
     m = np.zeros((n + 1, n + 1))
@@ -230,7 +231,7 @@ def test_plan_fields_and_terminal_error_are_consistent() -> None:
     assert plan.total_time_s == pytest.approx(sum(plan.intervals_s), rel=1e-15)
     assert all(d > 0 for d in plan.intervals_s)
     assert plan.first_voltage() == plan.u_values[0] == (20.0 if plan.first_sign > 0 else -20.0)
-    assert all(a == -b for a, b in zip(plan.u_values, plan.u_values[1:]))
+    assert all(a == -b for a, b in itertools.pairwise(plan.u_values))
     x_end = simulate_plan(model, x0, plan)
     assert plan.terminal_error == pytest.approx(np.max(np.abs(x_end - target)), abs=1e-15)
     sign, first, total, ok = solver.solve_first(*x0, *target)
@@ -323,7 +324,7 @@ def test_bad_states_name_the_parameter() -> None:
     with pytest.raises(ValueError, match="target"):
         solver.solve([0.0, 0.0, 0.0], [0.1, float("nan"), 0.0])
     with pytest.raises(ValueError, match="model"):
-        TimeOptimalSolver("large", -10, 10)  # type: ignore[arg-type]
+        TimeOptimalSolver("large", -10, 10)  # type: ignore[arg-type]  # the point of the test: a wrong type refused
 
 
 def test_unreachable_target_raises_solver_error_with_details() -> None:
@@ -342,7 +343,7 @@ def test_jit_falls_back_when_no_cache_directory(monkeypatch: pytest.MonkeyPatch)
 
     real = numba.njit
 
-    def refusing(*args, **kwargs):  # type: ignore[no-untyped-def]
+    def refusing(*args, **kwargs):
         if kwargs.get("cache"):
             raise RuntimeError("cannot cache function: no locator available")
         return real(*args, **kwargs)
@@ -397,4 +398,4 @@ def test_warm_up_compiles_exactly_what_the_nodes_then_run() -> None:
 def test_plan_is_frozen() -> None:
     plan = Plan(1, (0.1,), 0.1, 0.0, (10.0,))
     with pytest.raises(AttributeError):
-        plan.first_sign = -1  # type: ignore[misc]
+        plan.first_sign = -1  # type: ignore[misc]  # the point of the test: a frozen field

@@ -288,8 +288,8 @@ def threshold_answers(study: Study, rows: Sequence[Mapping[str, Any]]) -> list[d
     for combo in itertools.product(*(a.labels for a in others)):
         fixed = dict(zip((a.name for a in others), combo, strict=True))
 
-        def stat(value: str, ref_value: str, metric: str, which: str) -> float | None:
-            choice = {**fixed, th.axis: value, th.reference_axis: ref_value}  # noqa: B023 - used within the iteration
+        def stat(value: str, ref_value: str, metric: str, which: str, fixed: dict[str, str] = fixed) -> float | None:
+            choice = {**fixed, th.axis: value, th.reference_axis: ref_value}  # fixed: this iteration's, bound as a default
             key = tuple(choice[a.name] for a in study.grid)
             return _statistic([r.get(metric) for r in cells.get(key, [])], "median" if which == "median" else "p95")
 
