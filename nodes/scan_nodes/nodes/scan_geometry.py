@@ -156,7 +156,7 @@ class ScanGeometryNode(Node):
         x, y = scan_point(large, small, self.range_m, self.mirror_distance_m)
         sec, nanosec = divmod(t_ns, 1_000_000_000)
         self.point_pub.publish(POINT.encode((sec, nanosec, FRAME, x, y, self.range_m, large, small)))
-        self.trail.add(point_bytes(x, y))  # type: ignore[arg-type]  # core scan_point is not overloaded: float angles in, floats out (no per-message float())
+        self.trail.add(point_bytes(x, y))
 
     def on_tick(self) -> None:
         history, smalls = self._large_history, self._small

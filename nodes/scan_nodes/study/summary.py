@@ -26,6 +26,7 @@ import numpy as np
 
 from scan_nodes.sim.graph import format_value
 from scan_nodes.study.check import Plan
+from scan_nodes.study.errors import StudyError
 from scan_nodes.study.spec import Axis, Study, describe
 
 DEFAULT_METRICS = (
@@ -282,7 +283,8 @@ def threshold_answers(study: Study, rows: Sequence[Mapping[str, Any]]) -> list[d
     cells = _grid_cells(study, _ok(rows))
     search = study.axis(th.axis)
     ref_axis = study.axis(th.reference_axis)
-    assert search is not None and ref_axis is not None
+    if search is None or ref_axis is None:  # the study file's check refuses a threshold on an unknown axis
+        raise StudyError(f"threshold: axes {th.axis!r} and {th.reference_axis!r} must be axes of the study's grid")
     others = [a for a in study.grid if a.name not in (th.axis, th.reference_axis)]
     answers = []
     for combo in itertools.product(*(a.labels for a in others)):
@@ -316,7 +318,8 @@ def _threshold_section(study: Study, rows: Sequence[Mapping[str, Any]]) -> list[
     if th is None or not _ok(rows):
         return []
     search = study.axis(th.axis)
-    assert search is not None
+    if search is None:
+        raise StudyError(f"threshold: axis {th.axis!r} must be an axis of the study's grid")
     lines = ["## Threshold", "",
              f"The first `{th.axis}` value (in the order {', '.join(search.labels)}) from which on `{th.reference_axis}` = X keeps "
              f"the statistic of each metric over the samples within {th.within:.0%} of `{th.reference_axis}` = "
