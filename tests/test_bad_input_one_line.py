@@ -138,3 +138,15 @@ def test_resume_on_a_truncated_results_table(tmp_path: Path, capsys) -> None:
     line = one_line(capsys)
     assert line.startswith(f"scanner study: {table} is not a readable results table"), line
     assert table.read_bytes() == before
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "1e9"])
+def test_a_study_write_interval_outside_its_range(tmp_path: Path, capsys, value: str) -> None:
+    from scan_nodes.cli.study import main
+
+    path = tmp_path / "s.yaml"
+    path.write_text(STUDY)
+    assert main([str(path), "--out", str(tmp_path / "out"), "--write-every", value]) == 2
+    line = one_line(capsys)
+    assert line.startswith("scanner study: --write-every must be 0..3600 s"), line
+    assert not (tmp_path / "out").exists()

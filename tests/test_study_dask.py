@@ -252,7 +252,8 @@ def descendants(pid: int) -> list[int]:
 
 
 def interrupt_mid_study(run: subprocess.Popen, table: Path, send) -> tuple[str, str]:
-    """Once the study has recorded points (a state, not a time), stop its workers (SIGSTOP: no
+    """Once the study has recorded points (a state, not a time; the study runs with ``--write-every
+    0``, so its table shows every batch as it comes), stop its workers (SIGSTOP: no
     point can finish meanwhile, so the study is surely mid-way), ``send`` the signal, let the
     workers go on; the study's output."""
     wait_for(lambda: rows_done(table) >= 2 or run.poll() is not None, 900, "the first points")
@@ -275,7 +276,7 @@ def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study
                                                                           tmp_path: Path) -> None:
     out = tmp_path / "out"
     table = out / "results.parquet"
-    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2"],
+    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--write-every", "0"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         stdout, stderr = interrupt_mid_study(run, table, lambda: run.send_signal(signal.SIGINT))
@@ -310,7 +311,7 @@ def test_sigint_to_the_process_group_of_a_study_started_in_the_background_stops_
     process group: the study stops with 130 and its table, whatever its workers got."""
     out = tmp_path / "out"
     table = out / "results.parquet"
-    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2"],
+    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--write-every", "0"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
@@ -332,7 +333,7 @@ def test_sigint_to_the_process_group_of_a_study_started_in_the_background_stops_
 def test_sigterm_stops_a_study_with_143(study_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     table = out / "results.parquet"
-    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2"],
+    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--write-every", "0"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         stdout, stderr = interrupt_mid_study(run, table, lambda: run.send_signal(signal.SIGTERM))

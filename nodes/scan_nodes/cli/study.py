@@ -37,6 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--worker-timeout", type=float, metavar="S", default=None,
                         help="stop the study (exit 1, --resume continues) when the cluster has had no worker for S "
                              "seconds, or its scheduler has not answered for S seconds (default 30)")
+    parser.add_argument("--write-every", type=float, metavar="S", default=None,
+                        help="rewrite the results table at most every S seconds while points arrive (default 1; "
+                             "0: after every batch of finished points). Every stop writes it at once; only a "
+                             "client killed outright loses what came since the last write (--resume runs it again)")
     return parser
 
 
@@ -80,11 +84,13 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--scheduler takes an address like tcp://HOST:8786, got {args.scheduler!r}")
     if args.resume and not args.out:
         return fail("--resume needs --out DIR, the directory of the study to continue")
-    from scan_nodes.study.distribute import DEFAULT_WORKER_TIMEOUT_S, hold_study_dir
+    from scan_nodes.study.distribute import DEFAULT_WORKER_TIMEOUT_S, TABLE_WRITE_EVERY_S, hold_study_dir
 
     worker_timeout_s = DEFAULT_WORKER_TIMEOUT_S if args.worker_timeout is None else args.worker_timeout
     if not worker_timeout_s > 0:
         return fail(f"--worker-timeout must be > 0 s, got {worker_timeout_s:g}")
+    if args.write_every is not None and not 0 <= args.write_every <= 3600:  # also false for nan
+        return fail(f"--write-every must be 0..3600 s, got {args.write_every:g}")
     try:
         study = load_study(args.study)
         plan = check_study(study, args.engine, allow_large=args.yes)
@@ -121,7 +127,8 @@ def _run(args: argparse.Namespace, study: Any, plan: Any, out: Path, worker_time
           file=sys.stderr, flush=True)
     try:
         outcome = run_plan(plan, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
-                           worker_timeout_s=worker_timeout_s)
+                           worker_timeout_s=worker_timeout_s,
+                           write_every_s=TABLE_WRITE_EVERY_S if args.write_every is None else args.write_every)
     except StudyError as exc:
         # Before any point ran (no scheduler there, workers without the project): a set-up error.
         return fail(str(exc), 2 if len(recorded_rows()) == before else 1)

@@ -338,13 +338,17 @@ def _leading_values(plan: Plan) -> dict[str, dict[str, Any]]:
 def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, workers: int | None = None,
              resume: bool = False, stream: TextIO | None = None,
              on_row: Callable[[dict[str, Any]], None] | None = None,
-             worker_timeout_s: float = DEFAULT_WORKER_TIMEOUT_S) -> Outcome:
-    """Run every point of ``plan`` not yet in ``out_dir/results.parquet``; see the module docstring."""
+             worker_timeout_s: float = DEFAULT_WORKER_TIMEOUT_S,
+             write_every_s: float = TABLE_WRITE_EVERY_S) -> Outcome:
+    """Run every point of ``plan`` not yet in ``out_dir/results.parquet``; see the module docstring.
+
+    ``write_every_s``: the table is rewritten at most that often while points arrive (0: after
+    every batch), and at once when the study ends or stops."""
     stream = sys.stderr if stream is None else stream
     if not worker_timeout_s > 0:
         raise StudyError(f"--worker-timeout must be > 0 s, got {worker_timeout_s:g}")
     start = time.monotonic()
-    with stop_on_signals() as stop, hold_study_dir(out_dir) as out, results_table(plan, out, resume, TABLE_WRITE_EVERY_S) as table:
+    with stop_on_signals() as stop, hold_study_dir(out_dir) as out, results_table(plan, out, resume, write_every_s) as table:
         done = table.done_ids
         todo = [p for p in plan.points if p.id not in done]
         failed = table.failed
