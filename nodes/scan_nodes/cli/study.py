@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--scheduler takes an address like tcp://HOST:8786, got {args.scheduler!r}")
     if args.resume and not args.out:
         return fail("--resume needs --out DIR, the directory of the study to continue")
-    from scan_nodes.study.distribute import DEFAULT_WORKER_TIMEOUT_S, TABLE_WRITE_EVERY_S, hold_study_dir
+    from scan_nodes.study.distribute import DEFAULT_WORKER_TIMEOUT_S, hold_study_dir
 
     worker_timeout_s = DEFAULT_WORKER_TIMEOUT_S if args.worker_timeout is None else args.worker_timeout
     if not worker_timeout_s > 0:
@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args: argparse.Namespace, study: Any, plan: Any, out: Path, worker_timeout_s: float, stop: Any,
          fail: Callable[..., int]) -> int:
     """The study in ``out`` (held), from its header line to its last line; the exit status."""
-    from scan_nodes.study.distribute import results_table, run_plan
+    from scan_nodes.study.distribute import TABLE_WRITE_EVERY_S, results_table, run_plan
     from scan_nodes.study.errors import StudyError
     from scan_nodes.study.summary import write_summary
 
