@@ -74,31 +74,10 @@ SENSOR_SIZE = 7
 
 @_jit
 def run_mirror(
-    plant_ws,
-    plant_cws,
-    plant_events,
-    control_ws,
-    solver_ws,
-    demand_samples,
-    n_steps,
-    demand_ticks,
-    plant_ticks,
-    control_ticks,
-    plant_period_s,
-    committed,
-    last_sign,
-    last_output,
-    plant_record,
-    control_record,
-    disturbance,
-    sensor_ticks,
-    sensor,
-    angle_noise,
-    current_noise,
-    estimator_ws,
-    taken,
-    measurement_record,
-    estimate_record,
+    plant_ws, plant_cws, plant_events, control_ws, solver_ws, demand_samples, n_steps, demand_ticks,
+    plant_ticks, control_ticks, plant_period_s, committed, last_sign, last_output, plant_record,
+    control_record, disturbance, sensor_ticks, sensor, angle_noise, current_noise, estimator_ws, taken,
+    measurement_record, estimate_record
 ):
     """Steps ``k = 0 .. n_steps``: demand every ``demand_ticks``, plant every ``plant_ticks``
     (``plant_period_s`` each, prepared in ``plant_ws``), controller every ``control_ticks``.
@@ -135,36 +114,11 @@ def run_mirror(
                 if disturbed:
                     plant_ws[_sk.DISTURBANCE] = disturbance[ip - 1]
                 _sk.plant_step(plant_ws, plant_cws, plant_events, command, plant_period_s)
-            plant_record[P_ANGLE, ip] = plant_ws[_sk.X]
-            plant_record[P_VELOCITY, ip] = plant_ws[_sk.X + 1]
-            plant_record[P_CURRENT, ip] = plant_ws[_sk.OUT_CURRENT]
-            plant_record[P_VOLTAGE, ip] = plant_ws[_sk.VOLTAGE]
-            plant_record[P_FRICTION_TORQUE, ip] = plant_ws[_sk.OUT_FRICTION_TORQUE]
-            plant_record[P_STUCK, ip] = 1.0 if plant_ws[_sk.DIR] == 0.0 else 0.0
-            plant_record[P_DEMAND, ip] = demand
+            _record_plant(plant_record, ip, plant_ws, demand)
             ip += 1
         if sensing and k % sensor_ticks == 0:
             # The sensor samples the latest published state (the plant runs before it in a step).
-            a, a_ok = _ek.channel(plant_record[P_ANGLE, ip - 1], sensor[S_ANGLE_SIGMA], angle_noise[im],
-                                  sensor[S_ANGLE_LSB], sensor[S_ANGLE_FULL_SCALE])
-            taken[M_ANGLE, im] = a
-            taken[M_ANGLE_VALID, im] = 1.0 if a_ok else 0.0
-            if sensor[S_MEASURE_CURRENT] != 0.0:
-                c, c_ok = _ek.channel(plant_record[P_CURRENT, ip - 1], sensor[S_CURRENT_SIGMA], current_noise[im],
-                                      sensor[S_CURRENT_LSB], math.inf)
-                taken[M_CURRENT, im] = c
-                taken[M_CURRENT_VALID, im] = 1.0 if c_ok else 0.0
-            else:
-                taken[M_CURRENT, im] = 0.0
-                taken[M_CURRENT_VALID, im] = 0.0
-            if im >= latency:
-                for row in range(MEASUREMENT_ROWS):
-                    measurement_record[row, im] = taken[row, im - latency]
-            else:
-                measurement_record[M_ANGLE, im] = 0.0
-                measurement_record[M_CURRENT, im] = 0.0
-                measurement_record[M_ANGLE_VALID, im] = 0.0
-                measurement_record[M_CURRENT_VALID, im] = 0.0
+            _sample_sensor(plant_record, ip, sensor, angle_noise, current_noise, taken, measurement_record, im, latency)
             m_angle = measurement_record[M_ANGLE, im]
             m_current = measurement_record[M_CURRENT, im]
             m_angle_ok = measurement_record[M_ANGLE_VALID, im] != 0.0
@@ -175,15 +129,7 @@ def run_mirror(
                 # The estimator runs before the controller: the command held over the last
                 # period and the latest measurement.
                 used = _ek.estimator_step(estimator_ws, command, m_angle, m_current, m_angle_ok, m_current_ok)
-                ns = int(estimator_ws[_ek.E_N])
-                x0 = estimator_ws[_ek.E_X]
-                x1 = estimator_ws[_ek.E_X + 1]
-                x2 = estimator_ws[_ek.E_X + 2] if int(control_ws[_ck.N]) == 3 else 0.0
-                estimate_record[E_ANGLE, ic] = x0
-                estimate_record[E_VELOCITY, ic] = x1
-                estimate_record[E_CURRENT, ic] = x2
-                estimate_record[E_TORQUE, ic] = estimator_ws[_ek.E_X + ns - 1] if ns > int(control_ws[_ck.N]) else 0.0
-                estimate_record[E_USED, ic] = 1.0 if used else 0.0
+                x0, x1, x2 = _record_estimate(estimate_record, ic, estimator_ws, control_ws, used)
             else:
                 # The controller measures the latest PUBLISHED state, as the engine's node does.
                 x0 = plant_record[P_ANGLE, ip - 1]
@@ -200,30 +146,91 @@ def run_mirror(
             )
             last_output = new_voltage
             command = voltage
-            control_record[C_VOLTAGE, ic] = voltage
-            control_record[C_NEXT_VOLTAGE, ic] = new_voltage
-            control_record[C_SATURATED, ic] = 1.0 if saturated else 0.0
-            control_record[C_FAILED, ic] = 1.0 if failed else 0.0
-            control_record[C_SOLVE_TIME, ic] = solve_time
-            if ok:
-                nint = int(solver_ws[WS_OUT_NINT])
-                control_record[C_FIRST_SIGN, ic] = sign
-                control_record[C_TOTAL_TIME, ic] = total
-                control_record[C_TERMINAL_ERROR, ic] = solver_ws[WS_OUT_ERR]
-                control_record[C_INTERVALS, ic] = nint
-                for j in range(3):
-                    control_record[C_INTERVAL + j, ic] = solver_ws[WS_OUT_D + j] if j < nint else 0.0
-            else:
-                control_record[C_FIRST_SIGN, ic] = 0.0
-                control_record[C_TOTAL_TIME, ic] = math.nan
-                control_record[C_TERMINAL_ERROR, ic] = math.nan
-                control_record[C_INTERVALS, ic] = 0.0
-                for j in range(3):
-                    control_record[C_INTERVAL + j, ic] = 0.0
-            control_record[C_START, ic] = s0
-            control_record[C_START + 1, ic] = s1
-            control_record[C_START + 2, ic] = s2
-            control_record[C_DEMAND, ic] = demand
-            control_record[C_TARGET_CURRENT, ic] = f2
-            control_record[C_HOLD, ic] = hold
+            _record_control(control_record, ic, solver_ws, voltage, new_voltage, saturated, failed, solve_time, ok, sign,
+                            total, s0, s1, s2, demand, f2, hold)
             ic += 1
+
+
+@_jit
+def _record_plant(plant_record, ip, plant_ws, demand):
+    """Column ``ip`` of the plant's record: the state the plant publishes, with the demand held then."""
+    plant_record[P_ANGLE, ip] = plant_ws[_sk.X]
+    plant_record[P_VELOCITY, ip] = plant_ws[_sk.X + 1]
+    plant_record[P_CURRENT, ip] = plant_ws[_sk.OUT_CURRENT]
+    plant_record[P_VOLTAGE, ip] = plant_ws[_sk.VOLTAGE]
+    plant_record[P_FRICTION_TORQUE, ip] = plant_ws[_sk.OUT_FRICTION_TORQUE]
+    plant_record[P_STUCK, ip] = 1.0 if plant_ws[_sk.DIR] == 0.0 else 0.0
+    plant_record[P_DEMAND, ip] = demand
+
+
+@_jit
+def _sample_sensor(plant_record, ip, sensor, angle_noise, current_noise, taken, measurement_record, im, latency):
+    """Sample ``im`` of the sensor: the latest published state (column ``ip - 1``) measured into
+    ``taken``, and the sample of ``latency`` samples earlier published into ``measurement_record``."""
+    a, a_ok = _ek.channel(plant_record[P_ANGLE, ip - 1], sensor[S_ANGLE_SIGMA], angle_noise[im],
+                          sensor[S_ANGLE_LSB], sensor[S_ANGLE_FULL_SCALE])
+    taken[M_ANGLE, im] = a
+    taken[M_ANGLE_VALID, im] = 1.0 if a_ok else 0.0
+    if sensor[S_MEASURE_CURRENT] != 0.0:
+        c, c_ok = _ek.channel(plant_record[P_CURRENT, ip - 1], sensor[S_CURRENT_SIGMA], current_noise[im],
+                              sensor[S_CURRENT_LSB], math.inf)
+        taken[M_CURRENT, im] = c
+        taken[M_CURRENT_VALID, im] = 1.0 if c_ok else 0.0
+    else:
+        taken[M_CURRENT, im] = 0.0
+        taken[M_CURRENT_VALID, im] = 0.0
+    if im >= latency:
+        for row in range(MEASUREMENT_ROWS):
+            measurement_record[row, im] = taken[row, im - latency]
+    else:
+        measurement_record[M_ANGLE, im] = 0.0
+        measurement_record[M_CURRENT, im] = 0.0
+        measurement_record[M_ANGLE_VALID, im] = 0.0
+        measurement_record[M_CURRENT_VALID, im] = 0.0
+
+
+@_jit
+def _record_estimate(estimate_record, ic, estimator_ws, control_ws, used):
+    """Column ``ic`` of the estimator's record; the estimated state the controller reads."""
+    ns = int(estimator_ws[_ek.E_N])
+    x0 = estimator_ws[_ek.E_X]
+    x1 = estimator_ws[_ek.E_X + 1]
+    x2 = estimator_ws[_ek.E_X + 2] if int(control_ws[_ck.N]) == 3 else 0.0
+    estimate_record[E_ANGLE, ic] = x0
+    estimate_record[E_VELOCITY, ic] = x1
+    estimate_record[E_CURRENT, ic] = x2
+    estimate_record[E_TORQUE, ic] = estimator_ws[_ek.E_X + ns - 1] if ns > int(control_ws[_ck.N]) else 0.0
+    estimate_record[E_USED, ic] = 1.0 if used else 0.0
+    return x0, x1, x2
+
+
+@_jit
+def _record_control(control_record, ic, solver_ws, voltage, new_voltage, saturated, failed, solve_time, ok, sign,
+                    total, s0, s1, s2, demand, f2, hold):
+    """Column ``ic`` of the controller's record: what it commanded and the plan it solved."""
+    control_record[C_VOLTAGE, ic] = voltage
+    control_record[C_NEXT_VOLTAGE, ic] = new_voltage
+    control_record[C_SATURATED, ic] = 1.0 if saturated else 0.0
+    control_record[C_FAILED, ic] = 1.0 if failed else 0.0
+    control_record[C_SOLVE_TIME, ic] = solve_time
+    if ok:
+        nint = int(solver_ws[WS_OUT_NINT])
+        control_record[C_FIRST_SIGN, ic] = sign
+        control_record[C_TOTAL_TIME, ic] = total
+        control_record[C_TERMINAL_ERROR, ic] = solver_ws[WS_OUT_ERR]
+        control_record[C_INTERVALS, ic] = nint
+        for j in range(3):
+            control_record[C_INTERVAL + j, ic] = solver_ws[WS_OUT_D + j] if j < nint else 0.0
+    else:
+        control_record[C_FIRST_SIGN, ic] = 0.0
+        control_record[C_TOTAL_TIME, ic] = math.nan
+        control_record[C_TERMINAL_ERROR, ic] = math.nan
+        control_record[C_INTERVALS, ic] = 0.0
+        for j in range(3):
+            control_record[C_INTERVAL + j, ic] = 0.0
+    control_record[C_START, ic] = s0
+    control_record[C_START + 1, ic] = s1
+    control_record[C_START + 2, ic] = s2
+    control_record[C_DEMAND, ic] = demand
+    control_record[C_TARGET_CURRENT, ic] = f2
+    control_record[C_HOLD, ic] = hold

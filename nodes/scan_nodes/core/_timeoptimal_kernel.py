@@ -158,25 +158,8 @@ def _pair_g(ws, sign, s1, s2):
 
 
 @_jit
-def _pair_solve(ws, sign, s2, s1_start):
-    """Exact (s_0, s_1) of the two slowest modes at fixed s_2, with s_0 >= s_1 >= s_2.
-
-    The feasible s_1 form one interval (every constraint is monotone in s_1) whose ends are found
-    in closed form.  The root is searched in y = phi_1(s_1), which maps an unbounded s_1 range onto a
-    bounded one (mode 1 is never the integrator), by Newton safeguarded with bisection.
-    s1_start (if inside) seeds it.  Returns (ok, s0, s1).
-    """
-    u1, u2 = _bounds(ws, sign)
-    d = u2 - u1
-    lam0 = ws[WS_LAM]
-    lam1 = ws[WS_LAM + 1]
-    n = int(ws[WS_N])
-    k0 = u1 + lam0 * ws[WS_W0]
-    if k0 == 0.0:
-        return False, 0.0, 0.0
-    c0 = ws[WS_WF] - ws[WS_W0]
-    if n == 3:
-        c0 += d * _phi(lam0, s2)
+def _pair_bracket(lam0, d, k0, c0, s2):
+    """The interval [lo, hi] of feasible s_1 (every constraint is monotone in s_1): (ok, lo, hi)."""
     lo = s2
     hi = math.inf
     # d_1 >= 0  <=>  c0/k0 - q phi0(s1) >= 0 with q = (k0 + d)/k0
@@ -204,36 +187,12 @@ def _pair_solve(ws, sign, s2, s1_start):
                 hi = min(hi, s1v * (1.0 - 1e-15))
             else:
                 lo = max(lo, s1v * (1.0 + 1e-15))
-    if not hi >= lo:
-        return False, 0.0, 0.0
-    g_lo, dg_lo, s0_lo = _pair_g(ws, sign, lo, s2)
-    if not math.isfinite(g_lo):
-        return False, 0.0, 0.0
-    if g_lo == 0.0:
-        return True, s0_lo, lo
-    y_lo = _phi(lam1, lo)
-    if math.isfinite(hi):
-        g_hi, dg_hi, s0_hi = _pair_g(ws, sign, hi, s2)
-        if not math.isfinite(g_hi):
-            # hi is where s_0 -> inf (mode 0 at its reach): the limit has phi_1(s_0) = 1/|lam1|
-            k1 = u1 + lam1 * ws[WS_W0 + 1]
-            c1 = ws[WS_WF + 1] - ws[WS_W0 + 1]
-            if n == 3:
-                c1 += d * _phi(lam1, s2)
-            g_hi = k1 / (-lam1) + d * _phi(lam1, hi) - c1
-        if g_hi == 0.0:
-            return True, s0_hi, hi
-        y_hi = _phi(lam1, hi)
-    else:
-        # limit s_1 -> inf (then s_0 -> inf too): both phi_1 -> 1/|lam1|
-        k1 = u1 + lam1 * ws[WS_W0 + 1]
-        c1 = ws[WS_WF + 1] - ws[WS_W0 + 1]
-        if n == 3:
-            c1 += d * _phi(lam1, s2)
-        g_hi = (k1 + d) / (-lam1) - c1
-        y_hi = -1.0 / lam1
-    if (g_hi > 0.0) == (g_lo > 0.0):
-        return False, 0.0, 0.0
+    return hi >= lo, lo, hi
+
+
+@_jit
+def _pair_newton(ws, sign, s2, lam1, lo, hi, y_lo, y_hi, g_lo, g_hi, s1_start):
+    """The root of g in y = phi_1(s_1) on [y_lo, y_hi] (g changes sign there): (ok, s0, s1)."""
     # safeguarded Newton in y on [y_lo, y_hi]
     a, b = y_lo, y_hi
     ga = g_lo
@@ -267,6 +226,60 @@ def _pair_solve(ws, sign, s2, s1_start):
             return math.isfinite(s0), s0, s1
         y = yn
     return False, 0.0, 0.0
+
+
+@_jit
+def _pair_solve(ws, sign, s2, s1_start):
+    """Exact (s_0, s_1) of the two slowest modes at fixed s_2, with s_0 >= s_1 >= s_2.
+
+    The feasible s_1 form one interval (every constraint is monotone in s_1) whose ends are found
+    in closed form.  The root is searched in y = phi_1(s_1), which maps an unbounded s_1 range onto a
+    bounded one (mode 1 is never the integrator), by Newton safeguarded with bisection.
+    s1_start (if inside) seeds it.  Returns (ok, s0, s1).
+    """
+    u1, u2 = _bounds(ws, sign)
+    d = u2 - u1
+    lam0 = ws[WS_LAM]
+    lam1 = ws[WS_LAM + 1]
+    n = int(ws[WS_N])
+    k0 = u1 + lam0 * ws[WS_W0]
+    if k0 == 0.0:
+        return False, 0.0, 0.0
+    c0 = ws[WS_WF] - ws[WS_W0]
+    if n == 3:
+        c0 += d * _phi(lam0, s2)
+    ok, lo, hi = _pair_bracket(lam0, d, k0, c0, s2)
+    if not ok:
+        return False, 0.0, 0.0
+    g_lo, dg_lo, s0_lo = _pair_g(ws, sign, lo, s2)
+    if not math.isfinite(g_lo):
+        return False, 0.0, 0.0
+    if g_lo == 0.0:
+        return True, s0_lo, lo
+    y_lo = _phi(lam1, lo)
+    if math.isfinite(hi):
+        g_hi, dg_hi, s0_hi = _pair_g(ws, sign, hi, s2)
+        if not math.isfinite(g_hi):
+            # hi is where s_0 -> inf (mode 0 at its reach): the limit has phi_1(s_0) = 1/|lam1|
+            k1 = u1 + lam1 * ws[WS_W0 + 1]
+            c1 = ws[WS_WF + 1] - ws[WS_W0 + 1]
+            if n == 3:
+                c1 += d * _phi(lam1, s2)
+            g_hi = k1 / (-lam1) + d * _phi(lam1, hi) - c1
+        if g_hi == 0.0:
+            return True, s0_hi, hi
+        y_hi = _phi(lam1, hi)
+    else:
+        # limit s_1 -> inf (then s_0 -> inf too): both phi_1 -> 1/|lam1|
+        k1 = u1 + lam1 * ws[WS_W0 + 1]
+        c1 = ws[WS_WF + 1] - ws[WS_W0 + 1]
+        if n == 3:
+            c1 += d * _phi(lam1, s2)
+        g_hi = (k1 + d) / (-lam1) - c1
+        y_hi = -1.0 / lam1
+    if (g_hi > 0.0) == (g_lo > 0.0):
+        return False, 0.0, 0.0
+    return _pair_newton(ws, sign, s2, lam1, lo, hi, y_lo, y_hi, g_lo, g_hi, s1_start)
 
 
 @_jit
