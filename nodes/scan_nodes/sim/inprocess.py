@@ -106,7 +106,15 @@ class RunSummary:
         except (BagError, OSError):
             return self
         counts = {str(t["name"]): int(t["count"]) for t in info["topics"]}
-        return dataclasses.replace(self, received=counts, bag_intact=bool(info["intact"]))
+        steps, simulated_s = self.steps, self.simulated_s
+        recorded = counts.get("/clock")
+        if recorded is not None and recorded < steps:
+            # One /clock a step: the bag holds that many steps. With --processes the recorder may
+            # lag the other nodes by a window, and fail there: the steps completed are the bag's.
+            step_s = simulated_s / (steps - 1) if steps > 1 else 0.0
+            steps, simulated_s = recorded, max(recorded - 1, 0) * step_s
+        return dataclasses.replace(self, steps=steps, simulated_s=simulated_s, received=counts,
+                                   bag_intact=bool(info["intact"]))
 
 
 def completed_summary(steps: int, step_ns: int, **fields: Any) -> RunSummary:
