@@ -11,18 +11,37 @@ of every node's parameters), so they cannot read a parameter differently.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from typing import Any, Protocol
 
 from scan_nodes.core.actuator import MIRRORS, NOMINAL_PARAMS
 from scan_nodes.core.closedloop import MirrorScenario, ScenarioConfig
 from scan_nodes.core.nodeparams import build_config
 from scan_nodes.sim.errors import GraphError
 
-if TYPE_CHECKING:
-    from scan_nodes.sim.graph import GraphSpec
+
+class GraphDescription(Protocol):
+    """What the closed loop reads of a graph description (:class:`~scan_nodes.sim.graph.GraphSpec`
+    has it). A protocol, not the class: the graph description resolves its ``auto`` leads through
+    this module, so this module must not import it back."""
+
+    @property
+    def changes(self) -> tuple[str, ...]: ...
+
+    @property
+    def duration_s(self) -> float: ...
+
+    def resolved(self) -> GraphDescription: ...
+
+    def node_parameters(self, name: str) -> dict[str, Any]: ...
+
+    def sensed_mirrors(self) -> tuple[str, ...]: ...
+
+    def runner_values(self, name: str, values: Mapping[str, Any] | None = None,
+                      everything: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]: ...
 
 
-def closedloop_config(spec: GraphSpec) -> ScenarioConfig:
+def closedloop_config(spec: GraphDescription) -> ScenarioConfig:
     """The core closed loop equivalent to running ``spec``'s graph (``auto`` leads resolved first)."""
     if spec.changes:
         raise GraphError(f"the core closed loop runs without scheduled changes (the nodes apply them), got {', '.join(spec.changes)}")
