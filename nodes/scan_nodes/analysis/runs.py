@@ -144,13 +144,14 @@ def _sensing_from_bag(measurement: dict[str, Any] | None, estimate: dict[str, An
 def run_from_bag(path: str | Path) -> Run:
     """Read a bag recorded by the graph into a :class:`Run` (only the bag, nothing else)."""
     # deferred: the bag package is only needed for bags
-    from scan_nodes.bag import bag_msgtypes, bag_namespace, load_bag
+    from scan_nodes.bag import BagReader
 
-    present = bag_msgtypes(path)
-    # The graph's topics under the namespace the bag's run had (/sc1/large/state), read as /large/state.
-    namespace = bag_namespace(path)
-    stored = {namespace + t: t for t in topics_of_run() if namespace + t in present}
-    data = load_bag(path, topics=list(stored))
+    with BagReader(path) as reader:
+        present = reader.msgtypes
+        # The graph's topics under the namespace the bag's run had (/sc1/large/state), read as /large/state.
+        namespace = reader.namespace
+        stored = {namespace + t: t for t in topics_of_run() if namespace + t in present}
+        data = reader.load(topics=list(stored))
     topics = {stored[t]: columns for t, columns in data.topics.items()}
     mirrors: dict[str, MirrorRun] = {}
     for m in MIRROR_NAMES:

@@ -229,6 +229,24 @@ class BagReader:
         """The typestore built from the bag's embedded definitions."""
         return self._require_open().typestore
 
+    @property
+    def namespace(self) -> str:
+        """The ROS namespace the bag's graph ran under (``""``: the root), where its topics are.
+
+        As the recorder stored it (run metadata ``scanner.namespace``); for a bag without it, the
+        namespace its topic names hold the graph's topics under (``/sc1`` for ``/sc1/large/state``).
+        """
+        from scan_nodes.core.nodeparams import RUN_NAMESPACE_KEY
+        from scan_nodes.core.topics import infer_namespace
+
+        from .metadata import bag_run_metadata
+
+        self._require_open()
+        stored = bag_run_metadata(self.path).get(RUN_NAMESPACE_KEY)
+        if stored is not None:
+            return stored.rstrip("/")
+        return infer_namespace(self.msgtypes)
+
     def _select(self, topics: Iterable[str] | None) -> list[Connection]:
         self._require_open()
         if topics is None:
@@ -357,20 +375,9 @@ def iter_raw(
 
 
 def bag_namespace(path: Path | str) -> str:
-    """The ROS namespace the bag's graph ran under (``""``: the root), where its topics are.
-
-    As the recorder stored it (run metadata ``scanner.namespace``); for a bag without it, the
-    namespace its topic names hold the graph's topics under (``/sc1`` for ``/sc1/large/state``).
-    """
-    from scan_nodes.core.nodeparams import RUN_NAMESPACE_KEY
-    from scan_nodes.core.topics import infer_namespace
-
-    from .metadata import bag_run_metadata
-
-    stored = bag_run_metadata(path).get(RUN_NAMESPACE_KEY)
-    if stored is not None:
-        return stored.rstrip("/")
-    return infer_namespace(bag_msgtypes(path))
+    """The ROS namespace the graph of the bag at ``path`` ran under (:attr:`BagReader.namespace`)."""
+    with BagReader(path) as reader:
+        return reader.namespace
 
 
 def bag_msgtypes(path: Path | str) -> dict[str, str]:

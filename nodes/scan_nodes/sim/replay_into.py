@@ -35,7 +35,7 @@ import numpy as np
 
 from scan_nodes.bag.columns import Column
 from scan_nodes.bag.compare import WALL_CLOCK_FIELDS, FieldDifference, TopicComparison, compare_topic
-from scan_nodes.bag.reader import BagReader, RawMessageFeed, bag_namespace, load_bag
+from scan_nodes.bag.reader import BagReader, RawMessageFeed, load_bag
 from scan_nodes.bag.typesys import GRAPH_TOPIC_TYPES
 from scan_nodes.core.actuator import MIRRORS
 from scan_nodes.core.nodeparams import TIMER_PERIOD
@@ -259,11 +259,11 @@ def replay_into(
             f"parameters of {', '.join(foreign)} cannot change: only replayed nodes ({', '.join(replayed)}) run; "
             "the others' messages come from the bag"
         )
-    # The nodes run under the namespace the bag's topics are under, whatever ``spec`` says.
-    spec = dataclasses.replace(spec.with_overrides(changes), namespace=bag_namespace(bag_path))
-    outputs = {name: node_outputs(name, spec) for name in NODE_NAMES}
-    replayed_outputs = {t: n for n in replayed for t in outputs[n]}
     with BagReader(bag_path) as reader:  # the recorded bag is opened once, for all that follows
+        # The nodes run under the namespace the bag's topics are under, whatever ``spec`` says.
+        spec = dataclasses.replace(spec.with_overrides(changes), namespace=reader.namespace)
+        outputs = {name: node_outputs(name, spec) for name in NODE_NAMES}
+        replayed_outputs = {t: n for n in replayed for t in outputs[n]}
         recording = _read_recording(bag_path, reader, replayed_outputs)
         _check_timers_on_clock(spec, replayed, recording.clock_ns)
         clock_ns = recording.clock_ns
