@@ -371,19 +371,38 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
     return outcome
 
 
-def _fetch(client: Any, batch: list[Any]) -> dict[Any, dict[str, Any]]:
+def _fetch(client: Any, batch: list[Any], give_up: Callable[[], str | None] = lambda: None) -> dict[Any, dict[str, Any]]:
     """The rows of the batch's successful futures, in one round trip (each ``future.result()``
-    would be one); the others (errors, lost data) are left to :func:`_row_of`."""
+    would be one); the others (errors, lost data) are left to :func:`_row_of`.
+
+    The gather runs in a thread of its own while this one looks at ``give_up`` every
+    :data:`WATCH_S`: a result that lived on a worker that died meanwhile is computed again,
+    which never happens without workers, and ``Client.gather`` has no timeout. Given up, the
+    batch goes to :func:`_row_of`, which gives up at once for the same reason; the abandoned
+    gather ends with the client."""
     finished = [f for f in batch if f.status == "finished"]
     if len(finished) < 2:
         return {}
     import asyncio
     import concurrent.futures
+    import threading
 
-    try:
-        return dict(zip(finished, client.gather(finished), strict=True))
-    except (OSError, TimeoutError, KeyError, asyncio.CancelledError, concurrent.futures.CancelledError):
-        return {}  # a worker's data lost meanwhile, the cluster gone: :func:`_row_of`, one future at a time
+    box: dict[str, Any] = {}
+
+    def gather() -> None:
+        try:
+            box["rows"] = client.gather(finished)
+        except (OSError, TimeoutError, KeyError, asyncio.CancelledError, concurrent.futures.CancelledError):
+            pass  # a worker's data lost meanwhile, the cluster gone: :func:`_row_of`, one future at a time
+
+    thread = threading.Thread(target=gather, name="scanner-study-gather", daemon=True)
+    thread.start()
+    while thread.is_alive():
+        thread.join(WATCH_S)
+        if thread.is_alive() and give_up():
+            return {}
+    rows = box.get("rows")
+    return {} if rows is None else dict(zip(finished, rows, strict=True))
 
 
 def _run_points(plan: Plan, todo: list[Any], client: Any, table: ResultsTable, outcome: Outcome, stop: StopRequest,
@@ -418,7 +437,7 @@ def _run_points(plan: Plan, todo: list[Any], client: Any, table: ResultsTable, o
                 time.sleep(POLL_S)
                 continue
             rows = []
-            fetched = _fetch(client, batch)
+            fetched = _fetch(client, batch, give_up)
             try:
                 for future in batch:
                     if stop.requested:  # the rest of the batch is run again by --resume
