@@ -8,11 +8,17 @@ as our value would print differently.
 from __future__ import annotations
 
 import math
-from decimal import Decimal
 
 import numpy as np
 import pytest
 
+from scan_nodes.analysis.report_numbers import (
+    EIGENVALUES,
+    SECOND_ORDER_FIGURES,
+    STATE_MATRICES,
+    TRANSFER_FUNCTIONS,
+)
+from scan_nodes.analysis.reproduce import half_unit
 from scan_nodes.core.actuator import (
     frequency_response,
     linear_model,
@@ -20,12 +26,6 @@ from scan_nodes.core.actuator import (
     steady_amplitude,
     transfer_function,
 )
-
-
-def half_unit(printed: str) -> float:
-    """Half a unit of the last printed digit of ``printed`` (e.g. '0.0205' -> 5e-5)."""
-    exponent = Decimal(printed).as_tuple().exponent
-    return 0.5 * 10.0 ** exponent
 
 
 def assert_printed(value: float, printed: str) -> None:
@@ -39,26 +39,13 @@ def assert_printed(value: float, printed: str) -> None:
 
 # --- eigenvalues, as printed ---------------------------------------------------------------
 
-EIGENVALUES = [
-    # (mirror, design, order, printed real parts, printed |imag| parts) -- report section
-    ("large", "nominal", 3, ["-3.1345", "-3.1345", "-1664.5"], ["17.46", "17.46", "0"]),  # 3.4.4
-    ("large", "nominal", 2, ["-3.1305", "-3.1305"], ["17.45", "17.45"]),  # 3.4.4, 4
-    ("small", "nominal", 3, ["-29.282", "-29.282", "-1651"], ["129.93", "129.93", "0"]),  # 3.3.2
-    ("small", "nominal", 2, ["-29.056", "-29.056"], ["129.33", "129.33"]),  # 3.3.2
-    ("large", "damped", 3, ["-9.3329", "-33.72", "-1664.4"], ["0", "0", "0"]),  # 4.1.1
-    ("large", "damped", 2, ["-9.3376", "-33.658"], ["0", "0"]),  # 4.1
-    ("large", "c0", 3, ["0", "-6.2692", "-1664.5"], ["0", "0", "0"]),  # 4.2.1
-    ("small", "c0", 3, ["0", "-58.669", "-1650.9"], ["0", "0", "0"]),  # 5.1
-]
-
-
-@pytest.mark.parametrize(("mirror", "design", "order", "re", "im"), EIGENVALUES)
-def test_eigenvalues_as_printed(mirror, design, order, re, im):
+@pytest.mark.parametrize(("section", "mirror", "design", "order", "re", "im"), EIGENVALUES)
+def test_eigenvalues_as_printed(section, mirror, design, order, re, im):
     ev = linear_model(mirror, design, order).eigenvalues()
     assert len(ev) == len(re)
     for value, printed_re, printed_im in zip(ev, re, im, strict=True):
         assert_printed(value.real, printed_re)
-        if printed_im == "0":
+        if printed_im is None:  # a real eigenvalue
             assert value.imag == 0.0
         else:
             assert_printed(abs(value.imag), printed_im)
@@ -66,57 +53,29 @@ def test_eigenvalues_as_printed(mirror, design, order, re, im):
 
 # --- state matrices, as printed -------------------------------------------------------------
 
-A_ENTRIES = [
-    # (mirror, design, order, {(row, col): printed}, {row: printed B}) -- report section
-    ("small", "nominal", 3, {(1, 0): "-17571", (1, 1): "-42.857", (1, 2): "404.29", (2, 1): "-62.889",
-                             (2, 2): "-1666.7"}, {2: "222.22"}),  # 3.3
-    ("small", "nominal", 2, {(1, 0): "-17571", (1, 1): "-58.11"}, {1: "53.90"}),  # 3.3.1
-    ("large", "nominal", 3, {(1, 0): "-314.29", (1, 1): "-4.0816", (1, 2): "57.755", (2, 1): "-62.889",
-                             (2, 2): "-1666.7"}, {2: "222.22"}),  # 3.4.1
-    ("large", "nominal", 2, {(1, 0): "-314.29", (1, 1): "-6.261"}, {1: "7.7"}),  # 3.4.3
-    ("large", "damped", 2, {(1, 0): "-314.29", (1, 1): "-42.996"}, {}),  # 4.1
-    ("large", "damped", 3, {(1, 0): "-314.29", (1, 1): "-40.816", (1, 2): "57.755"}, {}),  # 4.1.1
-    ("large", "c0", 3, {(1, 0): "0", (1, 1): "-4.0816", (1, 2): "57.755", (2, 1): "-62.889",
-                        (2, 2): "-1666.7"}, {}),  # 4.2.1
-    ("small", "c0", 3, {(1, 0): "0", (1, 1): "-42.857", (1, 2): "404.29", (2, 1): "-62.889",
-                        (2, 2): "-1666.7"}, {}),  # 5.1
-]
-
-
-@pytest.mark.parametrize(("mirror", "design", "order", "a_entries", "b_entries"), A_ENTRIES)
-def test_state_matrices_as_printed(mirror, design, order, a_entries, b_entries):
-    model = linear_model(mirror, design, order)
-    assert model.A[0].tolist() == [0.0, 1.0] + [0.0] * (order - 2)
-    for (row, col), printed in a_entries.items():
+@pytest.mark.parametrize("matrices", STATE_MATRICES, ids=[f"{m.section}-{m.mirror}-{m.design}-{m.order}" for m in STATE_MATRICES])
+def test_state_matrices_as_printed(matrices):
+    model = linear_model(matrices.mirror, matrices.design, matrices.order)
+    assert model.A[0].tolist() == [0.0, 1.0] + [0.0] * (matrices.order - 2)
+    for (row, col), printed in matrices.a.items():
         assert_printed(model.A[row, col], printed)
-    for row, printed in b_entries.items():
+    for row, printed in matrices.b.items():
         assert_printed(model.B[row], printed)
 
 
 # --- transfer-function coefficients, as printed -----------------------------------------------
 
-TRANSFER_FUNCTIONS = [
-    # (mirror, design, order, printed K, printed denominator a0..an) -- report section
-    ("small", "nominal", 3, "0.0030678", ["3.4146e-8", "5.8374e-5", "0.0039072", "1"]),  # 3.3
-    ("small", "nominal", 2, "0.0030678", ["5.6911e-5", "0.0033072", "1"]),  # 3.3.1
-    ("large", "nominal", 3, "0.0245", ["1.9091e-6", "0.00319", "0.0205", "1"]),  # 3.4.2
-    ("large", "nominal", 2, "0.0245", ["0.003182", "0.01992", "1"]),  # 3.4.3
-    ("large", "damped", 2, "0.0245", None),  # 4.1: "doesn't affect K"
-    ("large", "c0", 3, "1.23", ["9.5832e-5", "0.16011", "1", "0"]),  # 4.2.1, rad/(V s)
-]
-
-
-@pytest.mark.parametrize(("mirror", "design", "order", "gain", "den"), TRANSFER_FUNCTIONS)
-def test_transfer_function_as_printed(mirror, design, order, gain, den):
+@pytest.mark.parametrize(("section", "mirror", "design", "order", "gain", "den"), TRANSFER_FUNCTIONS)
+def test_transfer_function_as_printed(section, mirror, design, order, gain, den):
     k, coefficients = transfer_function(linear_model(mirror, design, order))
     assert_printed(k, gain)
-    if den is not None:
-        assert len(coefficients) == len(den)
-        for value, printed in zip(coefficients, den, strict=True):
-            if printed in ("0", "1"):
-                assert value == float(printed)  # exact by the normalisation
-            else:
-                assert_printed(value, printed)
+    if den:  # 4.1 prints only K ("doesn't affect K")
+        # The unprinted normalised coefficient 1 (and, for c = 0, the constant term 0) are exact.
+        normalised = (1.0, 0.0) if design == "c0" else (1.0,)
+        assert len(coefficients) == len(den) + len(normalised)
+        for value, printed in zip(coefficients, den, strict=False):
+            assert_printed(value, printed)
+        assert tuple(coefficients[len(den):]) == normalised
 
 
 @pytest.mark.parametrize("mirror", ["large", "small"])
@@ -159,13 +118,8 @@ def test_steady_amplitude_rejects_unstable_model():
         steady_amplitude(linear_model("large", "c0", 3), 10.0, 5.0)
 
 
-@pytest.mark.parametrize(
-    ("mirror", "t", "xi", "wn", "wr", "fr"),
-    [
-        ("large", "0.056408", "0.17658", "17.728", "17.166", "2.7321"),  # 3.4.3
-        ("small", "0.0075439", "0.2192", "132.56", "126.03", "20.058"),  # 3.3.2
-    ],
-)
+@pytest.mark.parametrize(("mirror", "t", "xi", "wn", "wr", "fr"),
+                         [(m, f["T"], f["xi"], f["omega"], f["wR"], f["fR"]) for m, (_, f) in SECOND_ORDER_FIGURES.items()])
 def test_second_order_figures(mirror, t, xi, wn, wr, fr):
     figures = second_order_figures(linear_model(mirror, "nominal", 2))
     assert_printed(figures.time_constant_s, t)

@@ -22,9 +22,13 @@ import pytest
 
 from scan_nodes.analysis.report_numbers import (
     BODE_AMPLITUDES,
+    EIGENVALUES,
+    LARGE_MIRROR_TRACKING,
     PHASE_LEADS_7_2,
     POSITIONING_TABLES,
+    SECOND_ORDER_FIGURES,
     SMALL_MIRROR_ACCURACY,
+    STATE_MATRICES,
     TABLE_2,
     TABLE_3_TEXT_INTERVALS,
     TRANSFER_FUNCTIONS,
@@ -110,5 +114,9 @@ def test_every_other_printed_number_is_in_the_report(text: str) -> None:
     values += [v for _, w, ws, amp in BODE_AMPLITUDES.values() for v in (w, ws, amp) if v is not None]
     values += [row[-1] for row in SMALL_MIRROR_ACCURACY]
     values += list(PHASE_LEADS_7_2.values())
+    values += [v for m in STATE_MATRICES for v in (*m.a.values(), *m.b.values())]
+    values += [v for *_, real, imag in EIGENVALUES for v in (*real, *imag) if v is not None]
+    values += [v for _, figures in SECOND_ORDER_FIGURES.values() for v in figures.values()]
+    values += [v for claims in LARGE_MIRROR_TRACKING.values() for v in claims]
     missing = [v for v in values if printed(v) not in found]
     assert missing == []

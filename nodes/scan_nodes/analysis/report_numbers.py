@@ -2,11 +2,14 @@
 
 - :data:`TABLE_2` (section 2): time (s), large and small mirror positions (deg), horizontal and
   vertical position in the scan plane at 200 m (m), as printed (101 rows, 0 .. 0.4 s every 4 ms);
-- :data:`TRANSFER_FUNCTIONS` (sections 3.3-4.2.1): the printed gains and denominators;
+- :data:`STATE_MATRICES`, :data:`TRANSFER_FUNCTIONS`, :data:`EIGENVALUES` and
+  :data:`SECOND_ORDER_FIGURES` (sections 3.3-5.1): the models' printed matrix entries, gains and
+  denominators, eigenvalues and second-order figures;
 - :data:`BODE_AMPLITUDES` (section 3.4.4): the printed frequency-response amplitudes;
 - :data:`POSITIONING_TABLES` (sections 4.1.1, 4.2.2, 5.1.1: Tables 3-8) and
   :data:`TABLE_3_TEXT_INTERVALS` (the same solution with more digits in the text of 4.1.1);
-- :data:`SMALL_MIRROR_ACCURACY` (section 5.1.2.2) and :data:`PHASE_LEADS_7_2` (section 7.2);
+- :data:`LARGE_MIRROR_TRACKING` (section 4.2.3.2), :data:`SMALL_MIRROR_ACCURACY` (section
+  5.1.2.2) and :data:`PHASE_LEADS_7_2` (section 7.2);
 - the periods of the report's loops: :data:`DEMAND_HOLD_S` (the 4 ms demand sampling),
   :data:`CONTROL_4MS_S`, :data:`CONTROL_1MS_S`, :data:`CONTROL_0_1MS_S`.
 
@@ -134,6 +137,54 @@ TABLE_2: tuple[tuple[str, str, str, str, str], ...] = (
 )
 
 
+class ModelMatrices(NamedTuple):
+    """The printed entries of one model's state matrix A and input vector B (indices from 0;
+    the first row of A is always ``[0, 1, 0]`` and not listed)."""
+
+    section: str
+    mirror: str
+    design: str
+    order: int
+    a: dict[tuple[int, int], str]
+    b: dict[int, str]
+
+
+STATE_MATRICES: tuple[ModelMatrices, ...] = (
+    ModelMatrices("3.3", "small", "nominal", 3, {(1, 0): "-17571", (1, 1): "-42.857", (1, 2): "404.29", (2, 1): "-62.889",
+                                                 (2, 2): "-1666.7"}, {2: "222.22"}),
+    ModelMatrices("3.3.1", "small", "nominal", 2, {(1, 0): "-17571", (1, 1): "-58.11"}, {1: "53.90"}),
+    ModelMatrices("3.4.1", "large", "nominal", 3, {(1, 0): "-314.29", (1, 1): "-4.0816", (1, 2): "57.755", (2, 1): "-62.889",
+                                                   (2, 2): "-1666.7"}, {2: "222.22"}),
+    ModelMatrices("3.4.3", "large", "nominal", 2, {(1, 0): "-314.29", (1, 1): "-6.261"}, {1: "7.7"}),
+    ModelMatrices("4.1", "large", "damped", 2, {(1, 0): "-314.29", (1, 1): "-42.996"}, {}),
+    ModelMatrices("4.1.1", "large", "damped", 3, {(1, 0): "-314.29", (1, 1): "-40.816", (1, 2): "57.755"}, {}),
+    ModelMatrices("4.2.1", "large", "c0", 3, {(1, 0): "0", (1, 1): "-4.0816", (1, 2): "57.755", (2, 1): "-62.889",
+                                              (2, 2): "-1666.7"}, {}),
+    ModelMatrices("5.1", "small", "c0", 3, {(1, 0): "0", (1, 1): "-42.857", (1, 2): "404.29", (2, 1): "-62.889",
+                                            (2, 2): "-1666.7"}, {}),
+)
+
+# The eigenvalues of A as printed: (section, mirror, design, order, real parts, |imaginary
+# parts|), a conjugate pair printed once and listed twice, None for a real eigenvalue.
+EIGENVALUES: tuple[tuple[str, str, str, int, tuple[str, ...], tuple[str | None, ...]], ...] = (
+    ("3.3.2", "small", "nominal", 3, ("-29.282", "-29.282", "-1651"), ("129.93", "129.93", None)),
+    ("3.3.2", "small", "nominal", 2, ("-29.056", "-29.056"), ("129.33", "129.33")),
+    ("3.4.4", "large", "nominal", 3, ("-3.1345", "-3.1345", "-1664.5"), ("17.46", "17.46", None)),
+    ("3.4.4", "large", "nominal", 2, ("-3.1305", "-3.1305"), ("17.45", "17.45")),
+    ("4.1", "large", "damped", 2, ("-9.3376", "-33.658"), (None, None)),
+    ("4.1.1", "large", "damped", 3, ("-9.3329", "-33.72", "-1664.4"), (None, None, None)),
+    ("4.2.1", "large", "c0", 3, ("0", "-6.2692", "-1664.5"), (None, None, None)),
+    ("5.1", "small", "c0", 3, ("0", "-58.669", "-1650.9"), (None, None, None)),
+)
+
+# The simplified (2nd-order) models in the form K/(T^2 p^2 + 2 T xi p + 1): mirror -> (section,
+# {T s, xi, omega rad/s, resonance wR rad/s, resonance fR Hz}).
+SECOND_ORDER_FIGURES: dict[str, tuple[str, dict[str, str]]] = {
+    "small": ("3.3.2", {"T": "0.0075439", "xi": "0.2192", "omega": "132.56", "wR": "126.03", "fR": "20.058"}),
+    "large": ("3.4.3", {"T": "0.056408", "xi": "0.17658", "omega": "17.728", "wR": "17.166", "fR": "2.7321"}),
+}
+
+
 # Transfer functions phi(p)/u(p) = K / (a0 p^n + ... ) as printed:
 # (section, mirror, design, order, K, (a0, a1, ...)). The denominator's lowest non-zero
 # coefficient is normalised to 1 and not printed (for c = 0 the constant term is 0, so the p
@@ -186,6 +237,15 @@ POSITIONING_TABLES: tuple[PositioningTable, ...] = (
 # Section 4.1.1's text prints Table 3's 3rd-order solution with more digits than the table
 # (0.00685 and 0.00042 s there).
 TABLE_3_TEXT_INTERVALS: tuple[str, ...] = ("0.12715", "0.006846", "0.000417")
+
+
+# Section 4.2.3.2: the large mirror's loop (c0, friction, sine 8.35 deg 2.5 Hz) sampled three
+# ways. u0 (V) -> (bound on max |dual 4/1 ms - 1 ms|, max |dual - 4 ms|, bound on |dual - 4 ms|
+# in the steady sliding mode), deg.
+LARGE_MIRROR_TRACKING: dict[float, tuple[str, str, str]] = {
+    10.0: ("0.46", "0.57", "0.46"),
+    20.0: ("0.35", "1.24", "0.42"),
+}
 
 
 # Section 5.1.2.2: the small mirror's tracking "accuracy" (deg), u0 = 20 V, sine 3.57 deg 20 Hz.

@@ -44,9 +44,13 @@ from scan_nodes.analysis.report_numbers import (
     CONTROL_1MS_S,
     CONTROL_4MS_S,
     DEMAND_HOLD_S,
+    EIGENVALUES,
+    LARGE_MIRROR_TRACKING,
     PHASE_LEADS_7_2,
     POSITIONING_TABLES,
+    SECOND_ORDER_FIGURES,
     SMALL_MIRROR_ACCURACY,
+    STATE_MATRICES,
     TABLE_2,
     TABLE_3_TEXT_INTERVALS,
     TRANSFER_FUNCTIONS,
@@ -179,21 +183,14 @@ def table_2_rows() -> list[Row]:
 def model_rows() -> list[Row]:
     """Matrices, transfer functions, second-order figures, eigenvalues and Bode amplitudes."""
     rows: list[Row] = []
-    entries = [
-        ("3.3", "small", "nominal", 3, (1, 0), "-17571"), ("3.3", "small", "nominal", 3, (1, 1), "-42.857"),
-        ("3.3", "small", "nominal", 3, (1, 2), "404.29"), ("3.3", "small", "nominal", 3, (2, 1), "-62.889"),
-        ("3.3", "small", "nominal", 3, (2, 2), "-1666.7"), ("3.3.1", "small", "nominal", 2, (1, 1), "-58.11"),
-        ("3.4.1", "large", "nominal", 3, (1, 0), "-314.29"), ("3.4.1", "large", "nominal", 3, (1, 1), "-4.0816"),
-        ("3.4.1", "large", "nominal", 3, (1, 2), "57.755"), ("3.4.3", "large", "nominal", 2, (1, 1), "-6.261"),
-        ("4.1", "large", "damped", 2, (1, 1), "-42.996"), ("4.1.1", "large", "damped", 3, (1, 1), "-40.816"),
-    ]
-    for sec, mirror, design, order, (i, j), printed in entries:
-        rows.append(printed_row(sec, f"A[{i + 1},{j + 1}] of the {mirror} mirror, {design}, order {order}", printed,
-                                float(linear_model(mirror, design, order).A[i, j]), "SI", "state matrix from the report's parameters"))
-    for sec, mirror, order, idx, printed in [("3.3", "small", 3, 2, "222.22"), ("3.3.1", "small", 2, 1, "53.90"),
-                                             ("3.4.3", "large", 2, 1, "7.7")]:
-        rows.append(printed_row(sec, f"B[{idx + 1}] of the {mirror} mirror, order {order}", printed,
-                                float(linear_model(mirror, "nominal", order).B[idx]), "SI", "input matrix"))
+    for m in STATE_MATRICES:
+        model = linear_model(m.mirror, m.design, m.order)
+        for (i, j), printed in m.a.items():
+            rows.append(printed_row(m.section, f"A[{i + 1},{j + 1}] of the {m.mirror} mirror, {m.design}, order {m.order}", printed,
+                                    float(model.A[i, j]), "SI", "state matrix from the report's parameters"))
+        for idx, printed in m.b.items():
+            rows.append(printed_row(m.section, f"B[{idx + 1}] of the {m.mirror} mirror, {m.design}, order {m.order}", printed,
+                                    float(model.B[idx]), "SI", "input matrix"))
     for sec, mirror, design, order, k_printed, den in TRANSFER_FUNCTIONS:
         k, coef = transfer_function(linear_model(mirror, design, order))
         unit = "rad/(V s)" if design == "c0" else "rad/V"
@@ -202,25 +199,14 @@ def model_rows() -> list[Row]:
         for n, printed in enumerate(den):
             rows.append(printed_row(sec, f"a{n} of the {mirror} mirror, {design}, order {order}", printed, coef[n],
                                     f"s^{len(coef) - 1 - n}", "denominator coefficient, lowest non-zero one normalised to 1"))
-    for sec, mirror, figures in [("3.3.2", "small", {"T": "0.0075439", "xi": "0.2192", "omega": "132.56", "wR": "126.03", "fR": "20.058"}),
-                                 ("3.4.3", "large", {"T": "0.056408", "xi": "0.17658", "omega": "17.728", "wR": "17.166", "fR": "2.7321"})]:
+    for mirror, (sec, figures) in SECOND_ORDER_FIGURES.items():
         f = second_order_figures(linear_model(mirror, "nominal", 2))
         values = {"T": (f.time_constant_s, "s"), "xi": (f.damping_ratio, "1"), "omega": (f.natural_frequency_rad_s, "rad/s"),
                   "wR": (f.resonance_frequency_rad_s, "rad/s"), "fR": (f.resonance_frequency_hz, "Hz")}
         for key, printed in figures.items():
             rows.append(printed_row(sec, f"{key} of the simplified {mirror} mirror model", printed, values[key][0], values[key][1],
                                     "second-order form K/(T^2 p^2 + 2 T xi p + 1), resonance omega sqrt(1 - 2 xi^2)"))
-    eig: list[tuple[str, str, str, int, list[str], list[str | None]]] = [
-        ("3.3.2", "small", "nominal", 3, ["-29.282", "-29.282", "-1651"], ["129.93", "129.93", None]),
-        ("3.3.2", "small", "nominal", 2, ["-29.056", "-29.056"], ["129.33", "129.33"]),
-        ("3.4.4", "large", "nominal", 3, ["-3.1345", "-3.1345", "-1664.5"], ["17.46", "17.46", None]),
-        ("3.4.4", "large", "nominal", 2, ["-3.1305", "-3.1305"], ["17.45", "17.45"]),
-        ("4.1", "large", "damped", 2, ["-9.3376", "-33.658"], [None, None]),
-        ("4.1.1", "large", "damped", 3, ["-9.3329", "-33.72", "-1664.4"], [None, None, None]),
-        ("4.2.1", "large", "c0", 3, ["0", "-6.2692", "-1664.5"], [None, None, None]),
-        ("5.1", "small", "c0", 3, ["0", "-58.669", "-1650.9"], [None, None, None]),
-    ]
-    for sec, mirror, design, order, re_p, im_p in eig:
+    for sec, mirror, design, order, re_p, im_p in EIGENVALUES:
         ev = linear_model(mirror, design, order).eigenvalues()
         seen = set()
         for n, (value, rp, ip) in enumerate(zip(ev, re_p, im_p, strict=True)):
@@ -534,8 +520,9 @@ def large_tracking_rows(quick: bool) -> list[Row]:
     rows: list[Row] = []
     duration = 0.8 if quick else 2.0
     steady_from = 0.4
-    claims = {10.0: (0.46, 0.57, 0.46), 20.0: (0.35, 1.24, 0.42)}
-    for u0, (b_1_vs_dual, max_dual_vs_4, steady_dual_vs_4) in claims.items():
+    for u0, printed in LARGE_MIRROR_TRACKING.items():
+        b_1_vs_dual, steady_dual_vs_4 = float(printed[0]), float(printed[2])
+        max_dual_vs_4 = printed[1]
         one = _run("large", _scenario("large", u0, CONTROL_1MS_S, CONTROL_1MS_S, FRICTION_TC_NM), duration)
         dual = _run("large", _scenario("large", u0, CONTROL_1MS_S, DEMAND_HOLD_S, FRICTION_TC_NM), duration)
         four = _run("large", _scenario("large", u0, CONTROL_4MS_S, DEMAND_HOLD_S, FRICTION_TC_NM), duration)
@@ -548,7 +535,7 @@ def large_tracking_rows(quick: bool) -> list[Row]:
         rows.append(bound_row("4.2.3.2, Figures 53-54", f"u0 = {u0:g} V: max |dual 4/1 ms - 1 ms| < {b_1_vs_dual} deg", b_1_vs_dual,
                               float(np.max(d1)), "deg", base, "inequality as printed"))
         rows.append(printed_row("4.2.3.2, Figures 59-60", f"u0 = {u0:g} V: max |dual 4/1 ms - 4 ms| = {max_dual_vs_4} deg",
-                                f"{max_dual_vs_4:.2f}", float(np.max(d4)), "deg", base))
+                                max_dual_vs_4, float(np.max(d4)), "deg", base))
         rows.append(bound_row("4.2.3.2, Figures 59-60", f"u0 = {u0:g} V: in steady sliding mode |dual - 4 ms| < {steady_dual_vs_4} deg",
                               steady_dual_vs_4, float(np.max(d4[steady])), "deg", base + f", from {steady_from} s", "inequality as printed"))
         rows.append(equal_row("4.2.3.2, Figures 47-48", f"u0 = {u0:g} V, 1 ms: only one sticking phase, at the beginning", 1,
