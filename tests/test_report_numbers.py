@@ -28,10 +28,14 @@ from scan_nodes.analysis.report_numbers import (
     POSITIONING_TABLES,
     SECOND_ORDER_FIGURES,
     SMALL_MIRROR_ACCURACY,
+    SMALL_MIRROR_OSCILLATION_DEG,
+    SMALL_MIRROR_OSCILLATION_VELOCITY_DEG_S,
     STATE_MATRICES,
+    STICK_SLIP_STEADY_GAIN_DEG_PER_V,
     TABLE_2,
     TABLE_3_TEXT_INTERVALS,
     TRANSFER_FUNCTIONS,
+    TRANSITION_TIME_BOUND_S,
 )
 
 REPO = Path(__file__).resolve().parent.parent
@@ -118,5 +122,7 @@ def test_every_other_printed_number_is_in_the_report(text: str) -> None:
     values += [v for *_, real, imag in EIGENVALUES for v in (*real, *imag) if v is not None]
     values += [v for _, figures in SECOND_ORDER_FIGURES.values() for v in figures.values()]
     values += [v for claims in LARGE_MIRROR_TRACKING.values() for v in claims]
+    values += [STICK_SLIP_STEADY_GAIN_DEG_PER_V, SMALL_MIRROR_OSCILLATION_DEG, TRANSITION_TIME_BOUND_S]
+    values += list(SMALL_MIRROR_OSCILLATION_VELOCITY_DEG_S.values())
     missing = [v for v in values if printed(v) not in found]
     assert missing == []

@@ -8,6 +8,9 @@
 - :data:`BODE_AMPLITUDES` (section 3.4.4): the printed frequency-response amplitudes;
 - :data:`POSITIONING_TABLES` (sections 4.1.1, 4.2.2, 5.1.1: Tables 3-8) and
   :data:`TABLE_3_TEXT_INTERVALS` (the same solution with more digits in the text of 4.1.1);
+- :data:`STICK_SLIP_STEADY_GAIN_DEG_PER_V` (section 3.5), the small mirror's oscillation of
+  5.1.2.1 (:data:`SMALL_MIRROR_OSCILLATION_DEG`, :data:`SMALL_MIRROR_OSCILLATION_VELOCITY_DEG_S`),
+  :data:`TRANSITION_TIME_BOUND_S` (sections 6, 8);
 - :data:`LARGE_MIRROR_TRACKING` (section 4.2.3.2), :data:`SMALL_MIRROR_ACCURACY` (section
   5.1.2.2) and :data:`PHASE_LEADS_7_2` (section 7.2);
 - the periods of the report's loops: :data:`DEMAND_HOLD_S` (the 4 ms demand sampling),
@@ -237,6 +240,19 @@ POSITIONING_TABLES: tuple[PositioningTable, ...] = (
 # Section 4.1.1's text prints Table 3's 3rd-order solution with more digits than the table
 # (0.00685 and 0.00042 s there).
 TABLE_3_TEXT_INTERVALS: tuple[str, ...] = ("0.12715", "0.006846", "0.000417")
+
+
+# Section 3.5: the large mirror's final angle under a held step above the break-away voltage,
+# phi(inf) = 2.2026 u0 (deg/V).
+STICK_SLIP_STEADY_GAIN_DEG_PER_V = "2.2026"
+
+# Section 5.1.2.1: the small mirror's 1 ms loop on the linear plant settles into oscillations
+# "around 0.5 deg" on the angle and, u0 (V) -> "50 and 100 deg/s" on the velocity.
+SMALL_MIRROR_OSCILLATION_DEG = "0.5"
+SMALL_MIRROR_OSCILLATION_VELOCITY_DEG_S: dict[float, str] = {10.0: "50", 20.0: "100"}
+
+# Sections 6 and 8: "the transition time to steady tracking is less than 0.2 s" at u0 = 20 V.
+TRANSITION_TIME_BOUND_S = "0.2"
 
 
 # Section 4.2.3.2: the large mirror's loop (c0, friction, sine 8.35 deg 2.5 Hz) sampled three

@@ -50,10 +50,14 @@ from scan_nodes.analysis.report_numbers import (
     POSITIONING_TABLES,
     SECOND_ORDER_FIGURES,
     SMALL_MIRROR_ACCURACY,
+    SMALL_MIRROR_OSCILLATION_DEG,
+    SMALL_MIRROR_OSCILLATION_VELOCITY_DEG_S,
     STATE_MATRICES,
+    STICK_SLIP_STEADY_GAIN_DEG_PER_V,
     TABLE_2,
     TABLE_3_TEXT_INTERVALS,
     TRANSFER_FUNCTIONS,
+    TRANSITION_TIME_BOUND_S,
 )
 from scan_nodes.analysis.runs import run_from_closedloop
 from scan_nodes.core.actuator import (
@@ -330,7 +334,8 @@ def friction_rows(quick: bool) -> list[Row]:
 
         run = _drive(StickSlipPlant(model, FRICTION_TC_NM), held_step, 1.0, 1e-4)
         ratio = math.degrees(run["angle"][-1]) / u0
-        row = printed_row("3.5", f"phi(inf) = 2.2026 u0 for u0 = {u0:g} V", "2.2026", ratio, "deg/V", definition)
+        row = printed_row("3.5", f"phi(inf) = {STICK_SLIP_STEADY_GAIN_DEG_PER_V} u0 for u0 = {u0:g} V",
+                          STICK_SLIP_STEADY_GAIN_DEG_PER_V, ratio, "deg/V", definition)
         row.within = row.within and bool(run["stuck"][-1])
         rows.append(row)
     run = _drive(StickSlipPlant(model, FRICTION_TC_NM), lambda t: breakaway - 1.0, 1.0, 1e-4)
@@ -412,7 +417,6 @@ def _run(mirror: str, scenario: MirrorScenario, duration: float):
 # (arrival candidates) or of the step (distance from the plan's trajectory).
 CLOSE_FRACTION = 0.1
 PRIMARY_ARRIVAL = "first within 0.01 deg"  # a key of undefined_figures.transition_candidates
-OSCILLATION_PRINTED = "0.5"
 
 
 def _listed(candidates: dict[str, Any], fmt: Callable[[str, Any], str]) -> str:
@@ -491,15 +495,17 @@ def positioning_rows(quick: bool) -> list[Row]:
                                           len(stick_phases(tr.t, tr.stuck)), "count", "runs of stuck plant samples over 0.3 s"))
         if mirror == "small":
             d = "1 ms control, linear plant; largest |angle - demand| (deg) and |velocity| (deg/s) over 0.15-0.3 s"
-            for u0, vel in ((10.0, 50.0), (20.0, 100.0)):
+            for u0, vel_printed in SMALL_MIRROR_OSCILLATION_VELOCITY_DEG_S.items():
+                vel = float(vel_printed)
                 tr, tr_f = traces[(u0, 0.0)], traces[(u0, FRICTION_TC_NM)]
                 steady = tr.t >= 0.15
                 oscillations = oscillation_candidates(tr, phi)
                 amp = oscillations[primary_oscillation]
-                row = tolerance_row("5.1.2.1", f"small, u0 = {u0:g} V, linear: steady oscillation 'around 0.5 deg'", 0.5, amp,
-                                    half_unit(OSCILLATION_PRINTED), "deg", d,
+                row = tolerance_row("5.1.2.1", f"small, u0 = {u0:g} V, linear: steady oscillation 'around {SMALL_MIRROR_OSCILLATION_DEG} deg'",
+                                    float(SMALL_MIRROR_OSCILLATION_DEG), amp,
+                                    half_unit(SMALL_MIRROR_OSCILLATION_DEG), "deg", d,
                                     "'around 0.5' read as what prints as 0.5: half a unit of its last printed digit")
-                explains, text = printed_candidates_explanation(OSCILLATION_PRINTED, oscillations, "deg")
+                explains, text = printed_candidates_explanation(SMALL_MIRROR_OSCILLATION_DEG, oscillations, "deg")
                 rows.append(explain(row, explains, text, oscillations))
                 v = float(np.max(np.abs(np.degrees(tr.velocity[steady]))))
                 rows.append(tolerance_row("5.1.2.1", f"small, u0 = {u0:g} V, linear: velocity oscillation {vel:g} deg/s", vel, v, 0.5 * vel,
@@ -708,7 +714,8 @@ def phase_and_transition_rows(quick: bool, out_dir: Path | None) -> tuple[list[R
         analyses[label] = (run, analyze_run(run))
         sec = "6, 8" if label.startswith("section 6") else "7.1, Figures 79-82"
         for mirror in ("large", "small"):
-            rows.append(bound_row(sec, f"{label}: {mirror} mirror transition to steady tracking in less than 0.2 s", 0.2,
+            rows.append(bound_row(sec, f"{label}: {mirror} mirror transition to steady tracking in less than {TRANSITION_TIME_BOUND_S} s",
+                                  float(TRANSITION_TIME_BOUND_S),
                                   analyses[label][1]["mirrors"][mirror]["time_to_steady_s"], "s",
                                   "time_to_steady_s; large 4 ms, small dual 4/1 ms control, u0 = 20 V, friction", "inequality as printed"))
     extras["auto_phase_shift_deg"] = {"0.1 ms": shifts, "section 6 loops": auto6}
