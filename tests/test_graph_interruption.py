@@ -156,7 +156,8 @@ def kill_mid_run(tmp_path: Path, victim: str) -> tuple[BackgroundRun, Path]:
     run = BackgroundRun(bag)
     run.start()
     try:
-        wait_for(lambda: bag.exists() or not run.is_alive(), 900, "the recorder to create the bag")
+        # The bag's folder is made before its file: wait for the file.
+        wait_for(lambda: any(bag.glob("*.mcap")) or not run.is_alive(), 900, "the recorder to create the bag")
         assert run.is_alive(), run.error
         # Past discovery and stepping: the recorder has flushed a chunk.
         mcap = next(bag.glob("*.mcap"))

@@ -40,7 +40,6 @@ import time
 import rclpy
 from rclpy.clock import ClockType, ROSClock
 from rclpy.node import Node
-from rclpy.time import Time
 
 from scan_nodes.sim.engine import count_publications
 from scan_nodes.sim.errors import SimError
@@ -60,7 +59,7 @@ from scan_nodes.sim.protocol import (
     decode,
     encode,
 )
-from scan_nodes.sim.rclpy_internals import Inbox, WaitSet, deliver, drop_clock_subscription
+from scan_nodes.sim.rclpy_internals import Inbox, WaitSet, deliver, drop_clock_subscription, ros_time_point
 
 __all__ = ["LOCKSTEP_ENV", "LockstepError", "LockstepWorker", "lockstep_channel_from_env", "reduce_timer_slack"]
 
@@ -68,6 +67,12 @@ LOCKSTEP_ENV = "SCANNER_LOCKSTEP"
 DELIVERY_TIMEOUT_S = 5.0
 _WAIT_SLICE_NS = 20_000_000  # a wait for DDS is woken by the data; the slice bounds how late a
 # close request is seen
+# A step that waits for publications of later steps (a node stepped every few steps, such as the
+# scan geometry, sent its step with the window) sleeps through most of them instead of waking
+# for each: the expected rest times the interval seen between publications, this fraction of it.
+_PACE_FRACTION = 0.8
+_PACE_MIN_S = 0.001  # shorter sleeps are not worth a wake-up saved (poll counts milliseconds)
+_PACE_MAX_S = _WAIT_SLICE_NS * 1e-9
 _PR_SET_TIMERSLACK = 29
 
 
@@ -119,6 +124,11 @@ class LockstepWorker:
         drop_clock_subscription(node)
         self.subscriptions = list(node.subscriptions)
         self.timers = [t for t in node.timers if t.clock.clock_type == ClockType.ROS_TIME]
+        # The rcl handles are used without rclpy's ``with handle`` (a use count against
+        # destruction by another thread): the worker runs every callback in this one thread, and
+        # rcl refuses a destroyed handle itself (as the in-process engine does).
+        self._timer_handles = [(t, t.handle) for t in self.timers]
+        self._interval_s = 0.0  # seen between two publications of a topic waited for (0: not yet)
         self.inboxes = [Inbox(s) for s in self.subscriptions]
         self.received = {box.topic: 0 for box in self.inboxes}  # messages taken
         self.seen = {box.topic: 0 for box in self.inboxes}  # last publication delivered
@@ -133,7 +143,7 @@ class LockstepWorker:
         clock = node.get_clock()
         if not isinstance(clock, ROSClock):  # an rclpy Node's clock is one (get_clock() is annotated Clock)
             raise LockstepError(f"node {node.get_name()}: its clock is not a ROS clock")
-        self._clock = clock
+        self._clock = clock.handle
 
     def _take(self, box: Inbox, upto: int | None) -> bool:
         """Deliver ``box``'s waiting messages up to publication ``upto`` (all when None);
@@ -144,10 +154,17 @@ class LockstepWorker:
         return upto is None or box.last_sequence >= upto
 
     def _deliver_until(self, expected: dict[str, int]) -> None:
-        waiting = [box for box in self.inboxes if not self._take(box, expected.get(box.topic))]
+        waiting = []
+        for box in self.inboxes:
+            upto = expected.get(box.topic)
+            # A topic whose expected publication is already delivered is not asked (the
+            # recorder subscribes to 13 topics, 6 of them published every few ms only).
+            if (upto is None or box.last_sequence < upto) and not self._take(box, upto):
+                waiting.append(box)
         if not waiting:
             return
         deadline = time.monotonic() + DELIVERY_TIMEOUT_S
+        mark: tuple[Inbox, float, int] | None = None
         wait_set = self._wait_set
         while waiting:
             wait_set.clear_entities()
@@ -155,11 +172,37 @@ class LockstepWorker:
                 wait_set.add_subscription(box.handle)
             wait_set.wait(_WAIT_SLICE_NS)
             waiting = [box for box in waiting if not self._take(box, expected[box.topic])]
-            if waiting and self.channel.abort_requested():
+            if not waiting:
+                return
+            if self.channel.abort_requested():
                 raise _AbortRequested()
-            if waiting and time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 detail = ", ".join(f"{b.topic}: {self.seen[b.topic]} of {expected[b.topic]}" for b in waiting)
                 raise LockstepError(f"messages did not arrive within {DELIVERY_TIMEOUT_S:g} s ({detail})")
+            mark = self._pace(waiting, expected, mark, now)
+
+    def _pace(
+        self, waiting: list[Inbox], expected: dict[str, int], mark: tuple[Inbox, float, int] | None, now: float
+    ) -> tuple[Inbox, float, int]:
+        """When more than one publication of a topic is still to come (the node was sent a step
+        the publishers have not reached yet: the scan geometry, stepped every 40 steps, gets
+        its step with the window), sleep through most of them instead of waking for each;
+        woken early by the coordinator (an abort). Returns the mark (the topic furthest behind,
+        the time, its last publication delivered) the interval between publications is
+        measured from at the next wake-up.
+
+        Values are unchanged: the step still takes each message up to the expected one, in
+        order; only the wake-ups are fewer (for the scan geometry, a few per step instead of
+        about 40, on a core the plants and controllers need)."""
+        box = max(waiting, key=lambda b: expected[b.topic] - b.last_sequence)
+        if mark is not None and mark[0] is box and box.last_sequence > mark[2]:
+            interval = (now - mark[1]) / (box.last_sequence - mark[2])
+            self._interval_s = interval if self._interval_s == 0.0 else 0.5 * (self._interval_s + interval)
+        sleep_s = (expected[box.topic] - box.last_sequence - 1) * self._interval_s * _PACE_FRACTION
+        if sleep_s >= _PACE_MIN_S:
+            self.channel.wait_input(min(sleep_s, _PACE_MAX_S))
+        return box, now, box.last_sequence
 
     def _wait_matched(self, expected: dict[str, int]) -> None:
         deadline = time.monotonic() + 30.0
@@ -181,22 +224,20 @@ class LockstepWorker:
 
     def _step(self, t_ns: int, expected: dict[str, int]) -> int | None:
         """Run the step at ``t_ns``; return when this node is next due (None: no timer)."""
-        self._clock.set_ros_time_override(Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))
+        self._clock.set_ros_time_override(ros_time_point(t_ns))
         self._deliver_until(expected)
         first = self.steps == 0
-        due = self.timers if first else [t for t in self.timers if t.handle.is_timer_ready()]
-        for timer in due:
+        due = self._timer_handles if first else [(t, h) for t, h in self._timer_handles if h.is_timer_ready()]
+        for timer, handle in due:
             if not first:
-                with timer.handle:
-                    timer.handle.call_timer()
+                handle.call_timer()
             timer.callback()
         self.steps += 1
         next_due = None
-        for timer in self.timers:
-            with timer.handle:
-                if timer.handle.is_timer_canceled():
-                    continue
-                wait_ns = timer.handle.time_until_next_call()
+        for _, handle in self._timer_handles:
+            if handle.is_timer_canceled():
+                continue
+            wait_ns = handle.time_until_next_call()
             if wait_ns is not None:
                 due_ns = t_ns + wait_ns
                 next_due = due_ns if next_due is None else min(next_due, due_ns)

@@ -325,6 +325,7 @@ class LineChannel:
         self.sock = sock
         self._buffer = b""
         self._poll: select.poll | None = None
+        self._aborted = False  # an abort line has come in (it stays in until it is read)
         if wait_for_input:
             self._poll = select.poll()
             self._poll.register(sock, select.POLLIN)
@@ -349,9 +350,17 @@ class LineChannel:
         for input only is woken by input only."""
         if self._poll is not None:
             self._poll.poll()
+        self._read()
+
+    def _read(self) -> None:
         chunk = self.sock.recv(65536)
         if not chunk:
             raise LockstepError("connection closed")
+        # An abort is looked for in what came in (with the newline before it), not in the whole
+        # buffer at every step: the buffer holds up to two windows of steps.
+        if not self._aborted:
+            seam = self._buffer[-2:] + chunk
+            self._aborted = (not self._buffer and chunk.startswith(ABORT_PREFIX)) or b"\n" + ABORT_PREFIX in seam
         self._buffer += chunk
 
     def recv_line(self) -> bytes:
@@ -365,6 +374,19 @@ class LineChannel:
         """The next message; :class:`ProtocolError` if its line is malformed."""
         return decode(self.recv_line())
 
+    def wait_input(self, timeout_s: float) -> None:
+        """Sleep up to ``timeout_s``, woken early by input (read into the buffer), or the peer
+        going away (seen by the next :meth:`abort_requested`)."""
+        if self._poll is not None:
+            ready = bool(self._poll.poll(max(timeout_s * 1e3, 0.0)))
+        else:
+            ready = bool(select.select([self.sock], [], [], max(timeout_s, 0.0))[0])
+        if ready:
+            try:
+                self._read()
+            except (LockstepError, OSError):
+                self._aborted = True
+
     def abort_requested(self) -> bool:
         """Without blocking: an abort (``A``) has come in, or the peer went away."""
         if self._poll is not None:
@@ -373,7 +395,7 @@ class LineChannel:
             ready = bool(select.select([self.sock], [], [], 0)[0])
         if ready:
             try:
-                self.fill()
+                self._read()
             except (LockstepError, OSError):
                 return True
-        return self._buffer.startswith(ABORT_PREFIX) or b"\n" + ABORT_PREFIX in self._buffer
+        return self._aborted
