@@ -10,15 +10,14 @@ from scan_nodes.sim.protocol import (
     Abort,
     Close,
     Closed,
-    Done,
     Failed,
     Hello,
     LockstepError,
     Match,
     Matched,
     ProtocolError,
-    Step,
-    WindowEnd,
+    Steps,
+    StepsDone,
     decode,
     encode,
 )
@@ -29,13 +28,13 @@ MESSAGES = [
     Match({"/large/command": 1, "/large/state": 2}),
     Match({}),
     Matched(),
-    Step(0, 0, {"/large/command": 0}),
-    Step(123, 12_300_000, {"/clock": 124, "/large/state": 124, "/small/state": 124}),
-    Step(7, 700_000, {}),
-    WindowEnd(),
-    Done({"/large/state": 8}, 800_000),
-    Done({"/large/command": 3, "/large/controller/status": 3}, None),
-    Done({}, None),
+    Steps([0], [0], {"/large/command": [0]}),
+    Steps([123, 124], [12_300_000, 12_400_000], {"/clock": [124, 125], "/large/state": [124, 125], "/small/state": [124, 125]}),
+    Steps([0, 40, 80], [0, 4_000_000, 8_000_000], {}),
+    StepsDone({"/large/state": [8]}, [800_000]),
+    StepsDone({"/large/state": [8, 9]}, [800_000, 900_000]),
+    StepsDone({"/large/command": [3, 4], "/large/controller/status": [3, 4]}, [None, None]),
+    StepsDone({}, [None]),
     Close(12_300_000),
     Abort(0),
     Closed({"/clock": 124, "/scan/point": 4}),
@@ -53,10 +52,11 @@ def test_every_message_kind_round_trips_through_its_line(message) -> None:
 
 
 def test_the_lines_are_the_documented_text() -> None:
-    assert encode(Step(3, 300_000, {"/a": 4, "/b": 1})) == b"S 3 300000 /a=4,/b=1\n"
-    assert encode(Done({}, None)) == b"D - -\n"
+    assert encode(Steps([3, 4], [300_000, 400_000], {"/a": [4, 5], "/b": [1, 1]})) == b"S 3:4 300000:400000 /a=4:5,/b=1:1\n"
+    assert encode(StepsDone({}, [None])) == b"D - -\n"
+    assert encode(StepsDone({"/a": [2, 3]}, [200, 300])) == b"D /a=2:3 200:300\n"
     assert encode(Hello("n", (), ("/x", "/y"))) == b"H n - /x,/y\n"
-    assert encode(Matched()) == b"OK\n" and encode(WindowEnd()) == b"W\n"
+    assert encode(Matched()) == b"OK\n"
     assert encode(Close(5)) == b"Q 5\n" and encode(Abort(5)) == b"A 5\n"
 
 
@@ -84,11 +84,11 @@ def test_an_empty_line_is_refused() -> None:
 
 
 def test_a_missing_field_is_refused() -> None:
-    refused("S 1 100000", "S (step)", "3 field(s)")
+    refused("S 1 100000", "S (steps)", "3 field(s)")
 
 
 def test_an_extra_field_is_refused() -> None:
-    refused("D /a=1 200 300", "D (done)", "2 field(s)")
+    refused("D /a=1 200 300", "D (steps done)", "2 field(s)")
 
 
 def test_a_double_space_is_refused() -> None:
@@ -96,7 +96,27 @@ def test_a_double_space_is_refused() -> None:
 
 
 def test_a_non_integer_step_index_is_refused() -> None:
-    refused("S one 100000 -", "S step index", "'one'")
+    refused("S 1:one 100000:200000 -", "S step indices", "'one'")
+
+
+def test_an_empty_entry_in_a_list_is_refused() -> None:
+    refused("S 1::2 100000:200000:300000 -", "S step indices", "''")
+
+
+def test_steps_with_fewer_times_than_indices_are_refused() -> None:
+    refused("S 1:2 100000 -", "S times (ns)", "1 time(s) for 2 step(s)")
+
+
+def test_a_counts_list_of_another_length_is_refused() -> None:
+    refused("S 1:2 100000:200000 /a=1", "S expected counts of /a", "1 count(s) for 2 step(s)")
+
+
+def test_answers_with_a_counts_list_of_another_length_are_refused() -> None:
+    refused("D /a=1:2:3 100:200", "D published counts of /a", "3 count(s) for 2 step(s)")
+
+
+def test_a_topic_with_a_colon_is_refused() -> None:
+    refused("H node /a:b -", "H subscribed topics", "colon")
 
 
 def test_a_negative_time_is_refused() -> None:
@@ -105,6 +125,10 @@ def test_a_negative_time_is_refused() -> None:
 
 def test_a_count_without_equals_is_refused() -> None:
     refused("S 1 100000 /a", "S expected counts", "topic=count", "'/a'")
+
+
+def test_a_signed_count_is_refused() -> None:
+    refused("S 1 100000 /a=+1", "S expected counts of /a", "'+1'")
 
 
 def test_a_non_integer_count_is_refused() -> None:
@@ -128,15 +152,11 @@ def test_an_empty_topic_in_a_list_is_refused() -> None:
 
 
 def test_a_bad_next_due_is_refused() -> None:
-    refused("D /a=1 soon", "D next due (ns)", "'soon'")
+    refused("D /a=1:2 200:soon", "D next due (ns)", "'soon'")
 
 
 def test_ok_with_a_field_is_refused() -> None:
     refused("OK 1", "OK message takes no field")
-
-
-def test_a_window_end_with_a_field_is_refused() -> None:
-    refused("W 3", "W (window end) message takes no field")
 
 
 def test_a_failure_without_reason_is_refused() -> None:

@@ -6,8 +6,8 @@ hands the node to :class:`LockstepWorker` instead of ``rclpy.spin``. Started any
 (``ros2 run``), the node spins normally on ``/clock``.
 
 The protocol (what is asked, what is answered, in which order) is :mod:`scan_nodes.sim.protocol`;
-this module is its worker side. A window's ``Step`` lines come at once: each is handled in turn,
-as soon as its messages are in.
+this module is its worker side. A window's steps come in one ``Steps`` line: each is handled in
+turn, as soon as its messages are in, and the steps run are answered in one ``StepsDone`` line.
 
 A topic's publications are counted by the DDS publication sequence number of each message
 (one publisher per topic, which the coordinator checks), not by the messages taken, so
@@ -47,15 +47,14 @@ from scan_nodes.sim.protocol import (
     Abort,
     Close,
     Closed,
-    Done,
     Failed,
     Hello,
     LineChannel,
     LockstepError,
     Match,
     Matched,
-    Step,
-    WindowEnd,
+    Steps,
+    StepsDone,
     decode,
     encode,
 )
@@ -138,7 +137,10 @@ class LockstepWorker:
                 continue
             count_publications(pub, self.published)
         self.steps = 0
-        self._answers: list[bytes] = []  # of the steps run since the last window end
+        # Answers of the steps run and not sent yet: per topic the counts published after each
+        # step, and each step's next due time.
+        self._answered: dict[str, list[int]] = {topic: [] for topic in self.published}
+        self._due_ns: list[int | None] = []
         self._wait_set = WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, node.context.handle)
         clock = node.get_clock()
         if not isinstance(clock, ROSClock):  # an rclpy Node's clock is one (get_clock() is annotated Clock)
@@ -261,19 +263,8 @@ class LockstepWorker:
                 return  # the coordinator went away: stop like on SIGINT
             try:
                 request = decode(line)
-                if isinstance(request, Step):
-                    if abandoned or ch.abort_requested():
-                        # Steps after an abort (a node died; up to two windows may be queued
-                        # here): the run ends, they are not run. The abort is read after them.
-                        abandoned = True
-                        continue
-                    try:
-                        next_due = self._step(request.t_ns, request.expected)
-                    except _AbortRequested:
-                        abandoned = True  # the abort is read next (after any step sent before it)
-                        continue
-                    self._answers.append(encode(Done(self.published, next_due)))
-                elif isinstance(request, WindowEnd):
+                if isinstance(request, Steps):
+                    abandoned = self._run_steps(request, abandoned)
                     self._send_answers()
                 elif isinstance(request, Match):
                     self._wait_matched(request.counts)
@@ -289,11 +280,35 @@ class LockstepWorker:
                 ch.send(Failed(f"{type(exc).__name__}: {exc}"))
                 return
 
+    def _run_steps(self, request: Steps, abandoned: bool) -> bool:
+        """Run the steps of ``request`` in turn, keeping their answers; True once a step was
+        given up (an abort came in: the steps after it are not run)."""
+        published = self.published
+        topics = list(published)
+        answered = self._answered
+        due_ns = self._due_ns
+        expected_lists = list(request.expected.items())
+        for i, t_ns in enumerate(request.t_ns):
+            if abandoned or self.channel.abort_requested():
+                # Steps after an abort (a node died; up to two windows may be queued here):
+                # the run ends, they are not run. The abort is read after them.
+                return True
+            try:
+                next_due = self._step(t_ns, {topic: counts[i] for topic, counts in expected_lists})
+            except _AbortRequested:
+                return True  # the abort is read next (after any steps sent before it)
+            for topic in topics:
+                answered[topic].append(published[topic])
+            due_ns.append(next_due)
+        return abandoned
+
     def _send_answers(self) -> None:
-        """The answers of the steps run since the last window end, in one send."""
-        if self._answers:
-            data, self._answers = b"".join(self._answers), []
-            self.channel.send_raw(data)
+        """The answers of the steps run since the last ones sent, in one line and one send."""
+        if self._due_ns:
+            done = StepsDone(self._answered, self._due_ns)
+            self._answered = {topic: [] for topic in self.published}
+            self._due_ns = []
+            self.channel.send_raw(encode(done))
 
     def _close(self, exit_when_closed: bool) -> None:
         # Every step the run completed has been sent (and handled) before this; what still

@@ -81,7 +81,6 @@ from scan_nodes.sim.protocol import (
     Abort,
     Close,
     Closed,
-    Done,
     Failed,
     Hello,
     LineChannel,
@@ -89,8 +88,8 @@ from scan_nodes.sim.protocol import (
     Match,
     Message,
     ProtocolError,
-    Step,
-    WindowEnd,
+    Steps,
+    StepsDone,
     decode,
     encode,
 )
@@ -108,7 +107,6 @@ WINDOWS_IN_FLIGHT = 2  # windows sent ahead of the answers
 SINK_LAG_STEPS = GRAPH_QOS.depth - 4 - WINDOWS_IN_FLIGHT * PIPELINE_STEPS
 if SINK_LAG_STEPS < 0:
     raise LockstepError("the windows in flight alone exceed the publishers' history (GRAPH_QOS.depth)")
-_WINDOW_END = encode(WindowEnd())
 _SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
 _CLOSE_TIMEOUT_S = 5.0  # a node asked to close that has not exited by then is interrupted
 
@@ -169,8 +167,12 @@ class _Worker:
         self.sink = False
         self.outstanding = 0  # steps (or requests) sent and not yet answered
         self.reply: Message | None = None  # the last answer
-        self.replies: deque[Done] = deque()  # answers to steps not yet committed (graph nodes)
-        self.batch: list[bytes] = []  # encoded steps not sent yet
+        # Answers to steps not yet committed (graph nodes), oldest first, and the first step of
+        # the oldest not committed yet.
+        self.replies: deque[StepsDone] = deque()
+        self.reply_pos = 0
+        self.batch = Steps([], [], {})  # steps not sent yet
+        self.counted: tuple[str, ...] = ()  # the subscribed topics whose counts its steps give
         self.last_heard = 0.0  # time.monotonic() of the last answer (or of the first pending step)
         try:  # readable once the process has ended: a death wakes the coordinator's select
             self.pidfd: int | None = os.pidfd_open(proc.pid)
@@ -458,6 +460,9 @@ class Coordinator:
         self.node_period = {w.name: periods.get(w.name) for w in self.graph}
         self.relied = {t for w in self.graph for t in w.subscribes}
         self.predicted = dict(self.totals)
+        for w in order:  # the counts each node's steps give: predicted (graph nodes) or exact (sinks)
+            w.counted = tuple(t for t in w.subscribes if t in self.totals)
+            w.batch = self._empty_batch(w)
         # Workers' clocks are set by their steps; /clock is data only for the nodes that
         # subscribe to it. When only sinks do, it is published with their batch of steps,
         # in one burst: off the critical path, and one wake-up of the readers per batch.
@@ -504,7 +509,7 @@ class Coordinator:
         for kk in range(k, window_end):
             self.schedule_step(kk)
         self.predicted["/clock"] = window_end
-        self.windows.append({w: len(w.batch) for w in self.graph})
+        self.windows.append({w: len(w.batch.k) for w in self.graph})
         for w in self.graph:
             self.send_batch(w)
         return window_end
@@ -525,12 +530,17 @@ class Coordinator:
         """Queue step ``k`` for the graph nodes due then, with the counts predicted for it."""
         t_ns = k * self.step_ns
         self.publish_clock(t_ns, now=self.clock_first)
+        predicted = self.predicted
         due_nodes = [w for w in self.graph if (p := self.node_period[w.name]) is None or t_ns % p == 0]
         for w in due_nodes:
-            expected = {t: self.predicted[t] for t in w.subscribes if t in self.predicted}
-            w.batch.append(encode(Step(k, t_ns, expected)))
+            batch = w.batch
+            batch.k.append(k)
+            batch.t_ns.append(t_ns)
+            expected = batch.expected
+            for t in w.counted:
+                expected[t].append(predicted[t])
             for t in w.publishes:
-                self.predicted[t] += 1
+                predicted[t] += 1
         self.scheduled.append((k, t_ns, due_nodes))
 
     def publish_clock(self, t_ns: int, *, now: bool) -> None:
@@ -546,13 +556,13 @@ class Coordinator:
 
     def send_batch(self, worker: _Worker) -> None:
         self.flush_clock()  # a sink's steps count on the /clock messages of those steps
-        if not worker.batch:
+        if not worker.batch.k:
             return
         if worker.outstanding == 0:
             worker.last_heard = time.monotonic()
-        worker.outstanding += len(worker.batch)
-        worker.batch.append(_WINDOW_END)  # answer the steps now, all at once
-        data, worker.batch = b"".join(worker.batch), []
+        worker.outstanding += len(worker.batch.k)
+        data = encode(worker.batch)  # one line: the node answers the steps at once
+        worker.batch = self._empty_batch(worker)
         try:
             worker.send_raw(data)
         except NodeFailure:
@@ -573,36 +583,53 @@ class Coordinator:
         while worker.outstanding > 0 and worker.channel.has_line():
             self.receive(worker)
 
+    @staticmethod
+    def _empty_batch(worker: _Worker) -> Steps:
+        return Steps([], [], {t: [] for t in worker.counted})
+
     def commit(self) -> None:
         """Check and count the answers of every step all of whose nodes answered, in order;
         give the sinks those steps with their exact counts."""
+        totals = self.totals
         while self.scheduled:
             k_done, t_done, due_nodes = self.scheduled[0]
             if any(not w.replies for w in due_nodes):
                 return
             for w in due_nodes:
-                self._check_answer(w, w.replies.popleft(), k_done, t_done)
-            self.totals["/clock"] = k_done + 1
+                self._check_answer(w, k_done, t_done)
+            totals["/clock"] = k_done + 1
             for w in self.sinks:
-                expected = {t: self.totals[t] for t in w.subscribes if t in self.totals}
-                w.batch.append(encode(Step(k_done, t_done, expected)))
+                batch = w.batch
+                batch.k.append(k_done)
+                batch.t_ns.append(t_done)
+                for t, counts in batch.expected.items():
+                    counts.append(totals[t])
             self.current_ns = t_done
             self.completed = k_done + 1
             self.scheduled.popleft()
 
-    def _check_answer(self, w: _Worker, done: Done, k_done: int, t_done: int) -> None:
+    def _check_answer(self, w: _Worker, k_done: int, t_done: int) -> None:
+        """Check ``w``'s answer to step ``k_done`` (its oldest not committed) and count it."""
+        done, i = w.replies[0], w.reply_pos
         published = done.published
         for t in w.publishes:
-            if t in self.relied and published.get(t) != self.totals[t] + 1:
+            if t in self.relied and (n := published[t][i] if t in published else 0) != self.totals[t] + 1:
                 raise NodeFailure(
-                    f"node {w.name} published {published.get(t, 0) - self.totals[t]} message(s) on {t} "
+                    f"node {w.name} published {n - self.totals[t]} message(s) on {t} "
                     f"at step {k_done} (t = {t_done * 1e-9:.9g} s); the lockstep counts on one "
                     "per topic and tick from a node whose output another node waits for"
                 )
-        self.totals.update(published)
+        for t, counts in published.items():
+            self.totals[t] = counts[i]
+        next_due_ns = done.next_due_ns[i]
+        if i + 1 < len(done.next_due_ns):
+            w.reply_pos = i + 1
+        else:
+            w.replies.popleft()
+            w.reply_pos = 0
         period = self.node_period[w.name]
-        if period is not None and done.next_due_ns is not None and done.next_due_ns != t_done + period:
-            raise NodeFailure(f"node {w.name} reports its next call at {done.next_due_ns} ns, not at {t_done + period} ns")
+        if period is not None and next_due_ns is not None and next_due_ns != t_done + period:
+            raise NodeFailure(f"node {w.name} reports its next call at {next_due_ns} ns, not at {t_done + period} ns")
 
     def finish(self) -> None:
         """The sinks finish every step before they are asked to close (a failure is named)."""
@@ -642,11 +669,14 @@ class Coordinator:
             raise worker.failure(f"broke the lockstep protocol: {exc}") from None
         if isinstance(message, Failed):
             raise worker.failure(f"failed: {message.reason}")
-        worker.outstanding -= 1
         worker.last_heard = time.monotonic()
         worker.reply = message
-        if isinstance(message, Done) and not worker.sink:
-            worker.replies.append(message)
+        if isinstance(message, StepsDone):
+            worker.outstanding -= len(message.next_due_ns)
+            if not worker.sink:
+                worker.replies.append(message)
+        else:
+            worker.outstanding -= 1
 
     def answer(self, worker: _Worker, timeout: float) -> Message | None:
         """Wait for ``worker``'s answer to the one request just sent."""
@@ -729,7 +759,7 @@ class Coordinator:
                     self.send_batch(w)
                     w.ask(Close(self.current_ns))
                 else:  # a step it still waits for (a node died) is given up
-                    w.batch.clear()
+                    w.batch = self._empty_batch(w)
                     w.ask(Abort(self.current_ns))
                 closing.append(w)
             except NodeFailure:
@@ -753,7 +783,7 @@ class Coordinator:
                         return None, None
                     continue
                 message = _decoded(line)
-                if not isinstance(message, Done):
+                if not isinstance(message, StepsDone):
                     return line.decode(errors="replace"), message
         except (LockstepError, OSError):
             return None, None

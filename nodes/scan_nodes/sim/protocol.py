@@ -6,9 +6,9 @@ line of ASCII text, fields separated by single spaces; :func:`encode` writes a m
 :func:`decode` reads one back, refusing anything malformed with a :class:`ProtocolError` that
 says what is wrong. Both ends use only these two functions.
 
-Counts (``topic=n,...``, ``-`` when empty) map topic names to publication counts; topic lists
-(``topic,...``, ``-`` when empty) are comma-separated names. A topic name has no space, comma
-or ``=``.
+Counts (``topic=n,...``, ``-`` when empty) map topic names to publication counts; counts lists
+(``topic=n:n:...,...``) map them to one count per step; topic lists (``topic,...``, ``-`` when
+empty) are comma-separated names. A topic name has no space, comma, colon or ``=``.
 
 The conversation:
 
@@ -16,24 +16,24 @@ The conversation:
 2. The coordinator sends :class:`Match` (``R <counts>``): wait until each subscription sees that
    many publishers and each publisher that many subscribers (discovery); the worker answers
    :class:`Matched` (``OK``).
-3. Stepping, in windows. The coordinator sends a node all its :class:`Step` lines
-   (``S <k> <t_ns> <counts>``) of a window of steps at once (one ``send``); each says: set the
-   clock to ``t_ns``, deliver each subscribed topic's messages up to its ``count``-th
-   publication (predicted by the coordinator from the schedule: one message per topic and
-   tick), run the timers due at ``t_ns``. The worker handles them in turn, each as soon as its
-   messages are in, so the plants and controllers pipeline through the window without the
-   coordinator in the loop, and answers each with :class:`Done` (``D <published counts>
-   <next due ns>``, ``-`` for a node without timers). The window's steps end with
-   :class:`WindowEnd` (``W``): the worker sends the answers of the steps it ran then, together
-   (one ``send`` and one wake-up of the coordinator per window, not one per step). Two windows
-   are in flight: the next is sent before the answers of the last are in, so the nodes never
-   wait for the coordinator between windows. A step is not started once an :class:`Abort` is
-   in (the worker looks at its socket before each step). The coordinator
-   checks every answer against its prediction, step by step, before it counts the step as
-   completed; a node is sent only the steps at which one of its timers is due. A sink (the
-   recorder) is sent a window's steps, with exact counts, once every other node has answered
-   them, and may lag one window behind the steps committed (with two in flight, 96 steps
-   behind the graph's publishers at most: within the 100 messages they keep for a late reader).
+3. Stepping, in windows. The coordinator sends a node all its steps of a window of steps in one
+   :class:`Steps` line (``S <k:...> <t_ns:...> <counts lists>``, each list ``:``-separated, one
+   entry per step); step ``i`` says: set the clock to ``t_ns[i]``, deliver each subscribed
+   topic's messages up to its ``count[i]``-th publication (predicted by the coordinator from the
+   schedule: one message per topic and tick), run the timers due at ``t_ns[i]``. The worker
+   handles them in turn, each as soon as its messages are in, so the plants and controllers
+   pipeline through the window without the coordinator in the loop, and answers the steps it
+   ran in one :class:`StepsDone` line (``D <published counts lists> <next due ns:...>``, ``-``
+   for a node without timers): one ``send``, one line to decode and one wake-up of the
+   coordinator per window, not per step. Two windows are in flight: the next is sent before
+   the answers of the last are in, so the nodes never wait for the coordinator between
+   windows. A step is not started once an :class:`Abort` is in (the worker looks at its socket
+   before each step). The coordinator checks every answer against its prediction, step by
+   step, before it counts the step as completed; a node is sent only the steps at which one of
+   its timers is due. A sink (the recorder) is sent a window's steps, with exact counts, once
+   every other node has answered them, and may lag one window behind the steps committed (with
+   two in flight, 96 steps behind the graph's publishers at most: within the 100 messages they
+   keep for a late reader).
 4. Closing: :class:`Close` (``Q <t_ns>``, to sinks: record every step sent, close) or
    :class:`Abort` (``A <t_ns>``, to the others: a step still waiting for its messages is given
    up, the steps after it are not run). The worker answers :class:`Closed`
@@ -63,6 +63,7 @@ class ProtocolError(LockstepError):
 
 
 Counts = dict[str, int]
+CountsList = dict[str, list[int]]  # one count per step
 
 
 @dataclass(slots=True)
@@ -88,27 +89,22 @@ class Matched:
 
 
 @dataclass(slots=True)
-class Step:
-    """Coordinator -> worker: run step ``k`` at ``t_ns`` once each topic's ``expected``-th
-    publication is delivered."""
+class Steps:
+    """Coordinator -> worker: run steps ``k[i]`` at ``t_ns[i]`` in turn, each once every topic's
+    ``expected[topic][i]``-th publication is delivered; then answer them (:class:`StepsDone`)."""
 
-    k: int
-    t_ns: int
-    expected: Counts = field(default_factory=dict)
-
-
-@dataclass(slots=True)
-class WindowEnd:
-    """Coordinator -> worker: the last step of a window has been sent; answer the steps run."""
+    k: list[int]
+    t_ns: list[int]
+    expected: CountsList = field(default_factory=dict)
 
 
 @dataclass(slots=True)
-class Done:
-    """Worker -> coordinator: a step ran; the counts published so far and when the node is next
-    due (None: no timer)."""
+class StepsDone:
+    """Worker -> coordinator: the steps run of the last :class:`Steps`, in order: after each,
+    the counts published so far and when the node is next due (None: no timer)."""
 
-    published: Counts
-    next_due_ns: int | None
+    published: CountsList
+    next_due_ns: list[int | None]
 
 
 @dataclass(slots=True)
@@ -139,14 +135,14 @@ class Failed:
     reason: str
 
 
-Message = Hello | Match | Matched | Step | WindowEnd | Done | Close | Abort | Closed | Failed
+Message = Hello | Match | Matched | Steps | StepsDone | Close | Abort | Closed | Failed
 
 ABORT_PREFIX = b"A "  # an abort is recognised in a worker's input buffer without decoding it
 
 
 def _topic(name: str, what: str) -> str:
-    if not name or any(c in name for c in " ,=\n"):
-        raise ProtocolError(f"{what}: topic name {name!r} is empty or has a space, comma, '=' or newline")
+    if not name or any(c in name for c in " ,=:\n"):
+        raise ProtocolError(f"{what}: topic name {name!r} is empty or has a space, comma, colon, '=' or newline")
     return name
 
 
@@ -175,6 +171,44 @@ def decode_counts(text: str, what: str = "counts") -> Counts:
     return out
 
 
+def _encode_list(values: list[int]) -> str:
+    return ":".join(map(str, values))
+
+
+def encode_counts_list(counts: CountsList) -> str:
+    return ",".join(f"{t}={_encode_list(v)}" for t, v in counts.items()) or "-"
+
+
+_INTEGERS = re.compile(r"[0-9]+(?::[0-9]+)*")
+
+
+def _decode_list(text: str, what: str) -> list[int]:
+    if _INTEGERS.fullmatch(text):
+        return list(map(int, text.split(":")))
+    for item in text.split(":"):  # says which entry is wrong
+        _count(item, what)
+    raise ProtocolError(f"{what}: expected integers >= 0 separated by ':', got {text!r}")
+
+
+def decode_counts_list(text: str, n: int, what: str) -> CountsList:
+    """Counts lists of ``n`` steps each."""
+    if text == "-":
+        return {}
+    out: CountsList = {}
+    for item in text.split(","):
+        topic, eq, values = item.rpartition("=")
+        if not eq:
+            raise ProtocolError(f"{what}: expected topic=count:count:..., got {item!r}")
+        topic = _topic(topic, what)
+        if topic in out:
+            raise ProtocolError(f"{what}: topic {topic} given twice")
+        counts = _decode_list(values, f"{what} of {topic}")
+        if len(counts) != n:
+            raise ProtocolError(f"{what} of {topic}: {len(counts)} count(s) for {n} step(s)")
+        out[topic] = counts
+    return out
+
+
 def _encode_topics(topics: tuple[str, ...]) -> str:
     return ",".join(topics) or "-"
 
@@ -189,13 +223,11 @@ def encode(message: Message) -> bytes:
 
 
 def _text(message: Message) -> str:
-    if isinstance(message, Step):
-        return f"S {message.k} {message.t_ns} {encode_counts(message.expected)}"
-    if isinstance(message, Done):
-        due = "-" if message.next_due_ns is None else message.next_due_ns
-        return f"D {encode_counts(message.published)} {due}"
-    if isinstance(message, WindowEnd):
-        return "W"
+    if isinstance(message, Steps):
+        return f"S {_encode_list(message.k)} {_encode_list(message.t_ns)} {encode_counts_list(message.expected)}"
+    if isinstance(message, StepsDone):
+        due = ":".join("-" if d is None else str(d) for d in message.next_due_ns)
+        return f"D {encode_counts_list(message.published)} {due}"
     if isinstance(message, Hello):
         return f"H {message.node} {_encode_topics(message.subscribes)} {_encode_topics(message.publishes)}"
     if isinstance(message, Match):
@@ -220,14 +252,19 @@ def _fields(line: str, kind: str, n: int) -> list[str]:
     return parts[1:]
 
 
-def _decode_step(line: str) -> Step:
-    k, t_ns, counts = _fields(line, "S (step)", 3)
-    return Step(_count(k, "S step index"), _count(t_ns, "S time (ns)"), decode_counts(counts, "S expected counts"))
+def _decode_steps(line: str) -> Steps:
+    ks, ts, counts = _fields(line, "S (steps)", 3)
+    k = _decode_list(ks, "S step indices")
+    t_ns = _decode_list(ts, "S times (ns)")
+    if len(t_ns) != len(k):
+        raise ProtocolError(f"S times (ns): {len(t_ns)} time(s) for {len(k)} step(s)")
+    return Steps(k, t_ns, decode_counts_list(counts, len(k), "S expected counts"))
 
 
-def _decode_done(line: str) -> Done:
-    counts, due = _fields(line, "D (done)", 2)
-    return Done(decode_counts(counts, "D published counts"), None if due == "-" else _count(due, "D next due (ns)"))
+def _decode_steps_done(line: str) -> StepsDone:
+    counts, dues = _fields(line, "D (steps done)", 2)
+    due: list[int | None] = [None if d == "-" else _count(d, "D next due (ns)") for d in dues.split(":")]
+    return StepsDone(decode_counts_list(counts, len(due), "D published counts"), due)
 
 
 def _decode_hello(line: str) -> Hello:
@@ -241,12 +278,6 @@ def _decode_matched(line: str) -> Matched:
     return Matched()
 
 
-def _decode_window_end(line: str) -> WindowEnd:
-    if line != "W":
-        raise ProtocolError(f"W (window end) message takes no field, got {line!r}")
-    return WindowEnd()
-
-
 def _decode_failed(line: str) -> Failed:
     if not line.startswith("E ") or len(line) < 3:
         raise ProtocolError(f"E (failed) message needs a reason, got {line!r}")
@@ -254,9 +285,8 @@ def _decode_failed(line: str) -> Failed:
 
 
 _DECODERS: dict[str, Callable[[str], Message]] = {
-    "S": _decode_step,
-    "W": _decode_window_end,
-    "D": _decode_done,
+    "S": _decode_steps,
+    "D": _decode_steps_done,
     "H": _decode_hello,
     "R": lambda line: Match(decode_counts(_fields(line, "R (match)", 1)[0], "R counts")),
     "OK": _decode_matched,
@@ -265,38 +295,6 @@ _DECODERS: dict[str, Callable[[str], Message]] = {
     "B": lambda line: Closed(decode_counts(_fields(line, "B (closed)", 1)[0], "B received counts")),
     "E": _decode_failed,
 }
-
-
-# The two messages of every step, recognised whole by one regular expression each (the per-step
-# cost of the protocol); a line they do not match goes to the field-by-field decoders, which say
-# what is wrong with it.
-_COUNTS = r"(-|[^ ,=\n]+=[0-9]+(?:,[^ ,=\n]+=[0-9]+)*)"
-_STEP_LINE = re.compile(rf"S ([0-9]+) ([0-9]+) {_COUNTS}")
-_DONE_LINE = re.compile(rf"D {_COUNTS} (-|[0-9]+)")
-
-
-def _matched_counts(text: str) -> Counts | None:
-    """The counts of ``text`` (already matched by ``_COUNTS``); None if a topic repeats."""
-    if text == "-":
-        return {}
-    out = {}
-    items = text.split(",")
-    for item in items:
-        topic, _, n = item.partition("=")
-        out[topic] = int(n)
-    return out if len(out) == len(items) else None
-
-
-def _decode_fast(line: str) -> Message | None:
-    if line == "W":
-        return WindowEnd()
-    if line.startswith("S "):
-        if (m := _STEP_LINE.fullmatch(line)) and (counts := _matched_counts(m[3])) is not None:
-            return Step(int(m[1]), int(m[2]), counts)
-    elif line.startswith("D "):
-        if (m := _DONE_LINE.fullmatch(line)) and (counts := _matched_counts(m[1])) is not None:
-            return Done(counts, None if m[2] == "-" else int(m[2]))
-    return None
 
 
 def decode(line: str | bytes) -> Message:
@@ -308,9 +306,6 @@ def decode(line: str | bytes) -> Message:
             raise ProtocolError(f"line is not ASCII: {line[:80]!r}") from None
     if "\n" in line:
         raise ProtocolError(f"one message per line, got a newline inside {line[:80]!r}")
-    fast = _decode_fast(line)
-    if fast is not None:
-        return fast
     kind = line.split(" ", 1)[0]
     decoder = _DECODERS.get(kind)
     if decoder is None:
