@@ -178,3 +178,40 @@ def test_a_non_ascii_digit_is_refused() -> None:
 def test_encoding_something_else_is_a_type_error() -> None:
     with pytest.raises(ProtocolError, match="not a lockstep message"):
         encode("S 1 2 -")  # type: ignore[arg-type]  # the point of the test
+
+
+def _channel_pair():
+    import socket
+
+    from scan_nodes.sim.protocol import LineChannel
+
+    ours, theirs = socket.socketpair()
+    return LineChannel(ours, wait_for_input=True), theirs
+
+
+def test_an_abort_split_between_two_reads_is_seen() -> None:
+    channel, peer = _channel_pair()
+    peer.sendall(b"S 1 100000 -\nA")
+    assert not channel.abort_requested()
+    peer.sendall(b" 5\n")
+    assert channel.abort_requested()
+    assert channel.recv() == Steps([1], [100000], {}) and channel.recv() == Abort(5)
+
+
+def test_an_abort_as_the_first_line_is_seen() -> None:
+    channel, peer = _channel_pair()
+    peer.sendall(b"A 0\n")
+    assert channel.abort_requested()
+
+
+def test_a_close_is_not_an_abort() -> None:
+    channel, peer = _channel_pair()
+    peer.sendall(b"Q 5\n")
+    assert not channel.abort_requested()
+    assert channel.recv() == Close(5)
+
+
+def test_a_peer_gone_counts_as_an_abort() -> None:
+    channel, peer = _channel_pair()
+    peer.close()
+    assert channel.abort_requested()
