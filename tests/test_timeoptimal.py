@@ -338,17 +338,13 @@ def test_unreachable_target_raises_solver_error_with_details() -> None:
 
 
 def test_jit_falls_back_when_no_cache_directory(monkeypatch: pytest.MonkeyPatch) -> None:
-    # numba raises RuntimeError at decoration when no cache locator is writable: compile uncached
-    import numba
+    # numba's cache raises RuntimeError when no cache locator is writable: compile uncached
+    from scan_nodes.core import _jit
 
-    real = numba.njit
+    def refusing(function):
+        raise RuntimeError("cannot cache function: no locator available")
 
-    def refusing(*args, **kwargs):
-        if kwargs.get("cache"):
-            raise RuntimeError("cannot cache function: no locator available")
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(kernel_module, "njit", refusing)
+    monkeypatch.setattr(_jit, "_LoadingCache", refusing)
     compiled = kernel_module._jit(lambda a: a + 1.0)
     assert compiled(1.0) == 2.0
 

@@ -141,17 +141,26 @@ def installed_type_hash(msgtype: str) -> str | None:
         raise BagError(f"{path} holds no type hash of {full}: {err}") from err
 
 
+def installed_rosbag2_definition(msgtype: str) -> tuple[str, str] | None:
+    """``(ros2msg text, RIHS01 hash)`` of ``msgtype`` from its installed files alone, as rosbag2
+    records it; None when its ``.msg`` text (or a dependency's) or its generated hash is not
+    installed (scan_msgs in the source tree has no ``.json``)."""
+    text = installed_definition(msgtype)
+    digest = installed_type_hash(msgtype) if text is not None else None
+    return (text, digest) if text is not None and digest is not None else None
+
+
 def rosbag2_definition(msgtype: str, typestore: Typestore) -> tuple[str, str, bool]:
     """``(ros2msg text, RIHS01 hash, installed)`` of ``msgtype`` as rosbag2 records it.
 
     From the installed interface files when they are there (``installed`` True), else from
     ``typestore`` (rosbags' text without comments, and its hash of the same type).
     """
+    installed = installed_rosbag2_definition(msgtype)
+    if installed is not None:
+        return installed[0], installed[1], True
     text = installed_definition(msgtype)
-    digest = installed_type_hash(msgtype) if text is not None else None
-    if text is not None and digest is None:
-        digest = typestore.hash_rihs01(msgtype)  # scan_msgs from the source tree: no generated .json
-    if text is not None and digest is not None:
-        return text, digest, True
+    if text is not None:  # scan_msgs from the source tree: its text, but no generated .json
+        return text, typestore.hash_rihs01(msgtype), True
     generated, _ = typestore.generate_msgdef(msgtype, ros_version=2)
     return generated, typestore.hash_rihs01(msgtype), False

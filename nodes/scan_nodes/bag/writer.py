@@ -77,7 +77,7 @@ from rosbags.rosbag2.storage_mcap import (
 
 from scan_nodes.core.nodeparams import DEFAULT_BAG_COMPRESSION as DEFAULT_COMPRESSION
 
-from .definitions import rosbag2_definition
+from .definitions import installed_rosbag2_definition, rosbag2_definition
 from .errors import BagArgumentError, BagError
 from .mcapfile import (
     COMPRESSIONS,
@@ -323,7 +323,9 @@ class BagWriter:
     Args:
         path: bag directory to create (must not exist); the MCAP file is ``path/NAME.mcap``.
         topics: topic -> message type (``"scan_msgs/msg/MirrorState"``), registered on open.
-        typestore: typestore knowing every message type; default :func:`scanner_typestore`.
+        typestore: typestore knowing every message type; default :func:`scanner_typestore`,
+            built only when first needed (a type whose interface files are not installed,
+            :meth:`write_message`): a graph of installed types records without it.
         chunk_size: bytes of message records after which a chunk is written and flushed,
             ``MIN_CHUNK_SIZE`` .. ``MAX_CHUNK_SIZE``; the most a SIGKILL can lose.
         flush_interval_s: also close the pending chunk when its first message is older than
@@ -376,7 +378,7 @@ class BagWriter:
         if flush_interval_s is not None and not flush_interval_s > 0:
             raise BagArgumentError(f"flush_interval_s must be > 0 s or None, got {flush_interval_s}")
         self.path = Path(path)
-        self.typestore = typestore if typestore is not None else scanner_typestore()
+        self._typestore = typestore
         self.chunk_size = chunk_size
         self.flush_interval_s = flush_interval_s
         self.fsync = fsync
@@ -391,6 +393,14 @@ class BagWriter:
         self._msgtypes: dict[str, str] = {}
         self._counts: dict[str, int] = {}
         self._closed = False
+
+    @property
+    def typestore(self) -> Typestore:
+        """The typestore given, or :func:`scanner_typestore` (built on first use: a quarter of a
+        second, which a recorder of installed types never pays)."""
+        if self._typestore is None:
+            self._typestore = scanner_typestore()
+        return self._typestore
 
     # -- lifecycle -------------------------------------------------------------------------
 
@@ -495,16 +505,20 @@ class BagWriter:
                 f"topic {topic} is already registered with type {self._msgtypes[topic]}, "
                 f"cannot re-register it as {msgtype}"
             )
-        if msgdef is None and msgtype not in self.typestore.fielddefs:
-            raise BagError(f"message type {msgtype} of topic {topic} is not in the typestore")
         if msgdef is None:
-            # As rosbag2 records: the installed .msg text (comments, units) and rosidl's hash.
-            msgdef, rihs01, _ = rosbag2_definition(msgtype, self.typestore)
+            # As rosbag2 records: the installed .msg text (comments, units) and rosidl's hash;
+            # the typestore only for a type whose files are not all installed.
+            installed = installed_rosbag2_definition(msgtype)
+            if installed is not None:
+                msgdef, rihs01 = installed
+            elif msgtype not in self.typestore.fielddefs:
+                raise BagError(f"message type {msgtype} of topic {topic} is not in the typestore")
+            else:
+                msgdef, rihs01, _ = rosbag2_definition(msgtype, self.typestore)
         try:
             connection = writer.add_connection(
                 topic,
                 msgtype,
-                typestore=self.typestore,
                 msgdef=msgdef,
                 rihs01=rihs01,
                 offered_qos_profiles=offered_qos_profiles,

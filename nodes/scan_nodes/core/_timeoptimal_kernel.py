@@ -29,20 +29,7 @@ import math
 
 import numpy as np
 
-try:  # numba refuses cache=True at decoration time when no cache directory is writable
-    from numba import njit
-
-    def _jit(function):
-        try:
-            return njit(cache=True)(function)
-        except RuntimeError:  # "cannot cache function ...: no locator available"
-            return njit(cache=False)(function)
-
-except ImportError:  # pragma: no cover - numba is a locked dependency; keeps pure-Python debugging possible
-
-    def _jit(function):
-        return function
-
+from ._jit import jit as _jit  # njit(cache=True), lean to load (the other kernel files take it from here)
 
 # ---- workspace layout (float64 array of WS_SIZE) -------------------------------------------------
 WS_N = 0  # model order n (2 or 3)
