@@ -71,3 +71,25 @@ def test_the_values_are_those_of_the_python_functions(tmp_path: Path) -> None:
     found = _probe(tmp_path, tmp_path / "cache")
     expected = [(0.7 * 3.0 + 0.1).hex()] + [((0.3 * i + 0.1) / 3.0).hex() for i in range(5)]
     assert found["values"] == expected
+
+
+COVERAGE_PROBE = '''
+import json, sys
+if sys.argv[1] == "measuring":
+    import coverage  # what a coverage measurement has imported before the program's modules
+import scan_nodes.core._jit
+from numba.misc import coverage_support
+blocked_after = sys.modules.get("coverage", "absent") is None
+import coverage  # importable again afterwards
+print(json.dumps({"numba_reports_coverage": coverage_support.coverage_available, "blocked_after": blocked_after}))
+'''
+
+
+def test_numba_loads_coverage_only_when_a_measurement_may_be_running() -> None:
+    found = {}
+    for case in ("plain", "measuring"):
+        run = subprocess.run([sys.executable, "-c", COVERAGE_PROBE, case], capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+        found[case] = json.loads(run.stdout.strip().splitlines()[-1])
+    assert found["plain"] == {"numba_reports_coverage": False, "blocked_after": False}
+    assert found["measuring"] == {"numba_reports_coverage": True, "blocked_after": False}

@@ -42,7 +42,7 @@ import numpy as np
 
 from scan_nodes.core import _closedloop_kernel as _lk
 from scan_nodes.core import controller as controller_module
-from scan_nodes.core import stickslip
+from scan_nodes.core import stickslip, timeoptimal
 from scan_nodes.core.actuator import MIRRORS, ActuatorParams, check_choice, linear_model
 from scan_nodes.core.controller import ControllerConfig, TrackingController
 from scan_nodes.core.demand import DemandConfig
@@ -373,6 +373,7 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel of the loop and of the plant and controller nodes."""
     stickslip.warm_up()
     controller_module.warm_up()
+    timeoptimal.warm_up()  # the solver's checked and batch solves, beside the controller's fast path
     for order in (2, 3):
         plant = StickSlipPlant(linear_model("small", "c0", order))
         controller = TrackingController(ControllerConfig("small", order=order, control_period_s=1e-4))

@@ -48,7 +48,6 @@ import numpy as np
 
 from . import _controller_kernel as _ck
 from . import _timeoptimal_kernel as _solver_kernel
-from . import timeoptimal
 from .actuator import MIRRORS, ORDERS, linear_model
 from .params import ParameterError, check_declared, param
 from .timeoptimal import TimeOptimalSolver
@@ -326,8 +325,10 @@ def benchmark(n_steps: int = 20_000) -> dict[str, float]:
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the solver's and the control law's kernels."""
-    timeoptimal.warm_up()
+    """Compile (or load from numba's cache) the kernels a control period runs: the control law's
+    steps and the solver's fast path (a node's first tick must not pay them). The solver's checked
+    and batch solves, which no control period runs, are :func:`.timeoptimal.warm_up`'s: loading
+    them too would cost every controller's start-up."""
     for order in (2, 3):
         controller = TrackingController(ControllerConfig("large", order=order))
         controller.step([0.0] * order, 0.01)
