@@ -2,8 +2,9 @@
 
 ``ros2 run scan_nodes <exe>`` looks the executable up at
 ``<get_package_prefix('scan_nodes')>/lib/scan_nodes/<exe>``; we resolve it the same way, start
-it with ``--ros-args -r __node:=<name> -p ...``, send SIGINT once it is up, and require a clean
-exit within 5 s with no Fast DDS shared-memory files left behind.
+it with ``--ros-args -r __node:=<name> -p ...``, send SIGINT once it spins (it answers a
+parameter service request, which only a spinning node does), and require a clean exit with no
+Fast DDS shared-memory files left behind.
 """
 
 from __future__ import annotations
@@ -11,11 +12,10 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
-from conftest import held_by_a_live_process, requires_ros
+from conftest import held_by_a_live_process, requires_ros, wait_for
 
 pytestmark = requires_ros
 
@@ -65,6 +65,39 @@ def start(exe: str, args: list[str]) -> subprocess.Popen:
     )
 
 
+def wait_until_spinning(name: str, proc: subprocess.Popen) -> None:
+    """Wait until node ``name`` answers ``list_parameters`` (its executor spins), failing if
+    ``proc`` exits first."""
+    import rclpy
+    from rcl_interfaces.srv import ListParameters
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        probe = rclpy.create_node(f"probe_{name}", context=context)
+        client = probe.create_client(ListParameters, f"/{name}/list_parameters")
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
+        answered: list[bool] = []
+
+        def asked() -> bool:
+            if proc.poll() is not None:
+                out, err = proc.communicate()
+                pytest.fail(f"{name} exited with {proc.returncode} before it spun: {err}")
+            if client.service_is_ready():
+                future = client.call_async(ListParameters.Request())
+                executor.spin_until_future_complete(future, timeout_sec=1.0)
+                answered.append(future.done())
+            else:
+                executor.spin_once(timeout_sec=0.1)
+            return answered and answered[-1]
+
+        wait_for(asked, 300.0, f"{name} to answer list_parameters")
+    finally:
+        rclpy.shutdown(context=context)
+
+
 @pytest.mark.parametrize("exe", sorted(EXECUTABLES))
 def test_executable_resolves_like_ros2_run(exe: str) -> None:
     path = executable_path(exe)
@@ -78,14 +111,15 @@ def test_executable_starts_spins_and_stops_on_sigint(exe: str, tmp_path: Path) -
         args += ["-p", f"bag_path:={tmp_path / 'bag'}"]
     before = shm_entries()
     proc = start(exe, args)
-    time.sleep(2.0)  # up and spinning (its graph is empty: it waits for /clock)
-    assert proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGINT)
     try:
-        out, err = proc.communicate(timeout=5.0)
-    except subprocess.TimeoutExpired:
+        wait_until_spinning(f"test_{exe}", proc)  # its graph is empty: it spins waiting for /clock
+        proc.send_signal(signal.SIGINT)
+        # A hang detector, not a speed bound: a clean exit takes a fraction of this.
+        out, err = proc.communicate(timeout=120.0)
+    except BaseException:
         proc.kill()
-        pytest.fail(f"{exe} did not exit within 5 s of SIGINT")
+        proc.communicate()
+        raise
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     leftover = leaked_segments(before)
