@@ -56,6 +56,37 @@ def test_write_message_equals_serialising_then_writing(tmp_path: Path) -> None:
     assert list(iter_raw(tmp_path / "objects")) == list(iter_raw(tmp_path / "raw"))
 
 
+def test_topic_writer_writes_the_same_file_as_write(tmp_path: Path) -> None:
+    """The recorder's one-call path: the same bytes, chunks, indexes, summary and metadata."""
+    records = serialised(COUNT)
+    with BagWriter(tmp_path / "write" / "run", SCAN_TOPICS, chunk_size=4096, flush_interval_s=None) as writer:
+        for record in records:
+            writer.write(*record)
+    with BagWriter(tmp_path / "fast" / "run", SCAN_TOPICS, chunk_size=4096, flush_interval_s=None) as fast:
+        writers = {topic: fast.topic_writer(topic) for topic in SCAN_TOPICS}
+        for topic, timestamp, cdr in records:
+            writers[topic](timestamp, cdr)
+        assert fast.counts == writer.counts and fast.flushed_count < COUNT
+    assert fast.flushed_count == COUNT
+    for name in ("run.mcap", "metadata.yaml"):
+        assert (tmp_path / "fast" / "run" / name).read_bytes() == (tmp_path / "write" / "run" / name).read_bytes()
+
+
+def test_topic_writer_refuses_a_closed_bag_and_a_bad_time(tmp_path: Path) -> None:
+    writer = BagWriter(tmp_path / "b", SCAN_TOPICS).open()
+    topic, timestamp, cdr = serialised(1)[0]
+    with pytest.raises(BagError, match="not registered"):
+        writer.topic_writer("/not/a/topic")
+    write = writer.topic_writer(topic)
+    with pytest.raises(BagError, match="timestamp_ns must be >= 0"):
+        write(-1, cdr)
+    write(timestamp, cdr)
+    writer.close()
+    with pytest.raises(BagError, match="is closed"):
+        write(timestamp, cdr)
+    assert [tuple(m) for m in iter_raw(tmp_path / "b")] == [(topic, timestamp, cdr)]
+
+
 def test_exception_in_block_still_closes_the_bag_completely(tmp_path: Path) -> None:
     """SIGINT raises KeyboardInterrupt in the recorder: nothing written may be lost."""
     bag = tmp_path / "interrupted"

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from scan_nodes.core._timeoptimal_kernel import WS_TOL
 from scan_nodes.core.actuator import linear_model
 from scan_nodes.core.controller import ControlDecision, ControllerConfig, TrackingController
 from scan_nodes.core.demand import default_demand
@@ -248,15 +249,14 @@ def test_order_2_controller():
     assert abs(states[-1, 0] - phi_f) < math.radians(0.5)
 
 
-def test_solver_failure_falls_back_without_raising(monkeypatch):
+def test_solver_failure_falls_back_without_raising():
     ctrl = TrackingController(ControllerConfig("large", prediction=False, computation_delay=False))
     good = ctrl.step([0.0, 0.0, 0.0], 0.1)
     assert good.voltage == 20.0 and not good.failed
 
-    def failing_kernel(*args):
-        return 0, 0.0, 0.0, False
-
-    monkeypatch.setattr(ctrl, "_kernel", failing_kernel)
+    # The compiled solve fails for real: no plan meets a negative tolerance.
+    _kernel, solver_ws = ctrl.solver.fast_path()
+    solver_ws[WS_TOL] = -1.0
     bad = ctrl.step([0.0, 0.0, 0.0], 0.1)
     assert bad.failed and bad.fallback and bad.voltage == 20.0  # keeps the previous command
     assert bad.intervals_s == () and math.isnan(bad.total_time_s)

@@ -340,3 +340,17 @@ def test_closed_loop_chattering_replay_agrees_with_reference(mirror):
     assert sum(kind == "stick" for _, kind in ours) > 100  # the case really chatters through sticking
     assert [k for _, k in ours] == [k for _, k in ref.events]
     assert max(abs(a[0] - b[0]) for a, b in zip(ours, ref.events, strict=True)) <= 1e-9
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_outputs_are_the_properties(order):
+    """``outputs()`` (the plant node's one read per step) is the five properties, sliding and stuck."""
+    plant = StickSlipPlant(linear_model("large", "c0", order), DEFAULT_FRICTION_TC_NM)
+    seen_stuck = seen_sliding = False
+    for voltage in [0.5] * 3 + [20.0] * 20 + [-20.0] * 20 + [0.0] * 200:
+        plant.step(voltage, 1e-4)
+        expected = (plant.angle, plant.velocity, plant.current, plant.friction_torque, plant.stuck)
+        assert plant.outputs() == expected
+        assert all(type(a) is type(b) for a, b in zip(plant.outputs(), expected, strict=True))
+        seen_stuck, seen_sliding = seen_stuck or plant.stuck, seen_sliding or not plant.stuck
+    assert seen_stuck and seen_sliding

@@ -181,7 +181,8 @@ class _CheckedMcapWriter(McapWriter):
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         # Same records and statistics as rosbags' McapWriter.write, packed with one struct
         # instead of a BytesIO and five int.to_bytes per message (about 4x faster; the
-        # recorder pays this for every message of the graph).
+        # recorder pays this for every message of the graph). BagWriter.topic_writer does the
+        # same, written out: change both together.
         chunk = self.chunk
         if not self.pending_messages:
             self._chunk_opened_at = time.monotonic()
@@ -573,6 +574,67 @@ class BagWriter:
         if timestamp_ns > writer.max_timestamp:
             writer.max_timestamp = timestamp_ns
         self._counts[topic] += 1
+
+    def topic_writer(self, topic: str) -> Callable[[int, bytes | memoryview], None]:
+        """``write(timestamp_ns, cdr)`` for registered ``topic``: :meth:`write` for that topic,
+        the same records, statistics and counts, in one Python call instead of three (what the
+        storage's ``write`` does written out here, the topic's lookups done once).
+
+        For a recorder writing every message of a graph (about 70,000 per simulated second at
+        0.1 ms control). Like :meth:`write`, it raises :class:`BagError` once the bag is closed.
+        """
+        writer = self._require_open()
+        storage = self._storage
+        if storage is None:
+            raise BagError(f"bag writer for {self.path} has no storage open")
+        try:
+            connection = self._connections[topic]
+        except KeyError:
+            raise BagError(
+                f"topic {topic} is not registered; registered: {sorted(self._connections)}"
+            ) from None
+        cid = connection.id
+        channel_stats, writer_counts, counts = storage.channel_stats, writer.counts, self._counts
+        pack = _MESSAGE_HEADER.pack
+        chunk_size = storage.chunk_size
+        interval = storage.flush_interval_s
+
+        def write(timestamp_ns: int, cdr: bytes | memoryview) -> None:
+            if self._writer is None:
+                self._require_open()
+            if timestamp_ns < 0:
+                raise BagError(f"timestamp_ns must be >= 0 ns, got {timestamp_ns} on {topic}")
+            # _CheckedMcapWriter.write:
+            chunk = storage.chunk
+            if not storage.pending_messages:
+                storage._chunk_opened_at = time.monotonic()
+            storage.pending_messages += 1
+            if timestamp_ns < storage.message_start_time:
+                storage.message_start_time = timestamp_ns
+            if timestamp_ns > storage.message_end_time:
+                storage.message_end_time = timestamp_ns
+            channel_stats[cid] += 1
+            if timestamp_ns < chunk.message_start_time:
+                chunk.message_start_time = timestamp_ns
+            if timestamp_ns > chunk.message_end_time:
+                chunk.message_end_time = timestamp_ns
+            bio = chunk.bio
+            chunk.msgs[cid].append((timestamp_ns, bio.tell()))
+            bio.write(pack(0x05, 22 + len(cdr), cid, 0, timestamp_ns, timestamp_ns))
+            bio.write(cdr)
+            if bio.tell() - storage._definition_bytes >= chunk_size or (
+                interval is not None and time.monotonic() - storage._chunk_opened_at >= interval
+            ):
+                storage.close_chunk()
+            # BagWriter.write:
+            writer_counts[cid] += 1
+            if timestamp_ns < writer.min_timestamp:
+                writer.min_timestamp = timestamp_ns
+            if timestamp_ns > writer.max_timestamp:
+                writer.max_timestamp = timestamp_ns
+            counts[topic] += 1
+
+        return write
 
     def write_message(self, topic: str, timestamp_ns: int, message: object) -> None:
         """Serialise ``message`` (a typestore message object) to CDR and write it."""

@@ -8,9 +8,10 @@ One control period is three steps, each written once for every caller:
 3. :func:`decide`: the period's voltage by the output rule, the fallback on a failed solve, the
    computation delay.
 
-:class:`~scan_nodes.core.controller.TrackingController` (and through it the controller node) calls
-them from Python, the closed loop's kernel (:mod:`scan_nodes.core._closedloop_kernel`) from
-compiled code.  The controller's configuration lives in a float64 workspace (layout below); its
+:func:`control_step` is the three in one call, for
+:class:`~scan_nodes.core.controller.TrackingController` (and through it the controller node, at
+every control instant: one call from Python instead of three); the closed loop's kernel
+(:mod:`scan_nodes.core._closedloop_kernel`) calls the three steps from compiled code.  The controller's configuration lives in a float64 workspace (layout below); its
 state (the committed voltage, the last plan's first sign, the last output) is passed in and
 returned, so that callers keep it where they like.
 """
@@ -19,7 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._timeoptimal_kernel import WS_OUT_D, WS_OUT_NINT, _jit
+from ._clock import monotonic_ns
+from ._timeoptimal_kernel import WS_OUT_D, WS_OUT_ERR, WS_OUT_NINT, _jit, solve_kernel
 
 # ---- float64 workspace layout ------------------------------------------------------------------
 N = 0  # model order n (2 or 3)
@@ -137,3 +139,26 @@ def decide(ws, solver_ws, sign, ok, hold, committed, last_sign, last_output):
     else:
         voltage = new_voltage
     return voltage, new_voltage, abs(voltage) >= ws[U0], committed, last_sign, failed
+
+
+@_jit
+def control_step(ws, solver_ws, x0, x1, x2, phi_d, committed, last_sign, last_output):
+    """One control period: :func:`problem`, the solve and :func:`decide`, the same arithmetic in one call.
+
+    Returns ``(voltage, new_voltage, saturated, committed, last_sign, failed, ok, sign, total,
+    s0, s1, s2, f2, hold, solve_time_s, nint, d0, d1, d2, error)``: :func:`decide`'s results, then
+    the solve's (``sign``, ``total``: as the solver returned them; ``nint`` intervals ``d0..d2``
+    and the terminal ``error`` of the plan, read from ``solver_ws``), the problem's start, target
+    component and holding voltage, and the solve's wall time (``monotonic_ns``, as the closed
+    loop measures it).
+    """
+    s0, s1, s2, f2, hold = problem(ws, x0, x1, x2, phi_d, committed)
+    t0 = monotonic_ns()
+    sign, _first, total, ok = solve_kernel(solver_ws, s0, s1, s2, phi_d, 0.0, f2, last_sign)
+    solve_time = (monotonic_ns() - t0) * 1e-9
+    voltage, new_voltage, saturated, committed, last_sign, failed = decide(
+        ws, solver_ws, sign, ok, hold, committed, last_sign, last_output
+    )
+    return (voltage, new_voltage, saturated, committed, last_sign, failed, ok, sign, total, s0, s1, s2, f2, hold,
+            solve_time, int(solver_ws[WS_OUT_NINT]), solver_ws[WS_OUT_D], solver_ws[WS_OUT_D + 1],
+            solver_ws[WS_OUT_D + 2], solver_ws[WS_OUT_ERR])

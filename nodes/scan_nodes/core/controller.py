@@ -162,6 +162,8 @@ class TrackingController:
         self._ts = float(config.control_period_s)
         self._tie = float(config.tie_s)
         self._equilibrium = config.resolved_target_mode == "equilibrium"
+        self._aim_next = config.aim == "next"
+        self._prediction = config.prediction
         # target = [phi_d, 0, k_i phi_d], holding voltage = k_u phi_d (both 0 for c = 0).
         self._k_current = p.c / p.Kt if self._equilibrium else 0.0
         self._k_hold = p.c * p.Rm / p.Kt if self._equilibrium else 0.0
@@ -229,14 +231,21 @@ class TrackingController:
         self, measured_state: Sequence[float], demand_angle: float, next_demand_angle: float | None = None
     ) -> ControlDecision:
         """One control period: measured ``x(t_k)`` and the held demand (rad) -> decision."""
-        cfg = self.config
+        return ControlDecision(*self.step_fields(measured_state, demand_angle, next_demand_angle))
+
+    def step_fields(
+        self, measured_state: Sequence[float], demand_angle: float, next_demand_angle: float | None = None
+    ) -> tuple:
+        """:meth:`step`'s decision as a plain tuple of the :class:`ControlDecision` fields in their
+        order (the controller node encodes them straight into its messages: building the frozen
+        decision object would cost more than the compiled control law, at every control instant)."""
         n = self._n
         if len(measured_state) != n:
             raise ValueError(f"measured_state must have {n} entries for an order-{n} controller, got {len(measured_state)}")
         x0 = float(measured_state[0])
         x1 = float(measured_state[1])
         x2 = float(measured_state[2]) if n == 3 else 0.0
-        if cfg.aim == "next":
+        if self._aim_next:
             if next_demand_angle is None:
                 raise ValueError("next_demand_angle is required when aim is 'next'")
             phi_d = float(next_demand_angle)
@@ -244,26 +253,25 @@ class TrackingController:
             phi_d = float(demand_angle)
         if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2) and math.isfinite(phi_d)):
             raise ValueError(f"measured_state and the demand must be finite, got {list(measured_state)}, {phi_d}")
-        # The same three compiled steps as the closed loop's kernel: problem, solve, decide.
-        s0, s1, s2, f2, hold = _ck.problem(self._cws, x0, x1, x2, phi_d, self._committed)
-        t0 = time.perf_counter()
-        sign, _first, total, ok = self._kernel(self._ws, s0, s1, s2, phi_d, 0.0, f2, self._last_sign)
-        solve_time = time.perf_counter() - t0
-        voltage, new_voltage, saturated, self._committed, self._last_sign, failed = _ck.decide(
-            self._cws, self._ws, sign, ok, hold, self._committed, self._last_sign, self._last_output
+        # The same three compiled steps as the closed loop's kernel (problem, solve, decide), in one call.
+        (voltage, new_voltage, saturated, self._committed, self._last_sign, failed, ok, sign, total, s0, s1, s2, f2,
+         hold, solve_time, nint, d0, d1, d2, error) = _ck.control_step(
+            self._cws, self._ws, x0, x1, x2, phi_d, self._committed, self._last_sign, self._last_output
         )
         self._last_output = new_voltage
         if ok:
-            ws = self._ws
-            intervals = tuple(float(ws[self._out_d + k]) for k in range(int(ws[self._out_nint])))
-            error = float(ws[self._out_err])
+            intervals = (d0, d1, d2)[:nint]
         else:
             intervals = ()
             total = math.nan
             error = math.nan
             sign = 0
-        return self.decision(voltage, new_voltage, saturated, sign, intervals, total, (s0, s1, s2), phi_d, f2, hold,
-                             solve_time, error, failed)
+        u0 = self._u0
+        if n == 3:
+            return (voltage, new_voltage, saturated, sign, intervals, total, (s0, s1, s2), self._prediction,
+                    (phi_d, 0.0, f2), phi_d, -u0, u0, hold, solve_time, error, failed, failed)
+        return (voltage, new_voltage, saturated, sign, intervals, total, (s0, s1), self._prediction,
+                (phi_d, 0.0), phi_d, -u0, u0, hold, solve_time, error, failed, failed)
 
     def decision(
         self,

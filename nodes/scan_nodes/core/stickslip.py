@@ -57,6 +57,14 @@ def _augmented_exponential(m_bytes: bytes, size: int, dt: float) -> np.ndarray:
     return e
 
 
+# The workspace entries StickSlipPlant.outputs reads at once, in the kernel's layout order.
+_OUTPUTS = slice(_k.X, _k.OUT_FRICTION_TORQUE + 1)
+if (_k.X + 3, _k.DIR + 1, _k.VOLTAGE + 1, _k.OUT_CURRENT + 1, _k.OUT_LINEAR_TORQUE + 1) != (
+    _k.DIR, _k.VOLTAGE, _k.OUT_CURRENT, _k.OUT_LINEAR_TORQUE, _k.OUT_FRICTION_TORQUE
+):  # pragma: no cover - a layout change must update outputs()
+    raise ImportError("stickslip: the kernel's workspace layout changed; update StickSlipPlant.outputs")
+
+
 class StickSlipPlant:
     """One mirror actuator with exact Coulomb stick-slip friction, driven by held voltages.
 
@@ -214,6 +222,12 @@ class StickSlipPlant:
     def state(self) -> np.ndarray:
         """Copy of the state ``[phi, omega(, i)]`` (rad, rad/s, A)."""
         return self._ws[_k.X : _k.X + self._n].copy()
+
+    def outputs(self) -> tuple[float, float, float, float, bool]:
+        """``(angle, velocity, current, friction_torque, stuck)`` in one read: the properties of
+        those names, for a caller that publishes them all at every step (the plant node)."""
+        angle, velocity, _x2, direction, _voltage, current, _linear, friction = self._ws[_OUTPUTS].tolist()
+        return angle, velocity, current, friction, direction == 0.0
 
     @property
     def angle(self) -> float:

@@ -216,11 +216,31 @@ def set_stamp(header: Any, t_ns: int) -> None:
 
 def now_ns(node: Node) -> int:
     """The node's ROS time (simulated time under ``use_sim_time``) in nanoseconds."""
+    return clock_ns(node.get_clock().handle)
+
+
+def clock_ns(handle: Any) -> int:
+    """:func:`now_ns` from the rcl handle of a node's clock (``node.get_clock().handle``, read
+    once: a node keeps its clock for life), for a timer callback that asks it at every step."""
     # Clock.now() builds an rclpy Time object (a few microseconds, paid several times per
     # simulated step); reading the clock handle gives the same integer without it.
-    handle = node.get_clock().handle
     with handle:
         return handle.get_now().nanoseconds
+
+
+RECEIVE_TIME_ATTRIBUTE = "at_time"
+
+
+def with_receive_time(callback: Callable[[Any], None], at_time: Callable[[int, Any], None]) -> Callable[[Any], None]:
+    """``callback`` (a subscription callback that reads the node's ROS time on reception) marked
+    with ``at_time(t_ns, msg)``: the same call with that time given.
+
+    rclpy's executors call ``callback(msg)``. An engine that sets the node's clock to ``t_ns``
+    itself right before it delivers (the simulation's lockstep engine) may call
+    ``callback.at_time(t_ns, msg)`` instead: the same effect, without reading back the time it
+    just set (the recorder stamps every message of the graph with it)."""
+    setattr(callback, RECEIVE_TIME_ATTRIBUTE, at_time)
+    return callback
 
 
 def period_ns(period_s: float) -> int:

@@ -24,7 +24,7 @@ from scan_nodes.nodes.common import (
     MAX_ANGLE_RAD,
     InputGuard,
     Parameters,
-    now_ns,
+    clock_ns,
     run_node,
     stamp_ns,
 )
@@ -75,6 +75,7 @@ class ControllerNode(Node):
         self.controller = TrackingController(config)
         self.runtime = params.runtime("controller")
         self.guard = InputGuard(self)
+        self._clock_handle = self.get_clock().handle  # read at every tick (clock_ns)
         self._state: tuple[float, ...] | None = None
         self._demand: MirrorDemand | None = None
         self._order = config.order
@@ -109,7 +110,7 @@ class ControllerNode(Node):
             self._demand = msg
 
     def on_control_tick(self) -> None:
-        t_ns = now_ns(self)
+        t_ns = clock_ns(self._clock_handle)
         changes = self.runtime.due(t_ns)
         if "u0_v" in changes:
             self.controller.retune(changes["u0_v"])
@@ -121,16 +122,17 @@ class ControllerNode(Node):
             return
         demand = self._demand
         next_angle = next_demand_sample(demand) if self._aim_next else None
-        decision = self.controller.step(self._state, demand.angle, next_angle)
+        # The decision's fields in ControlDecision's order, straight into the two messages.
+        (voltage, _next, saturated, first_sign, intervals, total, solved_from, predicted, target, demand_angle,
+         u_min, u_max, _hold, solve_time, error, fallback, failed) = self.controller.step_fields(
+            self._state, demand.angle, next_angle)
         sec, nanosec = divmod(t_ns, 1_000_000_000)
-        d = decision
-        self.command_pub.publish(COMMAND.encode((sec, nanosec, self.mirror, d.voltage, d.saturated)))
+        mirror = self.mirror
+        self.command_pub.publish(COMMAND.encode((sec, nanosec, mirror, voltage, saturated)))
         self.status_pub.publish(STATUS.encode((
-            sec, nanosec, self.mirror, d.first_sign, d.intervals_s, d.total_time_s, d.solved_from,
-            d.predicted, d.target, d.demand_angle, d.u_min, d.u_max, d.solve_time_s, d.terminal_error,
-            d.fallback, d.failed, self.guard.rejected,
+            sec, nanosec, mirror, first_sign, intervals, total, solved_from, predicted, target, demand_angle,
+            u_min, u_max, solve_time, error, fallback, failed, self.guard.rejected,
         )))
-
 
 def main(args: list[str] | None = None, spin: Callable[[Node], None] | None = None) -> int:
     return run_node(ControllerNode, args, spin=spin)

@@ -119,7 +119,8 @@ class CdrCodec:
         10,000 times per simulated second."""
         env: dict[str, Any] = {"_ENC": ENCAPSULATION_LE, "_strings": self._strings, "_string": self._string_bytes,
                                "_sequence": _sequence_bytes, "_length_error": self._length_error,
-                               "_PADS": (b"", b"\x00", b"\x00\x00", b"\x00\x00\x00")}
+                               "_PADS": (b"", b"\x00", b"\x00\x00", b"\x00\x00\x00"),
+                               "_EMPTY": tuple(b"\x00" * (-off % 4) + b"\x00\x00\x00\x00" for off in range(4))}
         n = len(self.names)
         args = ", ".join(f"v{i}" for i in range(n))
         lines = [
@@ -165,7 +166,21 @@ class CdrCodec:
                 if static is not None:
                     lines.append(f"    off = {static}")
                     static = None
-                lines.append(f"    b{k}, off = _sequence(_S{k}, off, v{i})")
+                # _sequence_bytes written out (a call less per sequence field: the controller
+                # status has three, 20,000 statuses per simulated second)
+                lines += [
+                    f"    n{k} = len(v{i})",
+                    f"    if n{k}:",
+                    f"        st{k} = _S{k}.get((off & 7, n{k}))",
+                    f"        if st{k} is None:",
+                    f"            b{k}, off = _sequence(_S{k}, off, v{i})",
+                    "        else:",
+                    f"            b{k} = st{k}.pack(n{k}, *v{i})",
+                    f"            off += st{k}.size",
+                    "    else:",
+                    f"        b{k} = _EMPTY[off & 3]",
+                    "        off += (-off & 3) + 4",
+                ]
                 parts.append(f"b{k}")
                 i += 1
         lines.append(f"    return b''.join(({', '.join(parts)},))")

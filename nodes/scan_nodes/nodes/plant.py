@@ -19,7 +19,7 @@ from scan_nodes.nodes.common import (
     GRAPH_QOS,
     InputGuard,
     Parameters,
-    now_ns,
+    clock_ns,
     run_node,
 )
 from scan_nodes.nodes.fastcdr import codec
@@ -31,6 +31,10 @@ STATE = codec(MirrorState)
 COMMAND.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated"), complete=True, user="plant")
 STATE.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "angle", "velocity",
                       "current", "voltage", "friction_torque", "stuck"), complete=True, user="plant")
+
+
+def _stamp(item: tuple[int, float]) -> int:
+    return item[0]
 
 
 class PlantNode(Node):
@@ -47,6 +51,7 @@ class PlantNode(Node):
         self.disturbance = config.make_disturbance()
         self._disturbed = self.disturbance.active
         self.guard = InputGuard(self)
+        self._clock_handle = self.get_clock().handle  # read at every tick (clock_ns)
         self._held_v = 0.0  # at rest with u = 0 until the first command takes effect
         self._pending: list[tuple[int, float]] = []  # (stamp ns, voltage) not yet in effect
         self._last_ns: int | None = None
@@ -68,7 +73,8 @@ class PlantNode(Node):
         t = t_from_ns
         pending = self._pending
         if pending:
-            pending.sort(key=lambda item: item[0])
+            if len(pending) > 1:  # one command per period is the rule: nothing to order
+                pending.sort(key=_stamp)
             while pending and pending[0][0] < t_ns:
                 stamp, volts = pending.pop(0)
                 if stamp > t:
@@ -79,18 +85,17 @@ class PlantNode(Node):
             self.plant.step(self._held_v, (t_ns - t) * 1e-9)
 
     def on_tick(self) -> None:
-        t_ns = now_ns(self)
+        t_ns = clock_ns(self._clock_handle)
         last_ns = self._last_ns
         if last_ns is not None:
             if self._disturbed:  # held over the whole plant step, taken at its start
                 self.plant.disturbance_nm = self.disturbance.torque(last_ns)
             self._integrate(last_ns, t_ns)
         self._last_ns = t_ns
-        plant = self.plant
+        angle, velocity, current, friction_torque, stuck = self.plant.outputs()
         sec, nanosec = divmod(t_ns, 1_000_000_000)
         self.state_pub.publish(STATE.encode((
-            sec, nanosec, self.mirror, plant.angle, plant.velocity, plant.current,
-            self._held_v, plant.friction_torque, plant.stuck,
+            sec, nanosec, self.mirror, angle, velocity, current, self._held_v, friction_torque, stuck,
         )))
 
 

@@ -44,7 +44,7 @@ from scan_nodes.core.nodeparams import (
     recorded_topic_name,
 )
 from scan_nodes.core.topics import resolve_topic
-from scan_nodes.nodes.common import GRAPH_QOS, ParameterError, Parameters, run_node
+from scan_nodes.nodes.common import GRAPH_QOS, ParameterError, Parameters, run_node, with_receive_time
 
 RECORD_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -154,30 +154,35 @@ class RecorderNode(Node):
         for topic, msgtype in self.topics.items():
             self.create_subscription(message_class(msgtype), topic, self._writer_for(topic, writer), RECORD_QOS, raw=True)
 
-    def _writer_for(self, topic: str, writer: BagWriter):
-        write = writer.write
+    def _writer_for(self, topic: str, writer: BagWriter) -> Callable[[bytes], None]:
+        """The subscription callback of ``topic``: stamp with the node's ROS time, write, count.
+
+        It carries the same write with the time given (``callback.at_time(t_ns, data)``,
+        :func:`~scan_nodes.nodes.common.with_receive_time`): an engine that has just set this
+        node's clock to ``t_ns`` delivers through it without reading the clock back."""
+        write = writer.topic_writer(topic)
         counts = self.counts
         clock = self.get_clock().handle  # read directly: this runs for every message of the graph
         sink = self.sink
 
+        if sink is None:
+            def write_at(t_ns: int, data: bytes) -> None:
+                write(t_ns, data)
+                counts[topic] += 1
+        else:
+            sink_write = sink.write
+
+            def write_at(t_ns: int, data: bytes) -> None:
+                write(t_ns, data)
+                counts[topic] += 1
+                sink_write(topic, t_ns, data)
+
         def on_message(data: bytes) -> None:
             with clock:
                 t_ns = clock.get_now().nanoseconds
-            write(topic, t_ns, data)
-            counts[topic] += 1
+            write_at(t_ns, data)
 
-        if sink is None:
-            return on_message
-        sink_write = sink.write
-
-        def on_message_and_sink(data: bytes) -> None:
-            with clock:
-                t_ns = clock.get_now().nanoseconds
-            write(topic, t_ns, data)
-            counts[topic] += 1
-            sink_write(topic, t_ns, data)
-
-        return on_message_and_sink
+        return with_receive_time(on_message, write_at)
 
     def close(self) -> None:
         """Close the bag (idempotent) and report what was received."""

@@ -43,14 +43,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import rclpy
-from rclpy.clock import ClockType
+from rclpy.clock import ClockType, ROSClock
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 
-from scan_nodes.nodes.common import GRAPH_QOS
+from scan_nodes.nodes.common import GRAPH_QOS, RECEIVE_TIME_ATTRIBUTE
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.sim.errors import GraphError, SimError
 from scan_nodes.sim.rclpy_internals import (
@@ -58,7 +58,9 @@ from scan_nodes.sim.rclpy_internals import (
     counting_publish,
     deliver,
     drop_clock_subscription,
+    out_of_sequence,
     ros_time_point,
+    too_many_taken,
 )
 
 CLOCK = codec(Clock)
@@ -83,10 +85,14 @@ class _SubEntry:
     tracked: bool = False  # every publisher of the topic is counted by the engine
     single: bool = False  # the topic has exactly one publisher of the engine's: sequence numbers increase
     counted: bool = True  # the engine sees every publication of the topic (not so for UNCOUNTED_TOPICS)
+    fast: bool = False  # tracked, single, counted and message-only: delivered by the step's own loop
+    take: Any = None  # the rcl handle's take_message
+    at_time: Any = None  # the callback with the receive time given (nodes.common.with_receive_time), or None
 
     def __post_init__(self) -> None:
         self.topic = self.box.topic
         self.counted = self.topic not in UNCOUNTED_TOPICS
+        self.take = self.box.handle.take_message
 
 
 @dataclass(slots=True)
@@ -195,6 +201,12 @@ class LockstepExecutor(Executor):
             drop_clock_subscription(e.node)
             old = {id(se.box.sub): se for se in e.subscriptions}
             e.subscriptions = [old.get(id(s)) or _SubEntry(Inbox(s)) for s in e.node.subscriptions]
+            # A callback that reads the node's clock on reception gets the step's time instead,
+            # when that clock is the one the engine sets (ROS time active: use_sim_time).
+            clock = e.node.get_clock()
+            sim_time = isinstance(clock, ROSClock) and clock.ros_time_is_active
+            for se in e.subscriptions:
+                se.at_time = getattr(se.box.callback, RECEIVE_TIME_ATTRIBUTE, None) if sim_time else None
             old_timers = {id(te.timer): te for te in e.timers}
             e.timers = [
                 old_timers.get(id(t)) or _TimerEntry(t, self._next_call_ns(t))
@@ -209,6 +221,7 @@ class LockstepExecutor(Executor):
                 if not se.single and tracked == 1:  # from now on its sequence numbers increase
                     se.box.last_sequence = 0
                 se.single = tracked == 1
+                se.fast = se.tracked and se.single and se.counted and se.box.message_only
 
     def _next_call_ns(self, timer: Timer) -> int:
         if self.now_ns is None:
@@ -276,10 +289,43 @@ class LockstepExecutor(Executor):
             entry.clock.set_ros_time_override(now)
             for se in pending:
                 count = published.get(se.topic, 0)
-                # A tracked topic got exactly count - seen messages: take no more than that
-                # (saves the empty take that would end the loop).
-                deliver(se.box, EngineError, limit=count - se.seen if se.tracked and se.seen >= 0 else -1,
-                        published=count if se.counted else None, single=se.single)
+                seen = se.seen
+                if not se.fast or seen < 0:
+                    # A tracked topic got exactly count - seen messages: take no more than that
+                    # (saves the empty take that would end the loop).
+                    deliver(se.box, EngineError, limit=count - seen if se.tracked and seen >= 0 else -1,
+                            published=count if se.counted else None, single=se.single)
+                    se.seen = count
+                    continue
+                # rclpy_internals.deliver for the common case (a topic of one counted publisher,
+                # a callback of the message alone), written out here: it runs for every message
+                # of the graph, 11 per step. The checks and their order are deliver's.
+                box = se.box
+                take, msg_type, raw = se.take, box.msg_type, box.raw
+                at_time, callback = se.at_time, box.callback
+                taken, last = box.taken, box.last_sequence
+                for _ in range(count - seen):
+                    item = take(msg_type, raw)
+                    if item is None:
+                        break
+                    taken += 1
+                    if taken > count:
+                        box.taken, box.last_sequence = taken, last
+                        raise EngineError(too_many_taken(se.topic, taken, count))
+                    sequence = item[1]["publication_sequence_number"]
+                    if sequence:
+                        if sequence <= last:
+                            box.taken, box.last_sequence = taken, last
+                            raise EngineError(out_of_sequence(se.topic, sequence, last))
+                        last = sequence
+                    else:
+                        last += 1
+                    # What was taken is recorded before the callback runs (a callback may raise).
+                    box.taken, box.last_sequence = taken, last
+                    if at_time is not None:
+                        at_time(t_ns, item[0])  # the clock was set to t_ns above
+                    else:
+                        callback(item[0])
                 se.seen = count
             next_ns = None
             for te in timers:

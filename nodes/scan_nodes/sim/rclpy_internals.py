@@ -202,6 +202,21 @@ class Inbox:
         self.last_sequence = 0  # publication sequence number of the last message taken
 
 
+def too_many_taken(topic: str, taken: int, published: int) -> str:
+    """Why a subscription that took ``taken`` messages of a topic the engine's nodes published
+    ``published`` times on cannot have them all from those nodes."""
+    return (f"unexpected message on {topic}: a subscription took {taken} messages, "
+            f"the engine's nodes published {published} (another publisher is on the topic)")
+
+
+def out_of_sequence(topic: str, sequence: int, last: int, upto: int | None = None) -> str:
+    """Why publication ``sequence``, taken after ``last`` (and expected at most ``upto``), is not
+    from the topic's one publisher."""
+    bound = "" if upto is None else f", at most {upto}"
+    return (f"unexpected message on {topic}: publication {sequence}, expected one after "
+            f"{last}{bound} from the topic's one publisher (another publisher is on the topic)")
+
+
 def deliver(
     box: Inbox,
     error: type[Exception],
@@ -239,20 +254,13 @@ def deliver(
             taken += 1
             if published is not None and before + taken > published:
                 box.taken, box.last_sequence = before + taken, last
-                raise error(
-                    f"unexpected message on {box.topic}: a subscription took {before + taken} messages, "
-                    f"the engine's nodes published {published} (another publisher is on the topic)"
-                )
+                raise error(too_many_taken(box.topic, before + taken, published))
             if single:
                 sequence = item[1]["publication_sequence_number"]
                 if sequence:
                     if sequence <= last or (upto is not None and sequence > upto):
                         box.taken, box.last_sequence = before + taken, last
-                        bound = "" if upto is None else f", at most {upto}"
-                        raise error(
-                            f"unexpected message on {box.topic}: publication {sequence}, expected one after "
-                            f"{last}{bound} from the topic's one publisher (another publisher is on the topic)"
-                        )
+                        raise error(out_of_sequence(box.topic, sequence, last, upto))
                     last = sequence
                 else:
                     last += 1
