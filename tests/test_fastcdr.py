@@ -147,3 +147,37 @@ def test_compiled_decoder_reads_the_values_of_the_generic_one(cls_index: int) ->
                     outcomes.append(str(exc))
             assert isinstance(outcomes[0], str) == isinstance(outcomes[1], str), outcomes
             assert outcomes[0] == outcomes[1] if isinstance(outcomes[0], str) else same(*outcomes), outcomes
+
+
+@pytest.mark.parametrize("cls_index", [0, 1, 2, 3, 5])  # the types without sequence fields
+def test_reader_gives_the_decoded_values_of_its_fields(cls_index: int) -> None:
+    """A reader of some fields (what a node reads) gives decode's values at those positions,
+    whatever precedes them (frame ids of every length mod 8), and refuses bad bytes alike."""
+    from scan_nodes.nodes.fastcdr import CdrError, codec
+
+    c = codec(message_classes()[cls_index])
+    rng = random.Random(200 + cls_index)
+    choices = [names for names in (c.names, c.names[1:], c.names[-3:], c.names[:1], c.names[::2]) if names]
+    readers = [(names, c.reader(names)) for names in choices]
+    for _ in range(300):
+        data = c.encode(random_values(c, rng))
+        decoded = dict(zip(c.names, c.decode(data), strict=True))
+        for names, read in readers:
+            assert same(read(data), tuple(decoded[name] for name in names)), names
+    names, read = readers[0]
+    with pytest.raises(CdrError, match="little-endian"):
+        read(b"\x00\x00\x00\x00" + data[4:])
+    with pytest.raises(CdrError, match="truncated"):
+        read(data[:6])
+    with pytest.raises(CdrError, match="no field 'nope'"):
+        c.reader(["nope"])
+    with pytest.raises(CdrError, match="in field order"):
+        c.reader(list(reversed(c.names)) if len(c.names) > 1 else c.names * 2)
+
+
+def test_reader_refuses_a_type_with_sequences() -> None:
+    from scan_msgs.msg import ControllerStatus
+    from scan_nodes.nodes.fastcdr import CdrError, codec
+
+    with pytest.raises(CdrError, match="without sequence fields"):
+        codec(ControllerStatus).reader(["total_time"])

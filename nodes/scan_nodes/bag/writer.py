@@ -575,10 +575,13 @@ class BagWriter:
             writer.max_timestamp = timestamp_ns
         self._counts[topic] += 1
 
-    def topic_writer(self, topic: str) -> Callable[[int, bytes | memoryview], None]:
+    def topic_writer(
+        self, topic: str, also_count: dict[str, int] | None = None
+    ) -> Callable[[int, bytes | memoryview], None]:
         """``write(timestamp_ns, cdr)`` for registered ``topic``: :meth:`write` for that topic,
         the same records, statistics and counts, in one Python call instead of three (what the
-        storage's ``write`` does written out here, the topic's lookups done once).
+        storage's ``write`` does written out here, the topic's lookups done once); with
+        ``also_count``, each message is counted in ``also_count[topic]`` too.
 
         For a recorder writing every message of a graph (about 70,000 per simulated second at
         0.1 ms control). Like :meth:`write`, it raises :class:`BagError` once the bag is closed.
@@ -633,6 +636,8 @@ class BagWriter:
             if timestamp_ns > writer.max_timestamp:
                 writer.max_timestamp = timestamp_ns
             counts[topic] += 1
+            if also_count is not None:
+                also_count[topic] += 1
 
         return write
 

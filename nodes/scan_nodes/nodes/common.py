@@ -12,6 +12,7 @@ dynamic typing): a double stays a double, so an integer for it (``-p u0_v:=20`` 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
@@ -228,19 +229,21 @@ def clock_ns(handle: Any) -> int:
         return handle.get_now().nanoseconds
 
 
-RECEIVE_TIME_ATTRIBUTE = "at_time"
+TIME_GIVEN_ATTRIBUTE = "at_time"
 
 
-def with_receive_time(callback: Callable[[Any], None], at_time: Callable[[int, Any], None]) -> Callable[[Any], None]:
-    """``callback`` (a subscription callback that reads the node's ROS time on reception) marked
-    with ``at_time(t_ns, msg)``: the same call with that time given.
+def with_time_given(callback: Callable[..., None], at_time: Callable[..., None]) -> Callable[..., None]:
+    """``callback`` (a subscription's or timer's callback that reads the node's ROS time first)
+    marked with ``at_time(t_ns, *args)``: the same call with that time given.
 
-    rclpy's executors call ``callback(msg)``. An engine that sets the node's clock to ``t_ns``
-    itself right before it delivers (the simulation's lockstep engine) may call
-    ``callback.at_time(t_ns, msg)`` instead: the same effect, without reading back the time it
-    just set (the recorder stamps every message of the graph with it)."""
-    setattr(callback, RECEIVE_TIME_ATTRIBUTE, at_time)
-    return callback
+    rclpy's executors call the result as they would call ``callback`` (a ``functools.partial``
+    of it: no extra Python frame). An engine that sets the node's clock to ``t_ns`` itself right
+    before the call (the simulation's lockstep engine) may call ``result.at_time(t_ns, *args)``
+    instead: the same effect, without reading back the time it has just set (about 2 us a read;
+    the recorder stamps every message of the graph, the plants and controllers every tick)."""
+    marked = functools.partial(callback)
+    setattr(marked, TIME_GIVEN_ATTRIBUTE, at_time)
+    return marked
 
 
 def period_ns(period_s: float) -> int:

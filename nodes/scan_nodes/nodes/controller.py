@@ -27,16 +27,19 @@ from scan_nodes.nodes.common import (
     clock_ns,
     run_node,
     stamp_ns,
+    with_time_given,
 )
 from scan_nodes.nodes.fastcdr import codec
 
 STATE = codec(MirrorState)
-ESTIMATE = codec(MirrorEstimate)  # feedback: estimate (angle, velocity, current at the same places)
+ESTIMATE = codec(MirrorEstimate)  # feedback: estimate (the same feedback fields)
 COMMAND = codec(MirrorCommand)
 STATUS = codec(ControllerStatus)
-# The node reads and writes these messages as flat tuples by position (see fastcdr).
-STATE.require_fields(("angle", "velocity", "current"), start=3, user="controller")
-ESTIMATE.require_fields(("angle", "velocity", "current"), start=3, user="controller")
+# What on_state reads of a state (or an estimate): the three feedback values alone, by name.
+FEEDBACK = ("angle", "velocity", "current")
+READ_STATE = STATE.reader(FEEDBACK)
+READ_ESTIMATE = ESTIMATE.reader(FEEDBACK)
+# The node writes these messages as flat tuples by position (see fastcdr).
 COMMAND.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated"), complete=True, user="controller")
 STATUS.require_fields((
     "header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "first_sign", "intervals", "total_time",
@@ -81,7 +84,7 @@ class ControllerNode(Node):
         self._order = config.order
         # feedback: estimate reads the estimator's estimate instead of the plant's true state.
         estimate = config.feedback == "estimate"
-        self._state_codec = ESTIMATE if estimate else STATE
+        self._read_state = READ_ESTIMATE if estimate else READ_STATE
         self._state_topic = sensing_topic(self.mirror, "estimate") if estimate else f"{self.mirror}/state"
         self._demand_topic = f"{self.mirror}/demand"
         self._waiting_said = False
@@ -89,11 +92,10 @@ class ControllerNode(Node):
         self.create_subscription(MirrorDemand, self._demand_topic, self.on_demand, GRAPH_QOS)
         self.command_pub = self.create_publisher(MirrorCommand, f"{self.mirror}/command", GRAPH_QOS)
         self.status_pub = self.create_publisher(ControllerStatus, f"{self.mirror}/controller_status", GRAPH_QOS)
-        self.create_timer(config.control_period_s, self.on_control_tick)
+        self.create_timer(config.control_period_s, with_time_given(self.on_control_tick, self.control_at))
 
     def on_state(self, data: bytes) -> None:
-        values = self._state_codec.decode(data)
-        angle, velocity, current = values[3], values[4], values[5]
+        angle, velocity, current = self._read_state(data)
         # Chained comparisons are False for NaN and out-of-range values alike: only then is the
         # guard asked to say which value is wrong.
         ok = (-MAX_ANGLE_RAD <= angle <= MAX_ANGLE_RAD and -MAX_VELOCITY_RAD_S <= velocity <= MAX_VELOCITY_RAD_S
@@ -110,7 +112,10 @@ class ControllerNode(Node):
             self._demand = msg
 
     def on_control_tick(self) -> None:
-        t_ns = clock_ns(self._clock_handle)
+        self.control_at(clock_ns(self._clock_handle))
+
+    def control_at(self, t_ns: int) -> None:
+        """The control instant at ROS time ``t_ns`` (what :meth:`on_control_tick` reads from the node's clock)."""
         changes = self.runtime.due(t_ns)
         if "u0_v" in changes:
             self.controller.retune(changes["u0_v"])

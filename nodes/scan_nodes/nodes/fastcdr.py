@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any
 
 ENCAPSULATION_LE = b"\x00\x01\x00\x00"
@@ -65,6 +66,7 @@ class _FixedRun:
     """Consecutive fixed-size primitives: one struct per possible start offset mod 8."""
 
     def __init__(self, kinds: list[str]) -> None:
+        self.kinds = tuple(kinds)
         self.count = len(kinds)
         self.structs: list[struct.Struct] = []
         for start in range(8):
@@ -161,6 +163,12 @@ class CdrCodec:
                     parts.append(f"_PADS[p{k}]")
                 parts.append(f"b{k}")
                 i += 1
+                tail = self._ops[k + 1 :]
+                if any(o == "sequence" for o, _ in tail) and all(o != "string" for o, _ in tail):
+                    # Everything after the last string in one struct, picked by the offset and
+                    # the sequences' lengths (the controller status: one pack instead of eight).
+                    parts.append(self._tail_lines(tail, k + 1, i, lines, env))
+                    break
             else:
                 env[f"_S{k}"] = arg
                 if static is not None:
@@ -187,26 +195,62 @@ class CdrCodec:
         exec("\n".join(lines), env)  # code generated from the message's own field list
         return env["encode"]
 
-    def _compile_decoder(self) -> Callable[[bytes], tuple]:
+    def _tail_lines(self, tail: list[tuple[str, Any]], k: int, i: int, lines: list[str], env: dict[str, Any]) -> str:
+        """Code packing ``tail`` (fixed runs and sequences, from value ``v{i}`` on, starting at
+        offset ``off``) with one struct per (offset mod 8, sequence lengths); the part's name."""
+        args: list[str] = []
+        lengths: list[str] = []
+        for op, arg in tail:
+            if op == "fixed":
+                args += [f"v{j}" for j in range(i, i + arg.count)]
+                i += arg.count
+            else:
+                lines.append(f"    n{i} = len(v{i})")
+                lengths.append(f"n{i}")
+                args += [f"n{i}", f"*v{i}"]
+                i += 1
+        env[f"_T{k}"] = {}
+        env[f"_tail{k}"] = partial(_tail_struct, tail, env[f"_T{k}"])
+        lines.append(f"    key = (off & 7, {', '.join(lengths)})")
+        lines.append(f"    st = _T{k}.get(key)")
+        lines.append("    if st is None:")
+        lines.append(f"        st = _tail{k}(key)")
+        lines.append(f"    b{k} = st.pack({', '.join(args)})")
+        return f"b{k}"
+
+    def _compile_decoder(self, wanted: Sequence[int] | None = None) -> Callable[[bytes], tuple]:
         """:meth:`decode` written out for a type without sequence fields, as
-        :meth:`_compile_encoder` does for ``encode`` (a test holds it to the generic loop)."""
+        :meth:`_compile_encoder` does for ``encode`` (a test holds it to the generic loop);
+        with ``wanted`` (flat field indices, increasing) the values of those fields only: the
+        others are skipped, a string by its length, and nothing after the last wanted is read."""
         env: dict[str, Any] = {"_HEAD": ENCAPSULATION_LE[:2], "_U32": struct.Struct("<I"), "_error": struct.error,
                                "_header_error": self._header_error, "_malformed": self._malformed}
         lines = ["def decode(data):", "    if data[:2] != _HEAD:", "        _header_error(data)", "    try:"]
         parts = []
         static: int | None = 0
+        last = len(self.names) - 1 if wanted is None else wanted[-1]
+        i = 0  # flat index of the op's first field
         for k, (op, arg) in enumerate(self._ops):
+            if i > last:
+                break
+            count = arg.count if op == "fixed" else 1
+            picked = list(range(count)) if wanted is None else [j - i for j in wanted if i <= j < i + count]
             if op == "fixed":
                 if static is not None:
                     env[f"_F{k}"] = arg.structs[static & 7]
-                    lines.append(f"        a{k} = _F{k}.unpack_from(data, {4 + static})")
+                    if picked:
+                        lines.append(f"        a{k} = _F{k}.unpack_from(data, {4 + static})")
                     static += arg.structs[static & 7].size
                 else:
                     env[f"_F{k}"] = arg.structs
                     env[f"_Z{k}"] = tuple(st.size for st in arg.structs)
-                    lines.append(f"        a{k} = _F{k}[off & 7].unpack_from(data, 4 + off)")
+                    if picked:
+                        lines.append(f"        a{k} = _F{k}[off & 7].unpack_from(data, 4 + off)")
                     lines.append(f"        off += _Z{k}[off & 7]")
-                parts.append(f"a{k}")
+                if len(picked) == count:
+                    parts.append(f"a{k}")
+                elif picked:
+                    parts.append(f"({''.join(f'a{k}[{j}], ' for j in picked)})")
             else:  # a string
                 if static is not None:
                     lines.append(f"        off = {static + -static % 4}")
@@ -214,12 +258,28 @@ class CdrCodec:
                 else:
                     lines.append("        off += -off % 4")
                 lines.append("        (n,) = _U32.unpack_from(data, 4 + off)")
-                lines.append(f"        a{k} = (bytes(data[off + 8 : off + 8 + n - 1]).decode(),)")
+                if picked:
+                    lines.append(f"        a{k} = (bytes(data[off + 8 : off + 8 + n - 1]).decode(),)")
+                    parts.append(f"a{k}")
                 lines.append("        off += 4 + n")
-                parts.append(f"a{k}")
+            i += count
         lines += ["    except _error as exc:", "        _malformed(exc)", f"    return {' + '.join(parts) or '()'}"]
         exec("\n".join(lines), env)  # code generated from the message's own field list
         return env["decode"]
+
+    def reader(self, names: Sequence[str]) -> Callable[[bytes], tuple]:
+        """A decoder of the fields ``names`` alone (in field order): what :meth:`decode` gives at
+        their positions, without building the other values (a node that reads three numbers of a
+        message skips its header's text). For types without sequence fields."""
+        if any(op == "sequence" for op, _ in self._ops):
+            raise CdrError(f"{self.msg_class.__name__}: a reader is compiled for types without sequence fields")
+        unknown = [name for name in names if name not in self.names]
+        if unknown:
+            raise CdrError(f"{self.msg_class.__name__} has no field {unknown[0]!r}; fields: {', '.join(self.names)}")
+        wanted = [self.names.index(name) for name in names]
+        if not wanted or wanted != sorted(set(wanted)):
+            raise CdrError(f"{self.msg_class.__name__}: a reader's fields must be given once each, in field order, got {tuple(names)}")
+        return self._compile_decoder(wanted)
 
     def _header_error(self, data: bytes) -> None:
         raise CdrError(f"{self.msg_class.__name__}: not little-endian CDR (header {bytes(data[:4]).hex()})")
@@ -357,6 +417,35 @@ def _sequence_bytes(arg: dict[Any, Any], offset: int, items: Sequence[Any]) -> t
         start = offset + pad + 4
         st = arg[key] = struct.Struct(f"<{pad}xI{-start % size}x{n}{code}")
     return st.pack(n, *items), offset + st.size
+
+
+def _tail_struct(tail: list[tuple[str, Any]], cache: dict[tuple[int, ...], struct.Struct],
+                 key: tuple[int, ...]) -> struct.Struct:
+    """The struct of fixed runs and sequences ``tail`` from offset ``key[0]`` (mod 8) with the
+    sequence lengths ``key[1:]``: each field aligned as :meth:`CdrCodec.encode_generic` aligns it."""
+    fmt, offset = "<", key[0]
+    lengths = iter(key[1:])
+    for op, arg in tail:
+        kinds = arg.kinds if op == "fixed" else ()
+        if op != "fixed":
+            pad = -offset % 4
+            fmt += "x" * pad + "I"
+            offset += pad + 4
+            n = next(lengths)
+            if n:
+                code, size = arg["element"]
+                pad = -offset % size
+                fmt += "x" * pad + f"{n}{code}"
+                offset += pad + n * size
+        for kind in kinds:
+            code, size = PRIMITIVES[kind]
+            pad = -offset % size
+            fmt += "x" * pad + code
+            offset += pad + size
+    found = struct.Struct(fmt)
+    if len(cache) < 256:  # a few lengths per sequence and 8 offsets
+        cache[key] = found
+    return found
 
 
 _CODECS: dict[type, CdrCodec] = {}

@@ -21,14 +21,15 @@ from scan_nodes.nodes.common import (
     Parameters,
     clock_ns,
     run_node,
+    with_time_given,
 )
 from scan_nodes.nodes.fastcdr import codec
 
 MAX_VOLTAGE_V = 200.0  # a command beyond this is a fault upstream, not a drive
 COMMAND = codec(MirrorCommand)
 STATE = codec(MirrorState)
-# The node reads and writes these messages as flat tuples by position (see fastcdr).
-COMMAND.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated"), complete=True, user="plant")
+READ_COMMAND = COMMAND.reader(("header.stamp.sec", "header.stamp.nanosec", "voltage"))  # what on_command uses, by name
+# The node writes its state as a flat tuple by position (see fastcdr).
 STATE.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "angle", "velocity",
                       "current", "voltage", "friction_torque", "stuck"), complete=True, user="plant")
 
@@ -59,10 +60,10 @@ class PlantNode(Node):
         # Raw bytes in and out through the fast codec (see fastcdr): same wire format.
         self.create_subscription(MirrorCommand, self._command_topic, self.on_command, GRAPH_QOS, raw=True)
         self.state_pub = self.create_publisher(MirrorState, f"{self.mirror}/state", GRAPH_QOS)
-        self.create_timer(self.period_s, self.on_tick)
+        self.create_timer(self.period_s, with_time_given(self.on_tick, self.tick_at))
 
     def on_command(self, data: bytes) -> None:
-        sec, nanosec, _frame, voltage, _saturated = COMMAND.decode(data)
+        sec, nanosec, voltage = READ_COMMAND(data)
         if -MAX_VOLTAGE_V <= voltage <= MAX_VOLTAGE_V or self.guard.check(
             self._command_topic, {"voltage [V]": (voltage, MAX_VOLTAGE_V)}
         ):
@@ -85,7 +86,10 @@ class PlantNode(Node):
             self.plant.step(self._held_v, (t_ns - t) * 1e-9)
 
     def on_tick(self) -> None:
-        t_ns = clock_ns(self._clock_handle)
+        self.tick_at(clock_ns(self._clock_handle))
+
+    def tick_at(self, t_ns: int) -> None:
+        """The tick at ROS time ``t_ns`` (what :meth:`on_tick` reads from the node's clock)."""
         last_ns = self._last_ns
         if last_ns is not None:
             if self._disturbed:  # held over the whole plant step, taken at its start

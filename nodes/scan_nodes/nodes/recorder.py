@@ -44,7 +44,7 @@ from scan_nodes.core.nodeparams import (
     recorded_topic_name,
 )
 from scan_nodes.core.topics import resolve_topic
-from scan_nodes.nodes.common import GRAPH_QOS, ParameterError, Parameters, run_node, with_receive_time
+from scan_nodes.nodes.common import GRAPH_QOS, ParameterError, Parameters, run_node, with_time_given
 
 RECORD_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -158,31 +158,24 @@ class RecorderNode(Node):
         """The subscription callback of ``topic``: stamp with the node's ROS time, write, count.
 
         It carries the same write with the time given (``callback.at_time(t_ns, data)``,
-        :func:`~scan_nodes.nodes.common.with_receive_time`): an engine that has just set this
+        :func:`~scan_nodes.nodes.common.with_time_given`): an engine that has just set this
         node's clock to ``t_ns`` delivers through it without reading the clock back."""
-        write = writer.topic_writer(topic)
-        counts = self.counts
+        write_at = writer.topic_writer(topic, also_count=self.counts)
         clock = self.get_clock().handle  # read directly: this runs for every message of the graph
         sink = self.sink
+        if sink is not None:
+            write, sink_write = write_at, sink.write
 
-        if sink is None:
-            def write_at(t_ns: int, data: bytes) -> None:
+            def write_at(t_ns: int, data: bytes | memoryview) -> None:
                 write(t_ns, data)
-                counts[topic] += 1
-        else:
-            sink_write = sink.write
-
-            def write_at(t_ns: int, data: bytes) -> None:
-                write(t_ns, data)
-                counts[topic] += 1
-                sink_write(topic, t_ns, data)
+                sink_write(topic, t_ns, bytes(data))
 
         def on_message(data: bytes) -> None:
             with clock:
                 t_ns = clock.get_now().nanoseconds
             write_at(t_ns, data)
 
-        return with_receive_time(on_message, write_at)
+        return with_time_given(on_message, write_at)
 
     def close(self) -> None:
         """Close the bag (idempotent) and report what was received."""

@@ -50,7 +50,7 @@ from rclpy.publisher import Publisher
 from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock
 
-from scan_nodes.nodes.common import GRAPH_QOS, RECEIVE_TIME_ATTRIBUTE
+from scan_nodes.nodes.common import GRAPH_QOS, TIME_GIVEN_ATTRIBUTE
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.sim.errors import GraphError, SimError
 from scan_nodes.sim.rclpy_internals import (
@@ -87,7 +87,7 @@ class _SubEntry:
     counted: bool = True  # the engine sees every publication of the topic (not so for UNCOUNTED_TOPICS)
     fast: bool = False  # tracked, single, counted and message-only: delivered by the step's own loop
     take: Any = None  # the rcl handle's take_message
-    at_time: Any = None  # the callback with the receive time given (nodes.common.with_receive_time), or None
+    at_time: Any = None  # the callback with the receive time given (nodes.common.with_time_given), or None
 
     def __post_init__(self) -> None:
         self.topic = self.box.topic
@@ -100,6 +100,7 @@ class _TimerEntry:
     timer: Timer
     next_ns: int = 0  # next call time on the simulated clock
     handle: Any = None  # the timer's rcl handle
+    at_time: Any = None  # the callback with the call time given (nodes.common.with_time_given), or None
 
     def __post_init__(self) -> None:
         self.handle = self.timer.handle
@@ -206,7 +207,9 @@ class LockstepExecutor(Executor):
             clock = e.node.get_clock()
             sim_time = isinstance(clock, ROSClock) and clock.ros_time_is_active
             for se in e.subscriptions:
-                se.at_time = getattr(se.box.callback, RECEIVE_TIME_ATTRIBUTE, None) if sim_time else None
+                se.at_time = getattr(se.box.callback, TIME_GIVEN_ATTRIBUTE, None) if sim_time else None
+            for te in e.timers:
+                te.at_time = getattr(te.timer.callback, TIME_GIVEN_ATTRIBUTE, None) if sim_time else None
             old_timers = {id(te.timer): te for te in e.timers}
             e.timers = [
                 old_timers.get(id(t)) or _TimerEntry(t, self._next_call_ns(t))
@@ -339,7 +342,10 @@ class LockstepExecutor(Executor):
                                 f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
                             )
                         handle.call_timer()
-                    te.timer.callback()
+                    if te.at_time is not None:
+                        te.at_time(t_ns)  # the clock was set to t_ns above
+                    else:
+                        te.timer.callback()
                     te.next_ns = t_ns + max(int(handle.time_until_next_call()), 1)
                 if next_ns is None or te.next_ns < next_ns:
                     next_ns = te.next_ns
