@@ -45,6 +45,7 @@ PARTS: tuple[tuple[str, str, str], ...] = (
     ("sim/engine.py", "counted", "engine: publication counting"),
     ("sim/engine.py", "*", "engine: visits and bookkeeping"),
     ("nodes/fastcdr.py", "*", "CDR codecs"),
+    ("<fastcdr ", "*", "CDR codecs"),  # the codecs' generated encoders and decoders
     ("nodes/plant.py", "*", "plant nodes"),
     ("core/stickslip.py", "*", "plant nodes"),
     ("core/_stickslip_kernel.py", "*", "plant nodes"),

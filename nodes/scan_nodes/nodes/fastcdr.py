@@ -127,9 +127,10 @@ class CdrCodec:
         args = ", ".join(f"v{i}" for i in range(n))
         lines = [
             "def encode(values):",
-            f"    if len(values) != {n}:",
+            "    try:",  # the unpacking checks the length (no len() call on the way of every message)
+            f"        {args}{',' if n == 1 else ''} = values",
+            "    except ValueError:",
             "        _length_error(values)",
-            f"    {args}{',' if n == 1 else ''} = values",
         ]
         parts = ["_ENC"]
         static: int | None = 0  # the offset while it is known without the values
@@ -192,7 +193,8 @@ class CdrCodec:
                 parts.append(f"b{k}")
                 i += 1
         lines.append(f"    return b''.join(({', '.join(parts)},))")
-        exec("\n".join(lines), env)  # code generated from the message's own field list
+        # Code generated from the message's own field list; named so that a profile shows whose it is.
+        exec(compile("\n".join(lines), f"<fastcdr {self.msg_class.__name__} encode>", "exec"), env)
         return env["encode"]
 
     def _tail_lines(self, tail: list[tuple[str, Any]], k: int, i: int, lines: list[str], env: dict[str, Any]) -> str:
@@ -264,7 +266,8 @@ class CdrCodec:
                 lines.append("        off += 4 + n")
             i += count
         lines += ["    except _error as exc:", "        _malformed(exc)", f"    return {' + '.join(parts) or '()'}"]
-        exec("\n".join(lines), env)  # code generated from the message's own field list
+        # Code generated from the message's own field list; named so that a profile shows whose it is.
+        exec(compile("\n".join(lines), f"<fastcdr {self.msg_class.__name__} decode>", "exec"), env)
         return env["decode"]
 
     def reader(self, names: Sequence[str]) -> Callable[[bytes], tuple]:

@@ -208,14 +208,14 @@ class LockstepExecutor(Executor):
             sim_time = isinstance(clock, ROSClock) and clock.ros_time_is_active
             for se in e.subscriptions:
                 se.at_time = getattr(se.box.callback, TIME_GIVEN_ATTRIBUTE, None) if sim_time else None
-            for te in e.timers:
-                te.at_time = getattr(te.timer.callback, TIME_GIVEN_ATTRIBUTE, None) if sim_time else None
             old_timers = {id(te.timer): te for te in e.timers}
             e.timers = [
                 old_timers.get(id(t)) or _TimerEntry(t, self._next_call_ns(t))
                 for t in e.node.timers
                 if t.clock.clock_type == ClockType.ROS_TIME
             ]
+            for te in e.timers:
+                te.at_time = getattr(te.timer.callback, TIME_GIVEN_ATTRIBUTE, None) if sim_time else None
             e.next_ns = min((te.next_ns for te in e.timers), default=0)
         for e in self._entries:
             for se in e.subscriptions:
