@@ -197,11 +197,12 @@ class _CheckedMcapWriter(McapWriter):
         if timestamp > chunk.message_end_time:
             chunk.message_end_time = timestamp
         bio = chunk.bio
-        chunk.msgs[connection.id].append((timestamp, bio.tell()))
-        # Message record: opcode 0x05, length, channel id, sequence 0, log and publish time.
-        bio.write(_MESSAGE_HEADER.pack(0x05, 22 + len(data), connection.id, 0, timestamp, timestamp))
-        bio.write(data)
-        if bio.tell() - self._definition_bytes >= self.chunk_size or (
+        start = bio.tell()
+        chunk.msgs[connection.id].append((timestamp, start))
+        # Message record: opcode 0x05, length, channel id, sequence 0, log and publish time (one write).
+        size = 22 + len(data)
+        bio.write(_MESSAGE_HEADER.pack(0x05, size, connection.id, 0, timestamp, timestamp) + data)
+        if start + 9 + size - self._definition_bytes >= self.chunk_size or (
             self.flush_interval_s is not None
             and time.monotonic() - self._chunk_opened_at >= self.flush_interval_s
         ):
@@ -622,10 +623,11 @@ class BagWriter:
             if timestamp_ns > chunk.message_end_time:
                 chunk.message_end_time = timestamp_ns
             bio = chunk.bio
-            chunk.msgs[cid].append((timestamp_ns, bio.tell()))
-            bio.write(pack(0x05, 22 + len(cdr), cid, 0, timestamp_ns, timestamp_ns))
-            bio.write(cdr)
-            if bio.tell() - storage._definition_bytes >= chunk_size or (
+            start = bio.tell()
+            chunk.msgs[cid].append((timestamp_ns, start))
+            size = 22 + len(cdr)
+            bio.write(pack(0x05, size, cid, 0, timestamp_ns, timestamp_ns) + cdr)  # one write: the record
+            if start + 9 + size - storage._definition_bytes >= chunk_size or (
                 interval is not None and time.monotonic() - storage._chunk_opened_at >= interval
             ):
                 storage.close_chunk()
