@@ -12,6 +12,7 @@ dynamic typing): a double stays a double, so an integer for it (``-p u0_v:=20`` 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
@@ -216,11 +217,33 @@ def set_stamp(header: Any, t_ns: int) -> None:
 
 def now_ns(node: Node) -> int:
     """The node's ROS time (simulated time under ``use_sim_time``) in nanoseconds."""
+    return clock_ns(node.get_clock().handle)
+
+
+def clock_ns(handle: Any) -> int:
+    """:func:`now_ns` from the rcl handle of a node's clock (``node.get_clock().handle``, read
+    once: a node keeps its clock for life), for a timer callback that asks it at every step."""
     # Clock.now() builds an rclpy Time object (a few microseconds, paid several times per
     # simulated step); reading the clock handle gives the same integer without it.
-    handle = node.get_clock().handle
     with handle:
         return handle.get_now().nanoseconds
+
+
+TIME_GIVEN_ATTRIBUTE = "at_time"
+
+
+def with_time_given(callback: Callable[..., None], at_time: Callable[..., None]) -> Callable[..., None]:
+    """``callback`` (a subscription's or timer's callback that reads the node's ROS time first)
+    marked with ``at_time(t_ns, *args)``: the same call with that time given.
+
+    rclpy's executors call the result as they would call ``callback`` (a ``functools.partial``
+    of it: no extra Python frame). An engine that sets the node's clock to ``t_ns`` itself right
+    before the call (the simulation's lockstep engine) may call ``result.at_time(t_ns, *args)``
+    instead: the same effect, without reading back the time it has just set (about 2 us a read;
+    the recorder stamps every message of the graph, the plants and controllers every tick)."""
+    marked = functools.partial(callback)
+    setattr(marked, TIME_GIVEN_ATTRIBUTE, at_time)
+    return marked
 
 
 def period_ns(period_s: float) -> int:

@@ -19,18 +19,23 @@ from scan_nodes.nodes.common import (
     GRAPH_QOS,
     InputGuard,
     Parameters,
-    now_ns,
+    clock_ns,
     run_node,
+    with_time_given,
 )
 from scan_nodes.nodes.fastcdr import codec
 
 MAX_VOLTAGE_V = 200.0  # a command beyond this is a fault upstream, not a drive
 COMMAND = codec(MirrorCommand)
 STATE = codec(MirrorState)
-# The node reads and writes these messages as flat tuples by position (see fastcdr).
-COMMAND.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "voltage", "saturated"), complete=True, user="plant")
+READ_COMMAND = COMMAND.reader(("header.stamp.sec", "header.stamp.nanosec", "voltage"))  # what on_command uses, by name
+# The node writes its state as a flat tuple by position (see fastcdr).
 STATE.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id", "angle", "velocity",
                       "current", "voltage", "friction_torque", "stuck"), complete=True, user="plant")
+
+
+def _stamp(item: tuple[int, float]) -> int:
+    return item[0]
 
 
 class PlantNode(Node):
@@ -47,6 +52,7 @@ class PlantNode(Node):
         self.disturbance = config.make_disturbance()
         self._disturbed = self.disturbance.active
         self.guard = InputGuard(self)
+        self._clock_handle = self.get_clock().handle  # read at every tick (clock_ns)
         self._held_v = 0.0  # at rest with u = 0 until the first command takes effect
         self._pending: list[tuple[int, float]] = []  # (stamp ns, voltage) not yet in effect
         self._last_ns: int | None = None
@@ -54,10 +60,10 @@ class PlantNode(Node):
         # Raw bytes in and out through the fast codec (see fastcdr): same wire format.
         self.create_subscription(MirrorCommand, self._command_topic, self.on_command, GRAPH_QOS, raw=True)
         self.state_pub = self.create_publisher(MirrorState, f"{self.mirror}/state", GRAPH_QOS)
-        self.create_timer(self.period_s, self.on_tick)
+        self.create_timer(self.period_s, with_time_given(self.on_tick, self.tick_at))
 
     def on_command(self, data: bytes) -> None:
-        sec, nanosec, _frame, voltage, _saturated = COMMAND.decode(data)
+        sec, nanosec, voltage = READ_COMMAND(data)
         if -MAX_VOLTAGE_V <= voltage <= MAX_VOLTAGE_V or self.guard.check(
             self._command_topic, {"voltage [V]": (voltage, MAX_VOLTAGE_V)}
         ):
@@ -68,7 +74,8 @@ class PlantNode(Node):
         t = t_from_ns
         pending = self._pending
         if pending:
-            pending.sort(key=lambda item: item[0])
+            if len(pending) > 1:  # one command per period is the rule: nothing to order
+                pending.sort(key=_stamp)
             while pending and pending[0][0] < t_ns:
                 stamp, volts = pending.pop(0)
                 if stamp > t:
@@ -79,18 +86,20 @@ class PlantNode(Node):
             self.plant.step(self._held_v, (t_ns - t) * 1e-9)
 
     def on_tick(self) -> None:
-        t_ns = now_ns(self)
+        self.tick_at(clock_ns(self._clock_handle))
+
+    def tick_at(self, t_ns: int) -> None:
+        """The tick at ROS time ``t_ns`` (what :meth:`on_tick` reads from the node's clock)."""
         last_ns = self._last_ns
         if last_ns is not None:
             if self._disturbed:  # held over the whole plant step, taken at its start
                 self.plant.disturbance_nm = self.disturbance.torque(last_ns)
             self._integrate(last_ns, t_ns)
         self._last_ns = t_ns
-        plant = self.plant
+        angle, velocity, current, friction_torque, stuck = self.plant.outputs()
         sec, nanosec = divmod(t_ns, 1_000_000_000)
         self.state_pub.publish(STATE.encode((
-            sec, nanosec, self.mirror, plant.angle, plant.velocity, plant.current,
-            self._held_v, plant.friction_torque, plant.stuck,
+            sec, nanosec, self.mirror, angle, velocity, current, self._held_v, friction_torque, stuck,
         )))
 
 
