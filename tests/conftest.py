@@ -61,22 +61,11 @@ requires_ros = pytest.mark.skipif(not ros_available(), reason="needs the built w
 
 
 def held_by_a_live_process(name: str) -> bool:
-    """Fast DDS holds an flock on a segment's ``_el`` file for as long as its owner lives."""
-    import fcntl
+    """Whether a live process holds the /dev/shm file ``name`` (Fast DDS's lock: the package's check)."""
+    from scan_nodes.sim.shm import SHM_DIR
+    from scan_nodes.sim.shm import held_by_a_live_process as held
 
-    try:
-        fd = os.open(f"/dev/shm/{name}", os.O_RDWR)
-    except OSError:
-        return True  # gone or not ours to open: not a leak of this test
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        return True
-    else:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        return False
-    finally:
-        os.close(fd)
+    return held(SHM_DIR / name)
 
 
 # --- helpers shared by the test modules (``from conftest import ...``) -------------------------
@@ -97,6 +86,24 @@ def folder_state(folder: Path) -> list[tuple[str, int, int]]:
                   for p in [folder, *folder.rglob("*")])
 
 
+def shm_files_locked_by(pids: set[int]) -> set[str]:
+    """The /dev/shm files (Fast DDS's ``*_el`` lock files) on which one of ``pids`` holds a flock:
+    Fast DDS holds one on each of its segments' and ports' lock files while the owner lives."""
+    inodes = set()
+    for line in Path("/proc/locks").read_text().splitlines():
+        fields = line.split()
+        if len(fields) >= 6 and fields[1] == "FLOCK" and fields[4].isdigit() and int(fields[4]) in pids:
+            inodes.add(int(fields[5].rsplit(":", 1)[1]))
+    found = set()
+    for entry in Path("/dev/shm").iterdir():
+        try:
+            if entry.stat().st_ino in inodes:
+                found.add(entry.name)
+        except OSError:
+            pass
+    return found
+
+
 def serialised(count: int) -> list[tuple[str, int, bytes]]:
     """``count`` sample messages of every scanner topic as (topic, bag time, CDR bytes)."""
     from scan_nodes.bag import SCAN_TOPICS, scanner_typestore
@@ -105,3 +112,43 @@ def serialised(count: int) -> list[tuple[str, int, bytes]]:
     typestore = scanner_typestore()
     return [(s.topic, s.timestamp_ns, bytes(typestore.serialize_cdr(s.message, SCAN_TOPICS[s.topic])))
             for s in sample_stream(count)]
+
+
+# --- how the parallel suite shares its tests out (``./scanner test``: ``--dist loadgroup``) -----
+
+# The files whose tests take longest (runs of node processes, studies on clusters, signals),
+# longest first. Their groups start first, so that the last group handed to a worker is a short
+# one and no worker idles while another finishes a long file (with the files in name order, one
+# long file started last bounds the whole suite). An order of work, not a bound on any test.
+LONGEST_FIRST = (
+    "test_study_dask.py",
+    "test_concurrent_runs.py",
+    "test_graph_interruption.py",
+    "test_replay_into.py",
+    "test_graph_foreign.py",
+    "test_testing_plugin.py",
+    "test_study_sensing.py",
+    "test_foxglove_live.py",
+    "test_graph_reference.py",
+    "test_analyze.py",
+    "test_study_engines.py",
+    "test_graph_multiprocess.py",
+    "test_executables.py",
+)
+
+
+def xdist_group_of(item: pytest.Item) -> str:
+    """The group ``item`` runs in: the one its test names (``@pytest.mark.xdist_group``; a long
+    file splits itself so that its parts go to different workers), else its file, so that a
+    module-scoped run is made once, on the one worker that runs the file."""
+    names = sorted(str(m.args[0] if m.args else m.kwargs["name"]) for m in item.iter_markers("xdist_group"))
+    return "_".join(names) if names else item.path.name
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(xdist_group_of(item)))
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    # Stable: a group's tests keep their order, the files outside the list their collection order.
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))

@@ -46,7 +46,8 @@ def test_a_path_outside_the_checkout_gets_pytests_own_root(root: Path, tmp_path_
 
 def test_the_project_suite_runs_on_one_worker_per_core(root: Path) -> None:
     cmd = command(["-q"], root)
-    assert cmd[cmd.index("-n") + 1] == "auto" and cmd[cmd.index("--dist") + 1] == "loadfile"
+    assert cmd[cmd.index("-n") + 1] == "auto" and cmd[cmd.index("--dist") + 1] == "loadgroup"
+    assert "--no-loadscope-reorder" in cmd  # the suite's order (longest files first), not xdist's
 
 
 @pytest.mark.parametrize("choice", [["-n", "0"], ["-n2"], ["--numprocesses=3"], ["-p", "no:xdist"]])

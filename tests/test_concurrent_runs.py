@@ -1,13 +1,14 @@
 """Simultaneous runs cannot disturb each other, whatever ROS settings the user's shell holds.
 
-Two and four ``./scanner sim`` commands (as a user starts them) are started at once, in one
+Four ``./scanner sim`` commands (as a user starts them) are started at once, in one
 process each and with ``--processes``, under ``ROS_LOCALHOST_ONLY=1``, under ``ROS_DOMAIN_ID=7``
 and in a clean environment. Every bag must equal a solo run's value for value (the solver's
 wall-clock ``solve_time`` aside): a plant that integrated another run's commands, or a recorder
 that took another run's states, would differ at once (the loop chatters: section 7.2, 0.1 ms).
 Before runs were isolated, two in-process runs under ``ROS_LOCALHOST_ONLY=1`` recorded each
 other's ``/small/state`` messages, and two ``--processes`` runs under ``ROS_DOMAIN_ID=7`` shared
-one domain.
+one domain. Four runs at once hold every pair of runs at once (the same commands), so two at
+once is not run on its own: a pair that disturbed each other would do so among the four.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from test_graph_determinism import differences
 pytestmark = requires_ros
 
 SCENARIO, DURATION_S = "section7.2", 0.05  # 501 steps of 0.1 ms: stepping overlaps in every group
+RUNS = 4
 USER_SETTINGS = {
     "localhost_only": {"ROS_LOCALHOST_ONLY": "1"},
     "domain_7": {"ROS_DOMAIN_ID": "7"},
@@ -51,15 +53,16 @@ def solo(tmp_path_factory: pytest.TempPathFactory):
     return load_bag(bag)
 
 
-@pytest.mark.parametrize("processes", [False, True], ids=["in_process", "processes"])
+# The two engines as two groups of the parallel suite (two workers, each with its own solo run).
+@pytest.mark.parametrize("processes", [pytest.param(False, id="in_process", marks=pytest.mark.xdist_group("concurrent_in_process")),
+                                       pytest.param(True, id="processes", marks=pytest.mark.xdist_group("concurrent_processes"))])
 @pytest.mark.parametrize("settings", sorted(USER_SETTINGS))
-@pytest.mark.parametrize("runs", [2, 4])
 def test_simultaneous_runs_each_record_the_solo_runs_values(repo: Path, tmp_path: Path, solo, processes: bool,
-                                                            settings: str, runs: int) -> None:
+                                                            settings: str) -> None:
     from scan_nodes.bag import load_bag
 
     env = user_environment(USER_SETTINGS[settings])
-    bags = [tmp_path / f"run{i}" for i in range(runs)]
+    bags = [tmp_path / f"run{i}" for i in range(RUNS)]
     command = [str(repo / "scanner"), "sim", "--scenario", SCENARIO, "--duration", str(DURATION_S), "--no-analysis"]
     procs = [subprocess.Popen([*command, *(["--processes"] if processes else []), "--bag", str(bag)], env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for bag in bags]

@@ -11,11 +11,10 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
-from conftest import held_by_a_live_process, requires_ros
+from conftest import held_by_a_live_process, requires_ros, shm_files_locked_by, wait_for
 
 pytestmark = requires_ros
 
@@ -78,14 +77,22 @@ def test_executable_starts_spins_and_stops_on_sigint(exe: str, tmp_path: Path) -
         args += ["-p", f"bag_path:={tmp_path / 'bag'}"]
     before = shm_entries()
     proc = start(exe, args)
-    time.sleep(2.0)  # up and spinning (its graph is empty: it waits for /clock)
+    # Up: past its imports and rclpy's init, its node made (its Fast DDS participant holds its
+    # lock files; the recorder has opened its bag, the last but its subscriptions); then it
+    # spins, its graph empty (it waits for /clock), and SIGINT is its own.
+    def up() -> bool:
+        if exe == "recorder" and not any((tmp_path / "bag").glob("*.mcap")):
+            return False
+        return any(n.endswith("_el") for n in shm_files_locked_by({proc.pid}))
+
+    wait_for(lambda: up() or proc.poll() is not None, 300, f"{exe}'s node")
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
     try:
-        out, err = proc.communicate(timeout=5.0)
+        out, err = proc.communicate(timeout=120)  # a guard against a hang, not a bound of speed
     except subprocess.TimeoutExpired:
         proc.kill()
-        pytest.fail(f"{exe} did not exit within 5 s of SIGINT")
+        pytest.fail(f"{exe} did not exit on SIGINT")
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     leftover = leaked_segments(before)

@@ -16,7 +16,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -117,6 +116,14 @@ def test_local_cluster_has_the_workers_asked_for() -> None:
         assert len({w["host"] + str(w.get("pid", w["id"])) for w in workers}) == 2
 
 
+def scheduler_address(file: Path) -> str | None:
+    """The address in a scheduler file, None until the file holds it whole."""
+    try:
+        return json.loads(file.read_text())["address"]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
 class Cluster:
     """A ``dask scheduler`` and workers, each its own process, started with ``./scanner dask``."""
 
@@ -128,9 +135,8 @@ class Cluster:
         file = folder / "scheduler.json"
         self.scheduler = self._start(["dask", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                                       "--scheduler-file", str(file)], "scheduler")
-        wait_for(lambda: file.exists() and file.stat().st_size > 0, 60, "the scheduler's address")
-        time.sleep(0.2)  # the file is written in one go, but let it be complete
-        self.address = json.loads(file.read_text())["address"]
+        wait_for(lambda: scheduler_address(file) is not None, 60, "the scheduler's address")
+        self.address = scheduler_address(file)
 
     def _start(self, args: list[str], name: str) -> subprocess.Popen:
         log = open(self.folder / f"{name}.log", "w")
@@ -152,10 +158,11 @@ class Cluster:
             client.wait_for_workers(n, timeout=120)
 
     def stop(self) -> None:
+        # The workers first, each to its end, then the scheduler: a worker told to close while
+        # its scheduler closes too waits on it (its close cancelled) until it is killed.
         for process in reversed(self.processes):
             if process.poll() is None:
                 process.terminate()
-        for process in reversed(self.processes):
             try:
                 process.wait(timeout=20)
             except subprocess.TimeoutExpired:
@@ -241,14 +248,9 @@ def test_a_lost_scheduler_stops_the_study_and_resume_completes_it(plan, referenc
     assert same_table(out / "results.parquet", reference)
 
 
-def descendants(pid: int) -> list[int]:
-    """Every process below ``pid`` (the local cluster's workers and their helpers)."""
-    import psutil
-
-    try:
-        return [c.pid for c in psutil.Process(pid).children(recursive=True)]
-    except psutil.NoSuchProcess:
-        return []
+# The studies stopped by signals (each its own ``./scanner study`` and local cluster) as a group of
+# their own in the parallel suite: another worker takes them while one runs the tests above.
+SIGNALLED_STUDIES = pytest.mark.xdist_group("study_dask_signals")
 
 
 def interrupt_mid_study(run: subprocess.Popen, table: Path, send) -> tuple[str, str]:
@@ -258,7 +260,9 @@ def interrupt_mid_study(run: subprocess.Popen, table: Path, send) -> tuple[str, 
     workers go on; the study's output."""
     wait_for(lambda: rows_done(table) >= 2 or run.poll() is not None, 900, "the first points")
     assert run.poll() is None, run.communicate()
-    workers = descendants(run.pid)
+    from scan_nodes.sim.proctree import descendants
+
+    workers = descendants(run.pid)  # the local cluster's workers and their helpers
     for pid in workers:
         os.kill(pid, signal.SIGSTOP)
     try:
@@ -272,6 +276,7 @@ def interrupt_mid_study(run: subprocess.Popen, table: Path, send) -> tuple[str, 
     return run.communicate(timeout=120)
 
 
+@SIGNALLED_STUDIES
 def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study_file: Path, reference: Path,
                                                                           tmp_path: Path) -> None:
     out = tmp_path / "out"
@@ -290,7 +295,8 @@ def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study
     assert "--resume" in stderr.strip().splitlines()[-1]
     assert (out / "summary.md").read_text().count("INCOMPLETE") == 1
 
-    again = subprocess.run(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--resume"],
+    # The rest on one worker (a cluster of one starts in half the time of two on two cores).
+    again = subprocess.run(CLI + ["study", str(study_file), "--out", str(out), "--workers", "1", "--resume"],
                            capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     assert "from before" in again.stderr or interrupted_rows == POINTS
@@ -305,6 +311,7 @@ def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study
     assert table.read_bytes() == before
 
 
+@SIGNALLED_STUDIES
 def test_sigint_to_the_process_group_of_a_study_started_in_the_background_stops_it(study_file: Path, reference: Path,
                                                                                   tmp_path: Path) -> None:
     """``setsid ./scanner study ... &`` from a script (SIGINT ignored on entry), then SIGINT to its
@@ -324,16 +331,19 @@ def test_sigint_to_the_process_group_of_a_study_started_in_the_background_stops_
     assert "Traceback" not in stderr and "Exception ignored" not in stderr, stderr
     assert "interrupted:" in stderr.strip().splitlines()[-1]
     assert 2 <= rows_done(table) < POINTS
-    again = subprocess.run(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--resume"],
+    # The rest on one worker (a cluster of one starts in half the time of two on two cores).
+    again = subprocess.run(CLI + ["study", str(study_file), "--out", str(out), "--workers", "1", "--resume"],
                            capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     assert same_table(table, reference)
 
 
+@SIGNALLED_STUDIES
 def test_sigterm_stops_a_study_with_143(study_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     table = out / "results.parquet"
-    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--write-every", "0"],
+    # One worker: SIGTERM goes to the study's process, which stops its cluster whatever its size.
+    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "1", "--write-every", "0"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         stdout, stderr = interrupt_mid_study(run, table, lambda: run.send_signal(signal.SIGTERM))

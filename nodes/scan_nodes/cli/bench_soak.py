@@ -60,24 +60,10 @@ def _rss_mb(pid: int) -> float | None:
 
 def _workers(pid: int) -> list[int]:
     """The processes below ``pid`` (the local cluster's workers), the resource tracker left out."""
-    children: dict[int, list[int]] = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-            children.setdefault(ppid, []).append(int(entry.name))
-    found, todo = [], list(children.get(pid, []))
-    while todo:
-        child = todo.pop()
-        todo += children.get(child, [])
-        try:
-            if b"resource_tracker" not in Path(f"/proc/{child}/cmdline").read_bytes():
-                found.append(child)
-        except OSError:
-            continue
-    return found
+    from scan_nodes.sim.proctree import command_line, descendants
+
+    return [child for child in descendants(pid)
+            if (args := command_line(child)) and not any(b"resource_tracker" in a for a in args)]
 
 
 def segment(cmd: list[str], table: Path, stop_after: int | None) -> dict[str, Any]:

@@ -1,7 +1,8 @@
 """``./scanner test [PATH ...] [pytest args]``: pytest in the set-up environment.
 
 Without a path it runs the project's suite in ``tests/``, in parallel: one pytest-xdist worker
-per core (``-n auto``; each worker is its own session on its own reserved ROS domain, and every
+per core (``-n auto``, ``--dist loadgroup``: a file's tests on one worker unless the file
+splits itself into groups; each worker is its own session on its own reserved ROS domain, and every
 run the tests make is hermetic, so workers never see each other). ``-n 0`` runs it in one
 process; given paths run in one process unless ``-n`` is given. A path outside the checkout (a user's
 own tests, with ``pytest_plugins = ["scan_nodes.testing"]`` in their conftest) runs with
@@ -47,8 +48,10 @@ def pytest_command(args: list[str], root: Path) -> list[str]:
     options = ["-p", "no:cacheprovider"]
     if not paths:
         if not _names_workers(args):
-            # A file's tests stay on one worker: its module-scoped runs are made once.
-            options += ["-n", "auto", "--dist", "loadfile"]
+            # A group's tests stay on one worker (a file's, unless a long file splits itself:
+            # tests/conftest.py), so its module-scoped runs are made once; groups start in the
+            # suite's order (longest files first), not xdist's order by count of tests.
+            options += ["-n", "auto", "--dist", "loadgroup", "--no-loadscope-reorder"]
         args.append(str(root / "tests"))
     if all(_inside(p, root) for p in paths):
         options += ["--rootdir", str(root)]

@@ -149,10 +149,17 @@ class RecorderNode(Node):
         self.bag_path = bag_path
         self.counts = dict.fromkeys(self.topics, 0)
         self.sink = sink
-        if sink is not None:
-            sink.open({t: (msgtype, writer.schema_text(t)) for t, msgtype in self.topics.items()})
-        for topic, msgtype in self.topics.items():
-            self.create_subscription(message_class(msgtype), topic, self._writer_for(topic, writer), RECORD_QOS, raw=True)
+        try:
+            if sink is not None:
+                sink.open({t: (msgtype, writer.schema_text(t)) for t, msgtype in self.topics.items()})
+            for topic, msgtype in self.topics.items():
+                self.create_subscription(message_class(msgtype), topic, self._writer_for(topic, writer), RECORD_QOS,
+                                         raw=True)
+        except BaseException:
+            # Stopped while starting (SIGINT shuts rclpy's context down under the half-built node,
+            # which its main never gets to close): the bag it opened is closed, not left open.
+            self.close()
+            raise
 
     def _writer_for(self, topic: str, writer: BagWriter):
         write = writer.write

@@ -35,7 +35,7 @@ def snapshot(directory: Path = SHM_DIR) -> frozenset[str]:
         return frozenset()
 
 
-def _held(path: Path) -> bool:
+def held_by_a_live_process(path: Path) -> bool:
     """True when a live process holds the lock file at ``path`` (or it cannot be checked)."""
     try:
         fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
@@ -67,7 +67,7 @@ def remove_left_by_dead_nodes(before: Iterable[str], exit_codes: Mapping[str, in
     known = set(before)
     removed: list[str] = []
     for name in sorted(snapshot(directory) - known):
-        if not _LOCK.fullmatch(name) or _held(directory / name):
+        if not _LOCK.fullmatch(name) or held_by_a_live_process(directory / name):
             continue
         for file in _files_of(name):
             try:
