@@ -92,12 +92,18 @@ def test_threshold_is_the_first_value_from_which_every_finer_one_is_within() -> 
     assert {a["from"] for a in threshold_answers(study, rows)} == {None}
 
 
-@requires_ros
-def test_the_sensing_study_spans_the_issues_design_space() -> None:
+@pytest.fixture(scope="module")
+def sensing_plan():
+    """The shipped sensing study, checked once for the tests of this file (its many points)."""
     from scan_nodes.study.check import check_study
     from scan_nodes.study.spec import load_study
 
-    plan = check_study(load_study("sensing"), "core")
+    return check_study(load_study("sensing"), "core")
+
+
+@requires_ros
+def test_the_sensing_study_spans_the_issues_design_space(sensing_plan) -> None:
+    plan = sensing_plan
     study = plan.study
     assert study.base == "section7.2-sensed" and study.monte_carlo is not None and study.monte_carlo.samples == 8
     seen = set()
@@ -117,12 +123,10 @@ def test_the_sensing_study_spans_the_issues_design_space() -> None:
 
 
 @requires_ros
-def test_a_sensing_point_has_every_metric_the_study_names(tmp_path: Path) -> None:
-    from scan_nodes.study.check import check_study
+def test_a_sensing_point_has_every_metric_the_study_names(sensing_plan, tmp_path: Path) -> None:
     from scan_nodes.study.run import PointTask, run_point
-    from scan_nodes.study.spec import load_study
 
-    plan = check_study(load_study("sensing"), "core")
+    plan = sensing_plan
     point = plan.points[0]
     row = run_point(PointTask(point.id, plan.study.base, point.overrides(plan.study.fixed), 0.6, "core"))
     assert row["status"] == "ok", row["error"]
