@@ -6,10 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from conftest import serialised
 
-from scan_nodes.bag import SCAN_TOPICS, BagError, BagReader, BagWriter, scanner_typestore
+from scan_nodes.bag import SCAN_TOPICS, BagError, BagReader, BagWriter
 from scan_nodes.bag.reader import RawMessageFeed
-from scan_nodes.bag.samples import sample_stream
 
 COUNT = 300
 LANES = (["/large/state", "/large/command"], ["/small/state"], ["/scan/point", "/large/demand"])
@@ -17,11 +17,10 @@ LANES = (["/large/state", "/large/command"], ["/small/state"], ["/scan/point", "
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    typestore = scanner_typestore()
     path = tmp_path_factory.mktemp("feed") / "bag"
     with BagWriter(path, SCAN_TOPICS, chunk_size=4096, flush_interval_s=None) as writer:
-        for s in sample_stream(COUNT):
-            writer.write(s.topic, s.timestamp_ns, bytes(typestore.serialize_cdr(s.message, SCAN_TOPICS[s.topic])))
+        for record in serialised(COUNT):
+            writer.write(*record)
     return path
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 import zstandard
+from conftest import serialised
 from mcap.reader import make_reader
 from mcap.records import Chunk, DataEnd, Message
 from mcap.stream_reader import (
@@ -35,7 +36,6 @@ from scan_nodes.bag import (
     scanner_typestore,
     verify_mcap,
 )
-from scan_nodes.bag.samples import sample_stream
 from scan_nodes.cli.bag import main as bag_main
 
 COUNT = 800
@@ -43,11 +43,7 @@ FOOTER_AND_MAGIC = 1 + 8 + 20 + 8
 
 
 def records(count: int = COUNT) -> list[tuple[str, int, bytes]]:
-    typestore = scanner_typestore()
-    return [
-        (s.topic, s.timestamp_ns, bytes(typestore.serialize_cdr(s.message, SCAN_TOPICS[s.topic])))
-        for s in sample_stream(count)
-    ]
+    return serialised(count)
 
 
 def write_bag(path: Path, compression: str = "none") -> Path:

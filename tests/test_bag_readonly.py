@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from conftest import folder_state, requires_ros
+from conftest import folder_state, requires_ros, serialised
 
 import scan_nodes.bag.writer as writer_module
 from scan_nodes.bag import (
@@ -30,10 +30,8 @@ from scan_nodes.bag import (
     load_bag,
     recovered_copy,
     repair_bag,
-    scanner_typestore,
     verify_mcap,
 )
-from scan_nodes.bag.samples import sample_stream
 from scan_nodes.cli.bag import main as bag_main
 
 COUNT = 500
@@ -68,13 +66,11 @@ def writes(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
 
 @pytest.fixture(scope="module")
 def intact(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    typestore = scanner_typestore()
     bag = tmp_path_factory.mktemp("readonly") / "run"
     with BagWriter(bag, SCAN_TOPICS, chunk_size=4096, flush_interval_s=None,
                    run_metadata={"scenario": "s"}) as writer:
-        for s in sample_stream(COUNT):
-            writer.write(s.topic, s.timestamp_ns,
-                         bytes(typestore.serialize_cdr(s.message, SCAN_TOPICS[s.topic])))
+        for record in serialised(COUNT):
+            writer.write(*record)
     return bag
 
 

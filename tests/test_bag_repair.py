@@ -17,6 +17,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from conftest import serialised
 from mcap.reader import make_reader
 from ruamel.yaml import YAML
 
@@ -42,11 +43,7 @@ NODES_DIR = Path(__file__).resolve().parents[1] / "nodes"
 @pytest.fixture(scope="module")
 def written(tmp_path_factory: pytest.TempPathFactory):
     """An intact bag with small chunks, its records, chunk ends and messages per chunk end."""
-    typestore = scanner_typestore()
-    records = [
-        (s.topic, s.timestamp_ns, bytes(typestore.serialize_cdr(s.message, SCAN_TOPICS[s.topic])))
-        for s in sample_stream(COUNT)
-    ]
+    records = serialised(COUNT)
     flushed: list[int] = []
     path = tmp_path_factory.mktemp("repair") / "run"
     with BagWriter(path, SCAN_TOPICS, chunk_size=4096, flush_interval_s=None,
