@@ -64,6 +64,28 @@ def start(exe: str, args: list[str]) -> subprocess.Popen:
     )
 
 
+def wait_for_subscriptions_of(node_name: str, proc: subprocess.Popen) -> None:
+    """Until the ROS graph shows a subscription of ``node_name`` (seen by a probe node here)."""
+    import rclpy
+    from rclpy.node import NodeNameNonExistentError
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        probe = rclpy.create_node("probe_of_the_executables", context=context)
+
+        def subscribed() -> bool:
+            try:
+                return bool(probe.get_subscriber_names_and_types_by_node(node_name, "/"))
+            except NodeNameNonExistentError:
+                return False  # not discovered yet
+
+        wait_for(lambda: subscribed() or proc.poll() is not None, 300, f"the subscriptions of {node_name}")
+        probe.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
 @pytest.mark.parametrize("exe", sorted(EXECUTABLES))
 def test_executable_resolves_like_ros2_run(exe: str) -> None:
     path = executable_path(exe)
@@ -78,14 +100,12 @@ def test_executable_starts_spins_and_stops_on_sigint(exe: str, tmp_path: Path) -
     before = shm_entries()
     proc = start(exe, args)
     # Up: past its imports and rclpy's init, its node made (its Fast DDS participant holds its
-    # lock files; the recorder has opened its bag, the last but its subscriptions); then it
-    # spins, its graph empty (it waits for /clock), and SIGINT is its own.
-    def up() -> bool:
-        if exe == "recorder" and not any((tmp_path / "bag").glob("*.mcap")):
-            return False
-        return any(n.endswith("_el") for n in shm_files_locked_by({proc.pid}))
-
-    wait_for(lambda: up() or proc.poll() is not None, 300, f"{exe}'s node")
+    # lock files); then it spins, its graph empty (it waits for /clock), and SIGINT is its own.
+    wait_for(lambda: any(n.endswith("_el") for n in shm_files_locked_by({proc.pid})) or proc.poll() is not None,
+             300, f"{exe}'s node")
+    if exe == "recorder":
+        # Its bag open: it subscribes once the bag is open, and closes the bag from then on.
+        wait_for_subscriptions_of(f"test_{exe}", proc)
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
     try:
