@@ -118,8 +118,9 @@ def serialised(count: int) -> list[tuple[str, int, bytes]]:
 
 # The files whose tests take longest (runs of node processes, studies on clusters, signals),
 # longest first. Their groups start first, so that the last group handed to a worker is a short
-# one and no worker idles while another finishes a long file (with the files in name order, one
-# long file started last bounds the whole suite). An order of work, not a bound on any test.
+# one and no worker idles while another finishes a long file (in xdist's own order, files with
+# the most tests first, these few-test files started last and bounded the whole suite). An order
+# of work, not a bound on any test; a file missing here runs after them, in collection order.
 LONGEST_FIRST = (
     "test_study_dask.py",
     "test_concurrent_runs.py",
