@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import json
 import math
 import re
@@ -155,10 +156,17 @@ def param(default: Any, description: str, *,
 
 def declared(cls: type, names: Iterable[str] | None = None) -> tuple[Param, ...]:
     """The parameters the fields of dataclass ``cls`` declare (those named in ``names`` if given, in that order)."""
-    found = {f.name: f.metadata[_METADATA_KEY].renamed(f.name) for f in dataclasses.fields(cls) if _METADATA_KEY in f.metadata}
+    found = _declared_by_name(cls)
     if names is None:
         return tuple(found.values())
     return tuple(found[n] for n in names)
+
+
+@functools.cache
+def _declared_by_name(cls: type) -> dict[str, Param]:
+    # Once per class: every configuration checks itself against its declarations when built
+    # (check_declared), thousands of times in a study's check, and a class's fields do not change.
+    return {f.name: f.metadata[_METADATA_KEY].renamed(f.name) for f in dataclasses.fields(cls) if _METADATA_KEY in f.metadata}
 
 
 # Longest text of a value a message repeats: a value of a megabyte is not echoed whole.

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import cached_property, reduce
+from functools import cache, cached_property, reduce
 from typing import Any
 
 from scan_nodes.core.actuator import MIRRORS
@@ -86,8 +86,12 @@ def node_mirror(name: str) -> str | None:
     return prefix if prefix in MIRRORS and name.endswith(MIRROR_NODE_SUFFIXES) else None
 
 
+@cache
 def _table(name: str) -> tuple[Param, ...]:
-    """Every parameter of graph node ``name``; a mirror's node defaults to the mirror its name says."""
+    """Every parameter of graph node ``name``; a mirror's node defaults to the mirror its name says.
+
+    Built once per node (the declared table does not change while a program runs): a study checks
+    thousands of runs, each of which would otherwise rebuild every node's table."""
     mirror = node_mirror(name)
     params = node_params(node_kind(name), mirror)
     return tuple(p.with_default(mirror) if mirror is not None and p.name == "mirror" else p for p in params)
@@ -98,8 +102,34 @@ def graph_params(name: str) -> tuple[Param, ...]:
     return tuple(p for p in _table(name) if not p.set_by_runner)
 
 
+# Checked nodes by (name, given values): the check is a pure function of them, and a study's
+# points share most of their nodes' values (a grid over two controllers' u0_v leaves every other
+# node as the base has it), so each distinct node configuration is checked once per process.
+_CHECKED_NODES: dict[tuple[str, tuple[tuple[str, type, str], ...]], dict[str, Any]] = {}
+CHECKED_NODES_KEPT = 4096
+
+
+def _value_key(value: Any) -> tuple[type, str]:
+    # The type and repr, not the value: 1, 1.0 and True are equal keys of a dict, and so are 0.0
+    # and -0.0, but a node may be given any of them (and refuse some).
+    return type(value), repr(value)
+
+
 def _check_node(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
-    """Every parameter of node ``name`` (given or default), checked; ``auto`` leads kept."""
+    """Every parameter of node ``name`` (given or default), checked; ``auto`` leads kept.
+
+    A copy of the checked values: each distinct ``(name, given)`` is checked once (see above)."""
+    key = (name, tuple((k, *_value_key(v)) for k, v in given.items()))
+    found = _CHECKED_NODES.get(key)
+    if found is None:
+        found = _check_node_uncached(name, given)
+        if len(_CHECKED_NODES) >= CHECKED_NODES_KEPT:
+            _CHECKED_NODES.clear()
+        _CHECKED_NODES[key] = found
+    return dict(found)
+
+
+def _check_node_uncached(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
     table = {p.name: p for p in _table(name)}
     values: dict[str, Any] = {}
     for key, value in given.items():

@@ -15,6 +15,7 @@ in YAML 1.1 readers alike (:func:`scan_nodes.core.params.format_value`).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -95,8 +96,14 @@ def parse_param_yaml(text: str, source: str = "<text>") -> dict[str, dict[str, A
     return nodes
 
 
+# Parsed files by (path, text): a study resolves its base file once a point, and parsing the
+# YAML cost more than reading it. Keyed by the text read each time, so an edited file is parsed again.
+_PARSED: dict[tuple[str, str], dict[str, dict[str, Any]]] = {}
+PARSED_FILES_KEPT = 64
+
+
 def load_param_file(path: str | Path) -> dict[str, dict[str, Any]]:
-    """:func:`parse_param_yaml` of the file at ``path``."""
+    """:func:`parse_param_yaml` of the file at ``path`` (a copy the caller may change)."""
     try:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
@@ -104,7 +111,14 @@ def load_param_file(path: str | Path) -> dict[str, dict[str, Any]]:
     except UnicodeDecodeError as exc:
         raise ParamFileError(f"parameter file {str(path)!r} is not UTF-8 text (byte {exc.start}: "
                              f"{exc.object[exc.start:exc.start + 1]!r}); ROS 2 parameter files are UTF-8 YAML") from None
-    return parse_param_yaml(text, str(path))
+    key = (str(path), text)
+    parsed = _PARSED.get(key)
+    if parsed is None:
+        parsed = parse_param_yaml(text, str(path))
+        if len(_PARSED) >= PARSED_FILES_KEPT:
+            _PARSED.clear()
+        _PARSED[key] = parsed
+    return {node: dict(params) for node, params in parsed.items()}
 
 
 class RclTypedLoader(yaml.SafeLoader):
@@ -126,6 +140,14 @@ for _tag in ("str", "int", "float", "bool"):
 
 def parse_value(text: str, where: str) -> Any:
     """A ``-p`` value as rcl types it (``1e1`` -> 10.0, ``[a, b]`` -> a string list)."""
+    value = _parse_value(text, where)
+    return list(value) if isinstance(value, list) else value  # the caller's own list
+
+
+@functools.lru_cache(maxsize=4096)
+def _parse_value(text: str, where: str) -> Any:
+    # Cached: a study resolves thousands of points, each a few -p texts, most of them alike, and
+    # composing YAML costs far more than the lookup (a refusal is not cached: it raises each time).
     if not text.strip():
         raise ParamFileError(f"{where} has no value")
     try:

@@ -11,7 +11,8 @@ of every node's parameters), so they cannot read a parameter differently.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 from scan_nodes.core.actuator import MIRRORS, NOMINAL_PARAMS
 from scan_nodes.core.closedloop import MirrorScenario, ScenarioConfig
@@ -21,17 +22,35 @@ from scan_nodes.sim.errors import GraphError
 if TYPE_CHECKING:
     from scan_nodes.sim.graph import GraphSpec
 
+# Configurations by (node kind, checked values): building one checks every field against its
+# declaration, and a study's points share most of their nodes' values, so each distinct node
+# configuration is built once per process (they are frozen, so one object serves every loop).
+_BUILT: dict[tuple[str, tuple[tuple[str, type, str], ...]], Any] = {}
+BUILT_KEPT = 4096
+
+
+def _build(kind: str, values: Mapping[str, Any]) -> Any:
+    # The type and repr of each value: 1, 1.0 and True (or 0.0 and -0.0) are equal dict keys.
+    key = (kind, tuple((k, type(v), repr(v)) for k, v in values.items()))
+    config = _BUILT.get(key)
+    if config is None:
+        config = build_config(kind, values)
+        if len(_BUILT) >= BUILT_KEPT:
+            _BUILT.clear()
+        _BUILT[key] = config
+    return config
+
 
 def closedloop_config(spec: GraphSpec) -> ScenarioConfig:
     """The core closed loop equivalent to running ``spec``'s graph (``auto`` leads resolved first)."""
     if spec.changes:
         raise GraphError(f"the core closed loop runs without scheduled changes (the nodes apply them), got {', '.join(spec.changes)}")
     spec = spec.resolved()
-    demands = build_config("demand_generator", spec.node_parameters("demand_generator"))
+    demands = _build("demand_generator", spec.node_parameters("demand_generator"))
     mirrors = {}
     for mirror in MIRRORS:
-        controller = build_config("controller", spec.node_parameters(f"{mirror}_controller"))
-        plant = build_config("plant", spec.node_parameters(f"{mirror}_plant"))
+        controller = _build("controller", spec.node_parameters(f"{mirror}_controller"))
+        plant = _build("plant", spec.node_parameters(f"{mirror}_plant"))
         if plant.initial_angle_deg != 0.0:
             raise GraphError(
                 f"{mirror}_plant.initial_angle_deg must be 0 for the core closed loop (it starts both mirrors at rest at 0), "
@@ -41,8 +60,8 @@ def closedloop_config(spec: GraphSpec) -> ScenarioConfig:
         sensing = {}
         if mirror in spec.sensed_mirrors():
             sensing = {
-                "sensor": build_config("sensor", spec.node_parameters(f"{mirror}_sensor")),
-                "estimator": build_config("estimator", spec.runner_values(f"{mirror}_estimator")),
+                "sensor": _build("sensor", spec.node_parameters(f"{mirror}_sensor")),
+                "estimator": _build("estimator", spec.runner_values(f"{mirror}_estimator")),
             }
         mirrors[mirror] = MirrorScenario(
             demand=demands[mirror],
@@ -58,7 +77,7 @@ def closedloop_config(spec: GraphSpec) -> ScenarioConfig:
             plant_seed=plant.seed,
             **sensing,
         )
-    geometry = build_config("scan_geometry", spec.node_parameters("scan_geometry"))
+    geometry = _build("scan_geometry", spec.node_parameters("scan_geometry"))
     return ScenarioConfig(
         mirrors=mirrors,
         duration_s=spec.duration_s,

@@ -197,10 +197,17 @@ def resolve_run(
     overrides: Sequence[str] = (),
     duration_s: float | None = None,
     namespace: str | None = None,
+    *,
+    describe: bool = True,
 ) -> RunDescription:
     """The run described by ``scenario`` (a shipped scenario's name, or a parameter file), then
     ``params_files``, then ``overrides``, ``duration_s`` and ``namespace``, checked and resolved (see
     the module docstring).
+
+    ``describe=False`` leaves the spec's ``run_description`` (the parameter file the recorder
+    stores in a bag) empty: a caller that records nothing (a study's check of its points, a
+    point of the pure loop) saves writing it, the larger part of resolving a run once the
+    nodes' checks are cached. Every check is made either way.
 
     Without a scenario and files, the default scenario. Raises :class:`GraphError` (a ValueError)
     with a one-line message naming what is wrong and what is allowed.
@@ -223,7 +230,7 @@ def resolve_run(
         layers.append((str(path), Path(path)))
         sources.append(f"file {path}")
         name = name or Path(path).stem
-    return _resolve(layers, sources, name, overrides, duration_s, namespace)
+    return _resolve(layers, sources, name, overrides, duration_s, namespace, describe=describe)
 
 
 def recorded_run(bag_path: str | Path, overrides: Sequence[str] = (), duration_s: float | None = None) -> RunDescription:
@@ -247,6 +254,8 @@ def _resolve(
     overrides: Sequence[str],
     duration_s: float | None,
     namespace: str | None = None,
+    *,
+    describe: bool = True,
 ) -> RunDescription:
     node_values, run = layer_files(layers, overrides)
     sources = [*sources, *(f"-p {text}" for text in overrides)]
@@ -268,6 +277,8 @@ def _resolve(
         sources=tuple(sources),
         auto_leads_deg=spec.auto_leads_deg(),
     )
+    if not describe:
+        return description
     # The recorder stores the resolved file in the bag, so the bag says how to run it again.
     return dataclasses.replace(description, spec=dataclasses.replace(description.spec, run_description=description.to_yaml()))
 

@@ -13,10 +13,12 @@ from scan_nodes.core.plant import PlantConfig
 from scan_nodes.sim.run import RunDescription, resolve_run
 
 
-def resolve_base(base: str, overrides: Sequence[str] = (), duration_s: float | None = None) -> RunDescription:
+def resolve_base(base: str, overrides: Sequence[str] = (), duration_s: float | None = None, *,
+                 describe: bool = True) -> RunDescription:
     """The run of ``base`` (a scenario name or a parameter file) with ``overrides`` (``node.param=value``
-    texts) and ``duration_s``; raises ``GraphError`` (a ValueError) with a one-line message."""
-    return resolve_run(scenario=base, overrides=tuple(overrides), duration_s=duration_s)
+    texts) and ``duration_s``; raises ``GraphError`` (a ValueError) with a one-line message.
+    ``describe=False``: without the parameter file a bag stores (see :func:`resolve_run`)."""
+    return resolve_run(scenario=base, overrides=tuple(overrides), duration_s=duration_s, describe=describe)
 
 
 def nominal_value(node: str, param: str, declared: Any) -> float | None:

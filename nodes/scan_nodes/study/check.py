@@ -53,7 +53,7 @@ class _Checker:
     def resolve(self, values: Mapping[str, Scalar], what: str) -> GraphSpec:
         overrides = Point(what, 0, {}, dict(values)).overrides(self.study.fixed)
         try:
-            spec = resolve_base(self.study.base, overrides, self.study.duration_s).spec
+            spec = resolve_base(self.study.base, overrides, self.study.duration_s, describe=False).spec
             spec.step_ns()
         except GraphError as exc:
             raise StudyError(f"{self.source}: {what}: {exc}") from None

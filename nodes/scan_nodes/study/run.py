@@ -144,7 +144,8 @@ def run_point(task: PointTask) -> dict[str, Any]:
     start = time.perf_counter()
     row: dict[str, Any] = {"id": task.id}
     try:
-        spec = resolve_base(task.base, task.overrides, task.duration_s).spec
+        # The graph's recorder stores the run's parameter file in its bag; the pure loop records nothing.
+        spec = resolve_base(task.base, task.overrides, task.duration_s, describe=task.engine == "graph").spec
         if task.engine == "core":
             metrics = core_metrics(spec)
         elif task.engine == "graph":
