@@ -95,3 +95,26 @@ def test_monte_carlo_quantiles_histogram_and_worst_points(tmp_path: Path) -> Non
     worst = next(line for line in worst_section.splitlines() if line.startswith("- `scan.steady.rms_m`:"))
     assert worst.split(": ", 1)[1].startswith("m100 = 100 (large friction_tc_nm ")
     assert (tmp_path / "plots" / "scan_steady_rms_m_histogram.png").is_file()
+
+
+def test_a_large_grid_summary_keeps_its_plots_the_size_of_a_page(tmp_path: Path) -> None:
+    """A soak's 40 x 50 grid: a heatmap of 2,000 cells is drawn without a label per cell, on a
+    figure of about a page (one was 67 x 30 inches with 2,000 labels, and took a minute)."""
+    from matplotlib.image import imread
+
+    from scan_nodes.study.summary import write_summary
+
+    text = textwrap.dedent(f"""\
+        base: sine-1ms-u20
+        duration_s: 0.05
+        grid:
+          large_controller.u0_v: {[5 + i for i in range(40)]}
+          small_controller.u0_v: {[5 + i / 2 for i in range(50)]}
+        metrics: [scan.steady.rms_m]
+        """)
+    plan = _plan(text)
+    write_summary(plan, _rows(plan, float), tmp_path)
+    height, width = imread(tmp_path / "plots" / "scan_steady_rms_m_heatmap.png").shape[:2]
+    assert width <= 15 * 110 and height <= 12 * 110, (width, height)  # inches at the plots' 110 dpi
+    height, width = imread(tmp_path / "plots" / "scan_steady_rms_m_vs_small_controller.u0_v.png").shape[:2]
+    assert width <= 15 * 110 and height <= 12 * 110, (width, height)

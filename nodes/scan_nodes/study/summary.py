@@ -37,6 +37,14 @@ DEFAULT_METRICS = (
     "mirrors.small.phase_lag_deg",
 )
 WORST_LISTED = 5
+# Large grids (a soak's 40 x 50): a heatmap writes its cells' values only up to this many values
+# an axis, a plot marks its points and names its lines only up to these counts, and ticks are
+# thinned to about this many; otherwise a 2,000-point grid drew 2,000 labels on a 70-inch figure
+# and writing the summary took longer than running the points.
+ANNOTATED_VALUES = 16
+MARKED_POINTS = 25
+NAMED_LINES = 12
+TICKS = 25
 QUANTILES = (5, 50, 95)
 
 
@@ -123,6 +131,18 @@ def _save(fig: Any, title: str, path: Path) -> Path:
     return path
 
 
+def _ticks(labels: Sequence[str]) -> tuple[list[int], list[str]]:
+    """Tick positions and labels of an axis: every value, or about :data:`TICKS` of them, first and last kept."""
+    every = max(1, math.ceil(len(labels) / TICKS))
+    kept = list(range(0, len(labels), every))
+    last = len(labels) - 1
+    if kept[-1] != last:  # the last value named too, in place of a neighbour too close to it
+        if len(kept) > 1 and last - kept[-1] <= every / 2:
+            kept.pop()
+        kept.append(last)
+    return kept, [_short(labels[i]) for i in kept]
+
+
 def _plot_axes(study: Study) -> list[Axis]:
     """Grid axes by number of values, largest first (file order on ties): x axis, lines, panels."""
     return sorted(study.grid, key=lambda a: (-len(a.labels), study.grid.index(a)))
@@ -165,12 +185,15 @@ def plot_metric_vs_axis(study: Study, rows: Sequence[Mapping[str, Any]], metric:
                     choice[line_axis.name] = line
                 ys.append(_cell_value(cells, study, choice, metric))
             label = None if line is None or line_axis is None else f"{_short(line_axis.name)} = {line}"
-            ax.plot(range(len(x_axis.labels)), ys, marker="o", label=label)
-        ax.set_xticks(range(len(x_axis.labels)), [_short(x) for x in x_axis.labels], rotation=20)
+            ax.plot(range(len(x_axis.labels)), ys, marker="o" if len(x_axis.labels) <= MARKED_POINTS else None, label=label)
+        ax.set_xticks(*_ticks(x_axis.labels), rotation=20)
         ax.set_xlabel(_short(x_axis.name))
-        ax.set_title(_panel_title(panel), fontsize=9)
+        title = _panel_title(panel)
+        if line_axis is not None and len(line_axis.labels) > NAMED_LINES:  # a legend longer than the plot
+            title += f"; a line per {_short(line_axis.name)} ({line_axis.labels[0]} .. {line_axis.labels[-1]})"
+        ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3)
-        if line_axis is not None:
+        if line_axis is not None and len(line_axis.labels) <= NAMED_LINES:
             ax.legend(fontsize=8)
     axes[0][0].set_ylabel(metric, fontsize=8)
     return _save(fig, f"{study.name}: {metric}", path)
@@ -189,16 +212,19 @@ def plot_heatmap(study: Study, rows: Sequence[Mapping[str, Any]], metric: str, p
                        for y in ya.labels]) for panel in panels]
     finite = np.concatenate([g[np.isfinite(g)] for g in grids])
     low, high = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-    fig, axes = plt.subplots(1, len(panels), figsize=(1.3 * len(xa.labels) * len(panels) + 2.5, 0.7 * len(ya.labels) + 2.2),
+    annotated = len(xa.labels) <= ANNOTATED_VALUES and len(ya.labels) <= ANNOTATED_VALUES
+    # A cell wide enough for its value when values are written, else the panel about 12 x 9 inches.
+    cell_w, cell_h = (1.3, 0.7) if annotated else (min(1.3, 12.0 / len(xa.labels)), min(0.7, 9.0 / len(ya.labels)))
+    fig, axes = plt.subplots(1, len(panels), figsize=(cell_w * len(xa.labels) * len(panels) + 2.5, cell_h * len(ya.labels) + 2.2),
                              squeeze=False)
     for ax, panel, grid in zip(axes[0], panels, grids, strict=True):
         # One colour scale for every panel, so that panels compare by colour too.
         image = ax.imshow(grid, cmap="viridis", aspect="auto", vmin=low, vmax=high)
-        for (i, j), v in np.ndenumerate(grid):
+        for (i, j), v in np.ndenumerate(grid) if annotated else ():
             bright = np.isfinite(v) and high > low and (v - low) / (high - low) > 0.6
             ax.text(j, i, _fmt(v), ha="center", va="center", fontsize=7, color="black" if bright or not np.isfinite(v) else "white")
-        ax.set_xticks(range(len(xa.labels)), [_short(x) for x in xa.labels], rotation=20, fontsize=8)
-        ax.set_yticks(range(len(ya.labels)), [_short(y) for y in ya.labels], fontsize=8)
+        ax.set_xticks(*_ticks(xa.labels), rotation=20, fontsize=8)
+        ax.set_yticks(*_ticks(ya.labels), fontsize=8)
         ax.set_xlabel(_short(xa.name))
         ax.set_ylabel(_short(ya.name))
         ax.set_title(_panel_title(panel), fontsize=9)
