@@ -2,19 +2,27 @@
 
 A study of ``--points`` short points (default 2,000: a 40 x 50 grid of the two controllers'
 ``u0_v`` over ``sine-4ms-u20``, 0.02 s simulated each, core engine) runs as ``./scanner study``
-on a local cluster of ``--workers`` workers (default 2). Once it has recorded a quarter of the points
-(a state the table shows, not a time), SIGINT; then ``--resume``, again a quarter, SIGINT; three
-interruptions in all, then a last ``--resume`` to the end. The same study then runs once straight through. Printed:
-each segment's exit status and points; whether the two tables hold every point once and are
-equal (wall-clock columns aside); the resident memory (RSS) of the study's client process and of
-each worker, sampled every 0.5 s, at the first sample after its first points and at its last
-sample, per segment: flat means the last is within a few MB of the first.
+on a local cluster of ``--workers`` workers (default 2), its table written after every batch of
+points (``--write-every 0``), so that the table shows what is done. Once the table shows a
+quarter of the points more than the segment started with (a state, not a time), the study's
+workers are stopped (SIGSTOP: no point can finish meanwhile, so the study is surely mid-way),
+the study gets SIGINT, the workers go on (SIGCONT): a real interruption, which must end with
+exit 130, every point the table showed still there and points left to run. Then ``--resume``,
+and so on: three interruptions, then a last ``--resume`` to the end. The same study then runs
+once straight through. Printed: per segment its exit status, the points in the table when it
+started, when it got SIGINT and when it ended, the seconds to its first new points (the study's
+start: the check of every point, the cluster) and the load average; whether the two tables hold
+every point once and are equal (wall-clock columns aside); the resident memory (RSS) of the
+study's client process and of each worker, sampled every 0.5 s while points come (the summary
+and plots written after the last point left out), at the first sample and at the last: flat
+means the last is within a few MB of the first.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -24,7 +32,8 @@ from pathlib import Path
 from typing import Any
 
 INTERRUPTIONS = 3
-SAMPLE_S = 0.5
+SAMPLE_S = 0.5  # between two samples of the processes' memory
+POLL_S = 0.02  # between two looks at the table's row count (its footer: about a millisecond)
 
 
 def study_text(points: int, duration_s: float) -> tuple[str, int]:
@@ -58,8 +67,8 @@ def _rss_mb(pid: int) -> float | None:
     return None
 
 
-def _workers(pid: int) -> list[int]:
-    """The processes below ``pid`` (the local cluster's workers), the resource tracker left out."""
+def _descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (the local cluster's workers, the resource tracker)."""
     children: dict[int, list[int]] = {}
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
@@ -71,7 +80,15 @@ def _workers(pid: int) -> list[int]:
     found, todo = [], list(children.get(pid, []))
     while todo:
         child = todo.pop()
+        found.append(child)
         todo += children.get(child, [])
+    return found
+
+
+def _workers(pid: int) -> list[int]:
+    """The processes below ``pid`` that run points (the resource tracker left out)."""
+    found = []
+    for child in _descendants(pid):
         try:
             if b"resource_tracker" not in Path(f"/proc/{child}/cmdline").read_bytes():
                 found.append(child)
@@ -80,36 +97,71 @@ def _workers(pid: int) -> list[int]:
     return found
 
 
-def segment(cmd: list[str], table: Path, stop_after: int | None) -> dict[str, Any]:
-    """One ``./scanner study`` run, SIGINT once it has recorded ``stop_after`` points (it has its
-    handlers by then); its status, and the RSS of its processes from its first points to its last
-    (the summary and plots written after the last point are left out)."""
+def _signal_each(pids: list[int], signum: int) -> None:
+    for pid in pids:
+        try:
+            os.kill(pid, signum)
+        except ProcessLookupError:
+            pass
+
+
+def interrupt(proc: subprocess.Popen[str]) -> None:
+    """SIGINT to the study with its workers stopped meanwhile (no point finishes in between)."""
+    stopped = _descendants(proc.pid)
+    _signal_each(stopped, signal.SIGSTOP)
+    try:
+        proc.send_signal(signal.SIGINT)
+    finally:
+        _signal_each(stopped, signal.SIGCONT)
+
+
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def segment(cmd: list[str], table: Path, total: int, stop_after: int | None) -> dict[str, Any]:
+    """One ``./scanner study`` run, interrupted (:func:`interrupt`) once its table shows
+    ``stop_after`` points more than it started with; its status, the table's points when it
+    started, at the signal and at its end, and the RSS of its processes while points came."""
+    started = time.monotonic()
+    load_before = _load()
+    start_rows = rows_done(table)
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     memory: dict[str, list[float]] = {}
-    start_rows = rows_done(table)
-    last_rows = start_rows
-    sent = False
+    last_rows, first_rows_s, signalled_at = start_rows, None, None
+    next_sample = 0.0
     from scan_nodes.sim.signals import active_request
 
     request = active_request()
     while proc.poll() is None:
-        if request is not None and request.requested and not sent:  # the soak itself was told to stop
-            proc.send_signal(signal.SIGINT)
-            sent = True
+        if request is not None and request.requested and signalled_at is None:  # the soak itself was told to stop
+            interrupt(proc)
+            signalled_at = rows_done(table)
         done = rows_done(table)
-        if done > last_rows or (done > start_rows and not sent):  # points are coming: sample
-            last_rows = done
+        if done > start_rows and first_rows_s is None:
+            first_rows_s = time.monotonic() - started
+        # Sampled while points come: from the first new points to the last (not the summary after).
+        coming = done > start_rows and (done > last_rows or (done < total and signalled_at is None))
+        if coming and time.monotonic() >= next_sample:
+            next_sample = time.monotonic() + SAMPLE_S
             for name, pid in [("client", proc.pid)] + [(f"worker {i + 1}", w) for i, w in enumerate(sorted(_workers(proc.pid)))]:
                 rss = _rss_mb(pid)
                 if rss is not None:
                     memory.setdefault(name, []).append(rss)
-        if stop_after is not None and not sent and done >= start_rows + stop_after:
-            proc.send_signal(signal.SIGINT)
-            sent = True
-        time.sleep(SAMPLE_S)
+        last_rows = max(last_rows, done)
+        if stop_after is not None and signalled_at is None and done >= start_rows + stop_after:
+            interrupt(proc)
+            signalled_at = done
+        time.sleep(POLL_S)
     err = proc.stderr.read() if proc.stderr else ""
-    return {"status": proc.returncode, "rows": rows_done(table), "memory": memory,
-            "last_line": (err.strip().splitlines() or [""])[-1]}
+    return {"status": proc.returncode, "start_rows": start_rows, "signalled_at": signalled_at, "rows": rows_done(table),
+            "first_rows_s": first_rows_s, "wall_s": time.monotonic() - started, "load": (load_before, _load()),
+            "memory": memory, "last_line": (err.strip().splitlines() or [""])[-1]}
+
+
+def real_interruption(s: dict[str, Any], total: int) -> bool:
+    """Exit 130, every point the table showed at the signal kept, points left to run."""
+    return s["status"] == 130 and s["signalled_at"] is not None and s["signalled_at"] <= s["rows"] < total
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -117,8 +169,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--points", type=int, default=2000, help="points of the study (default 2000)")
     parser.add_argument("--duration", type=float, default=0.02, metavar="S", help="simulated seconds a point (default 0.02)")
     parser.add_argument("--workers", type=int, default=2, help="local workers (default 2)")
+    parser.add_argument("--write-every", type=float, default=0.0, metavar="S",
+                        help="the study's --write-every (default 0: the table after every batch, so it shows what is done)")
     parser.add_argument("--keep", metavar="DIR", help="keep the study folders in DIR")
     args = parser.parse_args(argv)
+    if args.points < INTERRUPTIONS + 2:
+        print(f"scanner bench soak: --points must be >= {INTERRUPTIONS + 2} (three interruptions mid-way), got {args.points}",
+              file=sys.stderr)
+        return 2
     from scan_nodes.sim.signals import active_request
 
     cli = [sys.executable, "-m", "scan_nodes.cli.main", "study"]
@@ -129,30 +187,37 @@ def main(argv: list[str] | None = None) -> int:
         text, total = study_text(args.points, args.duration)
         study.write_text(text)
         soaked, straight = root / "soaked", root / "straight"
-        base = [str(study), "--workers", str(args.workers), "--yes"]
+        base = [str(study), "--workers", str(args.workers), "--yes", "--write-every", f"{args.write_every:g}"]
         segments = []
         started = time.monotonic()
         for k in range(INTERRUPTIONS + 1):
             resume = ["--resume"] if k else []
-            stop_after = total // (INTERRUPTIONS + 1) if k < INTERRUPTIONS else None
-            segments.append(segment(cli + base + ["--out", str(soaked), *resume], soaked / "results.parquet", stop_after))
+            stop_after = max(1, total // (INTERRUPTIONS + 1)) if k < INTERRUPTIONS else None
+            segments.append(segment(cli + base + ["--out", str(soaked), *resume], soaked / "results.parquet", total, stop_after))
             request = active_request()
             if request is not None and request.requested:
                 return request.exit_code
         soak_s = time.monotonic() - started
-        reference = segment(cli + base + ["--out", str(straight)], straight / "results.parquet", None)
+        reference = segment(cli + base + ["--out", str(straight)], straight / "results.parquet", total, None)
         once, equal = compare(soaked / "results.parquet", straight / "results.parquet", total)
         print(f"study soak: {total} points of {args.duration:g} s (core engine) on {args.workers} local workers, "
-              f"interrupted {INTERRUPTIONS} times and resumed ({soak_s:.0f} s), then straight through")
+              f"interrupted {INTERRUPTIONS} times and resumed ({soak_s:.0f} s), then straight through ({reference['wall_s']:.0f} s)")
         for k, s in enumerate(segments + [reference]):
             label = "straight" if k == len(segments) else f"segment {k + 1}"
-            print(f"  {label}: exit {s['status']}, {s['rows']} points recorded")
+            at = f", SIGINT at {s['signalled_at']}" if s["signalled_at"] is not None else ""
+            first = f"first new points after {s['first_rows_s']:.1f} s" if s["first_rows_s"] is not None else "no new points"
+            print(f"  {label}: exit {s['status']}, points {s['start_rows']} at start{at}, {s['rows']} at exit; {first}, "
+                  f"{s['wall_s']:.0f} s in all; load average {s['load'][0]} -> {s['load'][1]}")
             for name, values in s["memory"].items():
                 if values:
                     print(f"    {name:<9} RSS {values[0]:7.1f} MB at its first points, {values[-1]:7.1f} MB at its last "
                           f"(max {max(values):.1f}, {len(values)} samples)")
-        print(f"  every point once: {once}; equal to the straight run (wall-clock columns aside): {equal}")
-        ok = once and equal and [s["status"] for s in segments] == [130] * INTERRUPTIONS + [0] and reference["status"] == 0
+            if s["status"] not in (0, 130):
+                print(f"    its last line: {s['last_line']}")
+        real = sum(real_interruption(s, total) for s in segments[:INTERRUPTIONS])
+        print(f"  real interruptions (exit 130, every point shown kept, points left): {real} of {INTERRUPTIONS}; "
+              f"every point once: {once}; equal to the straight run (wall-clock columns aside): {equal}")
+        ok = (once and equal and real == INTERRUPTIONS and segments[-1]["status"] == 0 and reference["status"] == 0)
         return 0 if ok else 1
 
 
