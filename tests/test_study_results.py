@@ -152,3 +152,23 @@ def test_an_interval_must_not_be_negative(tmp_path: Path) -> None:
 
     with pytest.raises(ValueError, match="write_every_s must be >= 0 s, got -1"):
         ResultsTable(tmp_path / "r.parquet", leading=[], order=ORDER, metadata=META, resume=False, write_every_s=-1)
+
+
+def test_a_row_packed_by_a_worker_is_the_row_unpacked_by_the_client() -> None:
+    """A point's row travels as one pickled value (one frame), not as a dict that ``distributed``
+    would send value by value; every value comes back as it was, types included."""
+    import math
+    import pickle
+
+    from scan_nodes.study.run import PointTask, run_point_packed, unpack_row
+
+    task = PointTask("g000", "no-such-scenario", (), 0.1, "core")  # a failed row: no ROS needed
+    row = unpack_row(run_point_packed(task))
+    assert row["id"] == "g000" and row["status"] == "failed" and "no-such-scenario" in row["error"]
+    assert isinstance(run_point_packed(task), bytes)
+    values = {"id": "g001", "status": "ok", "error": None, "wall_s": 0.5, "n": 3, "flag": True, "x": -0.0, "nan": math.nan}
+    back = unpack_row(pickle.dumps(values))
+    assert {k: type(v) for k, v in back.items()} == {k: type(v) for k, v in values.items()}
+    assert math.copysign(1.0, back["x"]) == -1.0 and math.isnan(back["nan"])
+    with pytest.raises(TypeError, match="must be a row"):
+        unpack_row(pickle.dumps([1, 2]))

@@ -126,7 +126,9 @@ def segment(cmd: list[str], table: Path, total: int, stop_after: int | None) -> 
     started = time.monotonic()
     load_before = _load()
     start_rows = rows_done(table)
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # Its stderr to a file, not a pipe this loop would not read: a full pipe stops the study.
+    err_file = tempfile.TemporaryFile(mode="w+")
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err_file, text=True)
     memory: dict[str, list[float]] = {}
     last_rows, first_rows_s, signalled_at = start_rows, None, None
     next_sample = 0.0
@@ -153,7 +155,9 @@ def segment(cmd: list[str], table: Path, total: int, stop_after: int | None) -> 
             interrupt(proc)
             signalled_at = done
         time.sleep(POLL_S)
-    err = proc.stderr.read() if proc.stderr else ""
+    err_file.seek(0)
+    err = err_file.read()
+    err_file.close()
     return {"status": proc.returncode, "start_rows": start_rows, "signalled_at": signalled_at, "rows": rows_done(table),
             "first_rows_s": first_rows_s, "wall_s": time.monotonic() - started, "load": (load_before, _load()),
             "memory": memory, "last_line": (err.strip().splitlines() or [""])[-1]}

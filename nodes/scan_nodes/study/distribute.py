@@ -11,7 +11,8 @@ Where the points run:
   is probed for ``scan_nodes``, so a worker without it is one clear error, not a column of
   failed points.
 
-Each point is one task (:func:`scan_nodes.study.run.run_point`); finished points are taken in
+Each point is one task (:func:`scan_nodes.study.run.run_point_packed`: its row as one pickled
+value, one frame to send and read), all submitted in one message; finished points are taken in
 batches as they complete, their rows fetched in one round trip, and written to the results table
 at most every :data:`TABLE_WRITE_EVERY_S` while points keep arriving, at once when the study ends
 or stops (see :mod:`scan_nodes.study.results`): on the local cluster the client shares the
@@ -50,7 +51,7 @@ from scan_nodes.sim.signals import StopRequest, stop_on_signals
 from scan_nodes.study.check import Plan
 from scan_nodes.study.errors import StudyError
 from scan_nodes.study.results import ResultsTable
-from scan_nodes.study.run import PointTask, run_point
+from scan_nodes.study.run import PointTask, run_point_packed, unpack_row
 
 CONNECT_TIMEOUT_S = 10.0
 POLL_S = 0.02
@@ -58,6 +59,19 @@ TABLE_WRITE_EVERY_S = 1.0
 WATCH_S = 1.0  # between two looks at the cluster (one small RPC to the scheduler)
 # A cluster without a worker for this long (all died, none joined) ends the study (--worker-timeout).
 DEFAULT_WORKER_TIMEOUT_S = 30.0
+# The local cluster's scheduler and nannies run in the study's process, on a core the workers
+# need: what they do by the clock is made rarer.
+LOCAL_CLUSTER_CONFIG = {
+    # Every task goes to a worker at once (no queue in the scheduler): the scheduler runs in
+    # this process, whose main thread also writes the results, so a worker waiting for its
+    # next task from it would wait for that too; work stealing still evens out the load.
+    "distributed.scheduler.worker-saturation": math.inf,
+    # CPU and memory samples for dashboards (there are none): every 0.5 s by default, in the
+    # scheduler and in each nanny; about a tenth of the event loop's time in a profile of a study.
+    "distributed.admin.system-monitor.interval": "5s",
+    # Each nanny's look at its worker's memory (to restart one past its limit): 0.1 s by default.
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
 def default_workers() -> int:
@@ -118,21 +132,25 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     # No dashboard; the scheduler's small HTTP server (health, metrics) on a free local port, so
     # that several studies (or another Dask cluster on 8787) never collide.
     cluster = None
+    scheduler_log = logging.getLogger("distributed.scheduler")
+    scheduler_level = scheduler_log.level
     try:
-        # Every task goes to a worker at once (no queue in the scheduler): the scheduler runs in
-        # this process, whose main thread also writes the results, so a worker waiting for its
-        # next task from it would wait for that too; work stealing still evens out the load.
-        with _sigint_blocked_for_workers(), dask.config.set({"distributed.scheduler.worker-saturation": math.inf}):
+        with _sigint_blocked_for_workers(), dask.config.set(LOCAL_CLUSTER_CONFIG):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
         client = Client(cluster)
         try:
             yield client
         finally:
+            # Tasks cancelled at a stop may still finish meanwhile: the scheduler (in this
+            # process) then logs a CRITICAL traceback per message it can no longer send to the
+            # client that left, hundreds of lines after Ctrl-C (once enough to fill a pipe).
+            scheduler_log.setLevel(logging.CRITICAL + 1)
             client.close()
     finally:
         if cluster is not None:
             cluster.close()
+        scheduler_log.setLevel(scheduler_level)
 
 
 @contextmanager
@@ -381,7 +399,7 @@ def _fetch(client: Any, batch: list[Any]) -> dict[Any, dict[str, Any]]:
     import concurrent.futures
 
     try:
-        return dict(zip(finished, client.gather(finished), strict=True))
+        return {future: unpack_row(packed) for future, packed in zip(finished, client.gather(finished), strict=True)}
     except (OSError, TimeoutError, KeyError, asyncio.CancelledError, concurrent.futures.CancelledError):
         return {}  # a worker's data lost meanwhile, the cluster gone: :func:`_row_of`, one future at a time
 
@@ -395,11 +413,13 @@ def _run_points(plan: Plan, todo: list[Any], client: Any, table: ResultsTable, o
 
     progress = Progress(len(plan.points), outcome.before, stream)
     progress.update(outcome.before, outcome.failed, force=True)
-    futures = {}
-    for p in todo:
-        task = PointTask(p.id, plan.study.base, p.overrides(plan.study.fixed), plan.study.duration_s, plan.engine, bags)
-        futures[client.submit(run_point, task, key=f"scanner-study-{tag}-{p.id}")] = p
-    submitted = time.monotonic()
+    tasks = [PointTask(p.id, plan.study.base, p.overrides(plan.study.fixed), plan.study.duration_s, plan.engine, bags)
+             for p in todo]
+    submitted = time.monotonic()  # the workers start on the first points while the rest are sent
+    # One message for every task (one submit each was one message, and one graph update in the
+    # scheduler, each).
+    futures = dict(zip(client.map(run_point_packed, tasks, key=[f"scanner-study-{tag}-{p.id}" for p in todo]), todo,
+                       strict=True))
     pending = as_completed(list(futures))
 
     def give_up() -> str | None:
@@ -490,7 +510,7 @@ def _row_of(future: Any, point: Any, give_up: Callable[[], str | None] = lambda:
     if future.cancelled():
         return None
     try:
-        return _result(future, give_up)
+        return unpack_row(_result(future, give_up))
     except _GaveUp:
         raise
     except KilledWorker as exc:
