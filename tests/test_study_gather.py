@@ -8,6 +8,7 @@ the cluster (its ``give_up``) while it waits. Seen once in the suite: the study 
 
 from __future__ import annotations
 
+import pickle
 import threading
 
 from scan_nodes.study.distribute import _fetch
@@ -53,8 +54,8 @@ def test_a_gather_that_answers_gives_the_rows_of_its_futures() -> None:
     futures = [_FinishedFuture(), _FinishedFuture(), _FinishedFuture()]
 
     class Client:
-        def gather(self, fs: list[object]) -> list[dict]:
-            return [{"id": f"p{k}"} for k in range(len(fs))]
+        def gather(self, fs: list[object]) -> list[bytes]:
+            return [pickle.dumps({"id": f"p{k}"}) for k in range(len(fs))]  # as run_point_packed sends them
 
     rows = _fetch(Client(), futures, lambda: "never asked while the gather answers")
     assert [rows[f]["id"] for f in futures] == ["p0", "p1", "p2"]
