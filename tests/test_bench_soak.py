@@ -1,7 +1,7 @@
 """``./scanner bench soak``: three real interruptions, each a state the table shows, then equal tables.
 
-The soak interrupts a study each time its table shows a quarter of the points more than the
-segment started with, with the study's workers stopped meanwhile (no point can finish between the
+The soak interrupts a study each time its table shows the next quarter of the points (at least one
+more than the segment started with), with the study's workers stopped meanwhile (no point can finish between the
 look at the table and the signal), so each interruption lands mid-study whatever the machine's
 speed, as long as a point takes longer than a rewrite of a table of a few rows: here 10 s
 simulated a point on one worker. A run that the signal reached after its last point (exit 0)

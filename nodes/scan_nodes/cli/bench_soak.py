@@ -3,8 +3,9 @@
 A study of ``--points`` short points (default 2,000: a 40 x 50 grid of the two controllers'
 ``u0_v`` over ``sine-4ms-u20``, 0.02 s simulated each, core engine) runs as ``./scanner study``
 on a local cluster of ``--workers`` workers (default 2), its table written after every batch of
-points (``--write-every 0``), so that the table shows what is done. Once the table shows a
-quarter of the points more than the segment started with (a state, not a time), the study's
+points (``--write-every 0``), so that the table shows what is done. Once the table shows the
+next quarter of the points (a quarter, a half, three quarters of them; at least one point more
+than the segment started with: a state, not a time), the study's
 workers are stopped (SIGSTOP: no point can finish meanwhile, so the study is surely mid-way),
 the study gets SIGINT, the workers go on (SIGCONT): a real interruption, which must end with
 exit 130, every point the table showed still there and points left to run. Then ``--resume``,
@@ -97,9 +98,9 @@ def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def segment(cmd: list[str], table: Path, total: int, stop_after: int | None) -> dict[str, Any]:
+def segment(cmd: list[str], table: Path, total: int, stop_at: int | None) -> dict[str, Any]:
     """One ``./scanner study`` run, interrupted (:func:`interrupt`) once its table shows
-    ``stop_after`` points more than it started with; its status, the table's points when it
+    ``stop_at`` points and more than it started with; its status, the table's points when it
     started, at the signal and at its end, and the RSS of its processes while points came."""
     started = time.monotonic()
     load_before = _load()
@@ -129,7 +130,7 @@ def segment(cmd: list[str], table: Path, total: int, stop_after: int | None) -> 
                 if rss is not None:
                     memory.setdefault(name, []).append(rss)
         last_rows = max(last_rows, done)
-        if stop_after is not None and signalled_at is None and done >= start_rows + stop_after:
+        if stop_at is not None and signalled_at is None and done >= stop_at and done > start_rows:
             interrupt(proc)
             signalled_at = done
         time.sleep(POLL_S)
@@ -174,8 +175,11 @@ def main(argv: list[str] | None = None) -> int:
         started = time.monotonic()
         for k in range(INTERRUPTIONS + 1):
             resume = ["--resume"] if k else []
-            stop_after = max(1, total // (INTERRUPTIONS + 1)) if k < INTERRUPTIONS else None
-            segments.append(segment(cli + base + ["--out", str(soaked), *resume], soaked / "results.parquet", total, stop_after))
+            # The next quarter of all the points, not a quarter more than the segment started with:
+            # the points a signal finds finished pile up over the segments, and three quarters
+            # more would reach the end before the third interruption.
+            stop_at = total * (k + 1) // (INTERRUPTIONS + 1) if k < INTERRUPTIONS else None
+            segments.append(segment(cli + base + ["--out", str(soaked), *resume], soaked / "results.parquet", total, stop_at))
             request = active_request()
             if request is not None and request.requested:
                 return request.exit_code
