@@ -11,6 +11,7 @@ across processes).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -257,9 +258,10 @@ def interrupt_mid_study(run: subprocess.Popen, table: Path, send) -> tuple[str, 
     """Once the study has recorded points (a state, not a time; the study runs with ``--write-every
     0``, so its table shows every batch as it comes), stop its workers (SIGSTOP: no
     point can finish meanwhile, so the study is surely mid-way), ``send`` the signal, let the
-    workers go on; the study's output."""
+    workers go on; the study's output. A study that ended first gets no signal."""
     wait_for(lambda: rows_done(table) >= 2 or run.poll() is not None, 900, "the first points")
-    assert run.poll() is None, run.communicate()
+    if run.poll() is not None:
+        return run.communicate()
     from scan_nodes.sim.proctree import descendants
 
     workers = descendants(run.pid)  # the local cluster's workers and their helpers
@@ -276,19 +278,40 @@ def interrupt_mid_study(run: subprocess.Popen, table: Path, send) -> tuple[str, 
     return run.communicate(timeout=120)
 
 
+ATTEMPTS = 3
+
+
+def signalled_mid_study(tmp_path: Path, start, send, kill) -> tuple[subprocess.Popen, str, Path]:
+    """``start(out)`` a study, signal it mid-study (:func:`interrupt_mid_study`, ``send(run)``); its
+    process, its stderr and its folder. The study's 30 points of 0.1 s take about a second in all:
+    on a loaded machine this process can be held back that long between seeing the first points
+    and stopping the workers, and a study that recorded every point before the signal (exit 0, a
+    full table) shows nothing of the signal; that attempt is made again in a fresh folder, up to
+    :data:`ATTEMPTS` times (a study that ignored its signal would fail every attempt)."""
+    for attempt in range(ATTEMPTS):
+        out = tmp_path / f"attempt{attempt}"
+        run = start(out)
+        try:
+            _, stderr = interrupt_mid_study(run, out / "results.parquet", functools.partial(send, run))
+        finally:
+            if run.poll() is None:
+                kill(run)
+                run.wait()
+        if not (run.returncode == 0 and rows_done(out / "results.parquet") == POINTS):
+            return run, stderr, out
+    pytest.fail(f"the study recorded all its points with exit 0 in {ATTEMPTS} attempts: its signal came after the "
+                f"last point or was ignored; last stderr: {stderr}")
+
+
 @SIGNALLED_STUDIES
 def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study_file: Path, reference: Path,
                                                                           tmp_path: Path) -> None:
-    out = tmp_path / "out"
+    run, stderr, out = signalled_mid_study(
+        tmp_path,
+        lambda out: subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--write-every", "0"],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
+        lambda run: run.send_signal(signal.SIGINT), lambda run: run.kill())
     table = out / "results.parquet"
-    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--write-every", "0"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        stdout, stderr = interrupt_mid_study(run, table, lambda: run.send_signal(signal.SIGINT))
-    finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
     assert run.returncode == 130, stderr
     interrupted_rows = rows_done(table)
     assert 2 <= interrupted_rows < POINTS, "the study must be interrupted mid-way"
@@ -316,17 +339,13 @@ def test_sigint_to_the_process_group_of_a_study_started_in_the_background_stops_
                                                                                   tmp_path: Path) -> None:
     """``setsid ./scanner study ... &`` from a script (SIGINT ignored on entry), then SIGINT to its
     process group: the study stops with 130 and its table, whatever its workers got."""
-    out = tmp_path / "out"
+    run, stderr, out = signalled_mid_study(
+        tmp_path,
+        lambda out: subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--write-every", "0"],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                                     preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)),
+        lambda run: os.killpg(run.pid, signal.SIGINT), lambda run: os.killpg(run.pid, signal.SIGKILL))
     table = out / "results.parquet"
-    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--write-every", "0"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                           preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
-    try:
-        stdout, stderr = interrupt_mid_study(run, table, lambda: os.killpg(run.pid, signal.SIGINT))
-    finally:
-        if run.poll() is None:
-            os.killpg(run.pid, signal.SIGKILL)
-            run.wait()
     assert run.returncode == 130, stderr
     assert "Traceback" not in stderr and "Exception ignored" not in stderr, stderr
     assert "interrupted:" in stderr.strip().splitlines()[-1]
@@ -340,17 +359,13 @@ def test_sigint_to_the_process_group_of_a_study_started_in_the_background_stops_
 
 @SIGNALLED_STUDIES
 def test_sigterm_stops_a_study_with_143(study_file: Path, tmp_path: Path) -> None:
-    out = tmp_path / "out"
-    table = out / "results.parquet"
     # One worker: SIGTERM goes to the study's process, which stops its cluster whatever its size.
-    run = subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "1", "--write-every", "0"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        stdout, stderr = interrupt_mid_study(run, table, lambda: run.send_signal(signal.SIGTERM))
-    finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
+    run, stderr, out = signalled_mid_study(
+        tmp_path,
+        lambda out: subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "1", "--write-every", "0"],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
+        lambda run: run.send_signal(signal.SIGTERM), lambda run: run.kill())
+    table = out / "results.parquet"
     assert run.returncode == 143, stderr
     assert 2 <= rows_done(table) < POINTS and "--resume" in stderr.strip().splitlines()[-1]
 
