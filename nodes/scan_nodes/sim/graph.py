@@ -41,6 +41,7 @@ from scan_nodes.core.nodeparams import (
 )
 from scan_nodes.core.params import Param, ParameterError, did_you_mean, echo, format_value, shorten
 from scan_nodes.sim.errors import GraphError
+from scan_nodes.sim.memo import memoized, values_key
 from scan_nodes.sim.paramfile import WILDCARD, ParamFileError, parse_value
 
 # (node name, executable in scan_nodes)
@@ -103,30 +104,17 @@ def graph_params(name: str) -> tuple[Param, ...]:
 
 
 # Checked nodes by (name, given values): the check is a pure function of them, and a study's
-# points share most of their nodes' values (a grid over two controllers' u0_v leaves every other
-# node as the base has it), so each distinct node configuration is checked once per process.
+# points share most of their nodes' values, so each distinct node configuration is checked once
+# per process (:mod:`scan_nodes.sim.memo`).
 _CHECKED_NODES: dict[tuple[str, tuple[tuple[str, type, str], ...]], dict[str, Any]] = {}
-CHECKED_NODES_KEPT = 4096
-
-
-def _value_key(value: Any) -> tuple[type, str]:
-    # The type and repr, not the value: 1, 1.0 and True are equal keys of a dict, and so are 0.0
-    # and -0.0, but a node may be given any of them (and refuse some).
-    return type(value), repr(value)
 
 
 def _check_node(name: str, given: Mapping[str, Any]) -> dict[str, Any]:
     """Every parameter of node ``name`` (given or default), checked; ``auto`` leads kept.
 
     A copy of the checked values: each distinct ``(name, given)`` is checked once (see above)."""
-    key = (name, tuple((k, *_value_key(v)) for k, v in given.items()))
-    found = _CHECKED_NODES.get(key)
-    if found is None:
-        found = _check_node_uncached(name, given)
-        if len(_CHECKED_NODES) >= CHECKED_NODES_KEPT:
-            _CHECKED_NODES.clear()
-        _CHECKED_NODES[key] = found
-    return dict(found)
+    checked: dict[str, Any] = memoized(_CHECKED_NODES, values_key(name, given), lambda: _check_node_uncached(name, given))
+    return dict(checked)
 
 
 def _check_node_uncached(name: str, given: Mapping[str, Any]) -> dict[str, Any]:

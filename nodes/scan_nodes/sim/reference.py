@@ -18,6 +18,7 @@ from scan_nodes.core.actuator import MIRRORS, NOMINAL_PARAMS
 from scan_nodes.core.closedloop import MirrorScenario, ScenarioConfig
 from scan_nodes.core.nodeparams import build_config
 from scan_nodes.sim.errors import GraphError
+from scan_nodes.sim.memo import memoized, values_key
 
 
 class GraphDescription(Protocol):
@@ -45,19 +46,10 @@ class GraphDescription(Protocol):
 # declaration, and a study's points share most of their nodes' values, so each distinct node
 # configuration is built once per process (they are frozen, so one object serves every loop).
 _BUILT: dict[tuple[str, tuple[tuple[str, type, str], ...]], Any] = {}
-BUILT_KEPT = 4096
 
 
 def _build(kind: str, values: Mapping[str, Any]) -> Any:
-    # The type and repr of each value: 1, 1.0 and True (or 0.0 and -0.0) are equal dict keys.
-    key = (kind, tuple((k, type(v), repr(v)) for k, v in values.items()))
-    config = _BUILT.get(key)
-    if config is None:
-        config = build_config(kind, values)
-        if len(_BUILT) >= BUILT_KEPT:
-            _BUILT.clear()
-        _BUILT[key] = config
-    return config
+    return memoized(_BUILT, values_key(kind, values), lambda: build_config(kind, values))
 
 
 def closedloop_config(spec: GraphDescription) -> ScenarioConfig:
