@@ -104,6 +104,38 @@ def shm_files_locked_by(pids: set[int]) -> set[str]:
     return found
 
 
+def source_imports(path: Path, module: str) -> list[tuple[str, int, bool]]:
+    """``(imported name, line, only for type checking)`` of every import in the source ``path`` of
+    ``module`` (parsed, not run; imports inside functions too): for ``from m import a`` both ``m``
+    and ``m.a`` (``a`` may be a submodule); relative imports made absolute."""
+    import ast
+
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    typing_only: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and (
+                (isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING")
+                or (isinstance(node.test, ast.Attribute) and node.test.attr == "TYPE_CHECKING")):
+            typing_only.update(id(n) for child in node.body for n in ast.walk(child))
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split(".")
+                base = ".".join(parts[: len(parts) - node.level + 1])
+                source = f"{base}.{node.module}" if node.module else base
+            else:
+                source = node.module or ""
+            names = [source] + [f"{source}.{alias.name}" for alias in node.names]
+        else:
+            continue
+        found.extend((name, node.lineno, id(node) in typing_only) for name in names)
+    return found
+
+
 def serialised(count: int) -> list[tuple[str, int, bytes]]:
     """``count`` sample messages of every scanner topic as (topic, bag time, CDR bytes)."""
     from scan_nodes.bag import SCAN_TOPICS, scanner_typestore

@@ -9,10 +9,10 @@ The test parses the sources (no import of the package), so it runs without a ROS
 
 from __future__ import annotations
 
-import ast
 from pathlib import Path
 
 import pytest
+from conftest import source_imports
 
 PACKAGE_DIR = Path(__file__).resolve().parent.parent / "nodes" / "scan_nodes"
 RANK = {"core": 0, "bag": 1, "nodes": 2, "sim": 3, "analysis": 4, "study": 5, "testing": 5, "cli": 6}
@@ -26,37 +26,6 @@ def module_files(root: Path = PACKAGE_DIR) -> dict[str, Path]:
         if parts[-1] == "__init__":
             parts.pop()
         out[".".join(parts)] = path
-    return out
-
-
-def _type_checking_lines(tree: ast.AST) -> set[int]:
-    lines: set[int] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            for child in node.body:
-                lines.update(range(child.lineno, (child.end_lineno or child.lineno) + 1))
-    return lines
-
-
-def imports_of(name: str, path: Path, known: dict[str, Path]) -> list[tuple[str, int, bool]]:
-    """``(imported module, line, only for type checking)`` of every import in ``path``."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    typing_only = _type_checking_lines(tree)
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    out = []
-    for node in ast.walk(tree):
-        targets: list[str] = []
-        if isinstance(node, ast.Import):
-            targets = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")[: len(package.split(".")) - node.level + 1]
-                module = ".".join(base + ([node.module] if node.module else []))
-            else:
-                module = node.module or ""
-            targets = [module] + [f"{module}.{a.name}" for a in node.names if f"{module}.{a.name}" in known]
-        for target in targets:
-            out.append((target, node.lineno, node.lineno in typing_only))
     return out
 
 
@@ -75,7 +44,7 @@ def layering_violations(root: Path = PACKAGE_DIR) -> list[str]:
         if own not in RANK:
             bad.append(f"{name}: in no layer (known: {', '.join(RANK)})")
             continue
-        for target, line, _ in imports_of(name, path, known):
+        for target, line, _ in source_imports(path, name):
             if own == "core" and target.split(".")[0] in ROS_MODULES:
                 bad.append(f"{path.name}:{line} core imports ROS ({target})")
             other = layer(target)
@@ -90,7 +59,7 @@ def import_cycles(root: Path = PACKAGE_DIR) -> list[list[str]]:
     """Strongly connected groups of modules (run-time imports), largest first."""
     known = module_files(root)
     graph = {
-        name: {t for t, _, typing_only in imports_of(name, path, known) if t in known and t != name and not typing_only}
+        name: {t for t, _, typing_only in source_imports(path, name) if t in known and t != name and not typing_only}
         for name, path in known.items()
     }
     index: dict[str, int] = {}

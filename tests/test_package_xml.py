@@ -12,7 +12,6 @@ the source (``ast``): every import of every module reached, inside functions too
 
 from __future__ import annotations
 
-import ast
 import re
 import runpy
 import sys
@@ -21,6 +20,7 @@ from pathlib import Path
 
 import pytest
 import setuptools
+from conftest import source_imports
 
 NODES = Path(__file__).resolve().parents[1] / "nodes"
 PACKAGE = "scan_nodes"
@@ -65,34 +65,9 @@ def module_file(name: str) -> Path | None:
     return base.with_suffix(".py") if base.with_suffix(".py").is_file() else None
 
 
-def _is_type_checking(node: ast.If) -> bool:
-    test = node.test
-    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
-
-
 def imports_of(path: Path, module: str) -> set[str]:
-    """Every module name ``path`` imports at run time (absolute names)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
-    skipped = {id(n) for node in ast.walk(tree) if isinstance(node, ast.If) and _is_type_checking(node)
-               for child in node.body for n in ast.walk(child)}
-    found: set[str] = set()
-    for node in ast.walk(tree):
-        if id(node) in skipped:
-            continue
-        if isinstance(node, ast.Import):
-            found.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                parts = package.split(".")
-                base = ".".join(parts[: len(parts) - node.level + 1])
-                source = f"{base}.{node.module}" if node.module else base
-            else:
-                source = node.module or ""
-            found.add(source)
-            found.update(f"{source}.{alias.name}" for alias in node.names)  # kept if a submodule
-    return found
+    """Every module name ``path`` imports at run time (absolute names; a name may be an attribute)."""
+    return {name for name, _, typing_only in source_imports(path, module) if not typing_only}
 
 
 def closure(roots: list[str]) -> set[str]:
