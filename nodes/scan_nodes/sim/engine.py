@@ -54,12 +54,13 @@ from scan_nodes.nodes.common import GRAPH_QOS, TIME_GIVEN_ATTRIBUTE
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.sim.errors import GraphError, SimError
 from scan_nodes.sim.rclpy_internals import (
+    ROS_TIME,
     Inbox,
+    TimePoint,
     counting_publish,
     deliver,
     drop_clock_subscription,
     out_of_sequence,
-    ros_time_point,
     too_many_taken,
 )
 
@@ -269,13 +270,14 @@ class LockstepExecutor(Executor):
 
     def step(self, t_ns: int) -> None:
         """Advance simulated time to ``t_ns`` and run everything due at that instant."""
-        if self.now_ns is not None and t_ns <= self.now_ns:
-            raise EngineError(f"simulated time must increase: step to {t_ns} ns after {self.now_ns} ns")
-        first = self.now_ns is None
+        previous = self.now_ns
+        if previous is not None and t_ns <= previous:
+            raise EngineError(f"simulated time must increase: step to {t_ns} ns after {previous} ns")
+        first = previous is None
         if self.graph_check_every and self.steps % self.graph_check_every == 0:
             self.check_graph()
         self.now_ns = t_ns
-        now = ros_time_point(t_ns)
+        now = TimePoint(t_ns, ROS_TIME)  # rclpy_internals.ros_time_point, without its frame
         if self._publish_clock and self._clock_pub is not None:
             self._clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
         published = self._published
@@ -283,16 +285,24 @@ class LockstepExecutor(Executor):
             timers = entry.timers
             if timers and entry.next_ns > t_ns:
                 continue  # lazy delivery: nothing of this node runs in this step
-            pending = [se for se in entry.subscriptions if not se.tracked or published[se.topic] != se.seen]
-            if not timers and not pending:
-                continue
-            # The rcl handles are used without rclpy's ``with handle`` (a use count against
-            # destruction by another thread, about 2 us per use on a busy machine): the engine
-            # runs every callback in this one thread, and rcl refuses a destroyed handle itself.
-            entry.clock.set_ros_time_override(now)
-            for se in pending:
-                count = published.get(se.topic, 0)
-                seen = se.seen
+            # The node's clock is set at its first delivery, or before its timers: only in steps
+            # where it has something to do. The rcl handles are used without rclpy's ``with
+            # handle`` (a use count against destruction by another thread, about 2 us per use
+            # on a busy machine): the engine runs every callback in this one thread, and rcl
+            # refuses a destroyed handle itself.
+            clock_set = False
+            for se in entry.subscriptions:
+                if se.tracked:
+                    count = published[se.topic]
+                    seen = se.seen
+                    if count == seen:
+                        continue  # nothing new on the topic since the last drain
+                else:
+                    count = published.get(se.topic, 0)
+                    seen = se.seen
+                if not clock_set:
+                    entry.clock.set_ros_time_override(now)
+                    clock_set = True
                 if not se.fast or seen < 0:
                     # A tracked topic got exactly count - seen messages: take no more than that
                     # (saves the empty take that would end the loop).
@@ -305,31 +315,37 @@ class LockstepExecutor(Executor):
                 # of the graph, 11 per step. The checks and their order are deliver's.
                 box = se.box
                 take, msg_type, raw = se.take, box.msg_type, box.raw
-                at_time, callback = se.at_time, box.callback
-                taken, last = box.taken, box.last_sequence
-                for _ in range(count - seen):
-                    item = take(msg_type, raw)
-                    if item is None:
-                        break
-                    taken += 1
-                    if taken > count:
-                        box.taken, box.last_sequence = taken, last
-                        raise EngineError(too_many_taken(se.topic, taken, count))
-                    sequence = item[1]["publication_sequence_number"]
-                    if sequence:
-                        if sequence <= last:
-                            box.taken, box.last_sequence = taken, last
-                            raise EngineError(out_of_sequence(se.topic, sequence, last))
-                        last = sequence
-                    else:
-                        last += 1
-                    # What was taken is recorded before the callback runs (a callback may raise).
-                    box.taken, box.last_sequence = taken, last
-                    if at_time is not None:
-                        at_time(t_ns, item[0])  # the clock was set to t_ns above
-                    else:
-                        callback(item[0])
+                at_time = se.at_time
+                taken = box.taken
+                last = box.last_sequence
+                try:
+                    for _ in range(count - seen):
+                        item = take(msg_type, raw)
+                        if item is None:
+                            break
+                        taken += 1
+                        if taken > count:
+                            raise EngineError(too_many_taken(se.topic, taken, count))
+                        sequence = item[1]["publication_sequence_number"]
+                        if sequence:
+                            if sequence <= last:
+                                raise EngineError(out_of_sequence(se.topic, sequence, last))
+                            last = sequence
+                        else:
+                            last += 1
+                        if at_time is not None:
+                            at_time(t_ns, item[0])  # the clock was set to t_ns above
+                        else:
+                            box.callback(item[0])
+                finally:
+                    # What was taken is recorded whatever a check or a callback raised.
+                    box.taken = taken
+                    box.last_sequence = last
                 se.seen = count
+            if not timers:
+                continue
+            if not clock_set:
+                entry.clock.set_ros_time_override(now)
             next_ns = None
             for te in timers:
                 if te.next_ns <= t_ns:

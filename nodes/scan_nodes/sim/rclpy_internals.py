@@ -115,6 +115,9 @@ def namespace_validation_error(namespace: str) -> str | None:
 
 _TimePoint = _rclpy.rcl_time_point_t
 _ROS_TIME = ClockType.ROS_TIME
+# ``TimePoint(t_ns, ROS_TIME)`` is :func:`ros_time_point` without its Python frame (once per step).
+TimePoint = _TimePoint
+ROS_TIME = _ROS_TIME
 _MESSAGE_ONLY = Subscription.CallbackType.MessageOnly
 
 
