@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._cdr_kernel import PAYLOAD, put_f64, put_f64_sequence3, put_i32, put_u8, put_u32
 from ._clock import monotonic_ns
 from ._timeoptimal_kernel import WS_OUT_D, WS_OUT_ERR, WS_OUT_NINT, _jit, solve_kernel
 
@@ -162,3 +163,51 @@ def control_step(ws, solver_ws, x0, x1, x2, phi_d, committed, last_sign, last_ou
     return (voltage, new_voltage, saturated, committed, last_sign, failed, ok, sign, total, s0, s1, s2, f2, hold,
             solve_time, int(solver_ws[WS_OUT_NINT]), solver_ws[WS_OUT_D], solver_ws[WS_OUT_D + 1],
             solver_ws[WS_OUT_D + 2], solver_ws[WS_OUT_ERR])
+
+
+@_jit
+def control_step_cdr(ws, solver_ws, x0, x1, x2, phi_d, committed, last_sign, last_output, predicted, rejected,
+                     sec, nanosec, command, command_start, status, status_start):
+    """:func:`control_step`, its decision written straight into the CDR bytes of the controller
+    node's two messages (``MirrorCommand``, ``ControllerStatus``; layout: :mod:`._cdr_kernel`).
+
+    ``command`` and ``status`` hold each message's bytes up to its header's frame id (written by
+    the caller once); the stamp ``sec, nanosec`` and every field after the frame id, from payload
+    offset ``command_start`` / ``status_start`` on, are written here with the values
+    ``TrackingController.step_fields`` gives the node (a failed solve: no intervals, ``total_time``
+    and ``terminal_error`` NaN, ``first_sign`` 0; ``fallback`` and ``failed`` both the failure).
+    Returns ``(committed, last_sign, last_output, command_bytes, status_bytes)``: the controller's
+    new state and each message's length.
+    """
+    (voltage, new_voltage, saturated, committed, last_sign, failed, ok, sign, total, s0, s1, s2, f2, hold,
+     solve_time, nint, d0, d1, d2, error) = control_step(
+        ws, solver_ws, x0, x1, x2, phi_d, committed, last_sign, last_output)
+    if not ok:
+        nint = 0
+        total = np.nan
+        error = np.nan
+        sign = 0
+    n = int(ws[N])
+    u0 = ws[U0]
+    put_i32(command, 0, sec)
+    put_u32(command, 4, nanosec)
+    off = put_f64(command, command_start, voltage)
+    off = put_u8(command, off, 1 if saturated else 0)
+    command_bytes = PAYLOAD + off
+    put_i32(status, 0, sec)
+    put_u32(status, 4, nanosec)
+    off = put_u8(status, status_start, sign)  # first_sign
+    off = put_f64_sequence3(status, off, nint, d0, d1, d2)  # intervals
+    off = put_f64(status, off, total)
+    off = put_f64_sequence3(status, off, n, s0, s1, s2)  # solved_from
+    off = put_u8(status, off, 1 if predicted else 0)
+    off = put_f64_sequence3(status, off, n, phi_d, 0.0, f2)  # target
+    off = put_f64(status, off, phi_d)  # demand_angle
+    off = put_f64(status, off, -u0)  # u_min
+    off = put_f64(status, off, u0)  # u_max
+    off = put_f64(status, off, solve_time)
+    off = put_f64(status, off, error)  # terminal_error
+    off = put_u8(status, off, 1 if failed else 0)  # fallback
+    off = put_u8(status, off, 1 if failed else 0)  # failed
+    off = put_u32(status, off, rejected)  # rejected_inputs
+    return committed, last_sign, new_voltage, command_bytes, PAYLOAD + off

@@ -232,12 +232,10 @@ class TrackingController:
         """One control period: measured ``x(t_k)`` and the held demand (rad) -> decision."""
         return ControlDecision(*self.step_fields(measured_state, demand_angle, next_demand_angle))
 
-    def step_fields(
-        self, measured_state: Sequence[float], demand_angle: float, next_demand_angle: float | None = None
-    ) -> tuple:
-        """:meth:`step`'s decision as a plain tuple of the :class:`ControlDecision` fields in their
-        order (the controller node encodes them straight into its messages: building the frozen
-        decision object would cost more than the compiled control law, at every control instant)."""
+    def _inputs(
+        self, measured_state: Sequence[float], demand_angle: float, next_demand_angle: float | None
+    ) -> tuple[float, float, float, float]:
+        """The checked start ``x0, x1, x2`` (``x2`` 0 for order 2) and the demand aimed at."""
         n = self._n
         if len(measured_state) != n:
             raise ValueError(f"measured_state must have {n} entries for an order-{n} controller, got {len(measured_state)}")
@@ -252,6 +250,33 @@ class TrackingController:
             phi_d = float(demand_angle)
         if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2) and math.isfinite(phi_d)):
             raise ValueError(f"measured_state and the demand must be finite, got {list(measured_state)}, {phi_d}")
+        return x0, x1, x2, phi_d
+
+    def step_cdr(
+        self, measured_state: Sequence[float], demand_angle: float, next_demand_angle: float | None,
+        sec: int, nanosec: int, rejected: int, command: np.ndarray, command_start: int,
+        status: np.ndarray, status_start: int,
+    ) -> tuple[int, int]:
+        """:meth:`step_fields`, the decision written into the CDR bytes of the controller node's
+        two messages, stamped ``sec, nanosec``, with ``rejected`` inputs (one compiled call:
+        :func:`scan_nodes.core._controller_kernel.control_step_cdr`, which says what ``command``,
+        ``status`` and the starts are); returns the two messages' lengths in bytes. The same
+        arithmetic and the same state afterwards as :meth:`step_fields`."""
+        x0, x1, x2, phi_d = self._inputs(measured_state, demand_angle, next_demand_angle)
+        self._committed, self._last_sign, self._last_output, command_bytes, status_bytes = _ck.control_step_cdr(
+            self._cws, self._ws, x0, x1, x2, phi_d, self._committed, self._last_sign, self._last_output,
+            self._prediction, rejected, sec, nanosec, command, command_start, status, status_start,
+        )
+        return command_bytes, status_bytes
+
+    def step_fields(
+        self, measured_state: Sequence[float], demand_angle: float, next_demand_angle: float | None = None
+    ) -> tuple:
+        """:meth:`step`'s decision as a plain tuple of the :class:`ControlDecision` fields in their
+        order (the controller node encodes them straight into its messages: building the frozen
+        decision object would cost more than the compiled control law, at every control instant)."""
+        x0, x1, x2, phi_d = self._inputs(measured_state, demand_angle, next_demand_angle)
+        n = self._n
         # The same three compiled steps as the closed loop's kernel (problem, solve, decide), in one call.
         (voltage, new_voltage, saturated, self._committed, self._last_sign, failed, ok, sign, total, s0, s1, s2, f2,
          hold, solve_time, nint, d0, d1, d2, error) = _ck.control_step(
@@ -337,10 +362,12 @@ def warm_up() -> None:
     steps and the solver's fast path (a node's first tick must not pay them). The solver's checked
     and batch solves, which no control period runs, are :func:`.timeoptimal.warm_up`'s: loading
     them too would cost every controller's start-up."""
+    command, status = np.zeros(64, np.uint8), np.zeros(256, np.uint8)
     for order in (2, 3):
         controller = TrackingController(ControllerConfig("large", order=order))
         controller.step([0.0] * order, 0.01)
         controller.step([0.0] * order, 0.01)
+        controller.step_cdr([0.0] * order, 0.01, None, 0, 0, 0, command, 18, status, 18)
 
 
 if __name__ == "__main__":  # pragma: no cover - manual benchmark

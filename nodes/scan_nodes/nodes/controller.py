@@ -29,7 +29,7 @@ from scan_nodes.nodes.common import (
     stamp_ns,
     with_time_given,
 )
-from scan_nodes.nodes.fastcdr import codec
+from scan_nodes.nodes.fastcdr import codec, stamped_buffer
 
 STATE = codec(MirrorState)
 ESTIMATE = codec(MirrorEstimate)  # feedback: estimate (the same feedback fields)
@@ -88,6 +88,9 @@ class ControllerNode(Node):
         self._state_topic = sensing_topic(self.mirror, "estimate") if estimate else f"{self.mirror}/state"
         self._demand_topic = f"{self.mirror}/demand"
         self._waiting_said = False
+        # The two messages' bytes, written by the compiled control step (TrackingController.step_cdr).
+        self._command_cdr, self._command_start = stamped_buffer(COMMAND, self.mirror)
+        self._status_cdr, self._status_start = stamped_buffer(STATUS, self.mirror)
         self.create_subscription(MirrorEstimate if estimate else MirrorState, self._state_topic, self.on_state, GRAPH_QOS, raw=True)
         self.create_subscription(MirrorDemand, self._demand_topic, self.on_demand, GRAPH_QOS)
         self.command_pub = self.create_publisher(MirrorCommand, f"{self.mirror}/command", GRAPH_QOS)
@@ -127,17 +130,16 @@ class ControllerNode(Node):
             return
         demand = self._demand
         next_angle = next_demand_sample(demand) if self._aim_next else None
-        # The decision's fields in ControlDecision's order, straight into the two messages.
-        (voltage, _next, saturated, first_sign, intervals, total, solved_from, predicted, target, demand_angle,
-         u_min, u_max, _hold, solve_time, error, fallback, failed) = self.controller.step_fields(
-            self._state, demand.angle, next_angle)
+        # The decision written straight into the two messages' bytes, in the order of their
+        # fields (the tests hold them to COMMAND.encode and STATUS.encode of step_fields' values).
         sec, nanosec = divmod(t_ns, 1_000_000_000)
-        mirror = self.mirror
-        self.command_pub.publish(COMMAND.encode((sec, nanosec, mirror, voltage, saturated)))
-        self.status_pub.publish(STATUS.encode((
-            sec, nanosec, mirror, first_sign, intervals, total, solved_from, predicted, target, demand_angle,
-            u_min, u_max, solve_time, error, fallback, failed, self.guard.rejected,
-        )))
+        command, status = self._command_cdr, self._status_cdr
+        command_bytes, status_bytes = self.controller.step_cdr(
+            self._state, demand.angle, next_angle, sec, nanosec, self.guard.rejected,
+            command, self._command_start, status, self._status_start)
+        self.command_pub.publish(command[:command_bytes].tobytes())
+        self.status_pub.publish(status[:status_bytes].tobytes())
+
 
 def main(args: list[str] | None = None, spin: Callable[[Node], None] | None = None) -> int:
     return run_node(ControllerNode, args, spin=spin)

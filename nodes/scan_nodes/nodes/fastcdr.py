@@ -23,6 +23,8 @@ from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Any
 
+import numpy as np
+
 ENCAPSULATION_LE = b"\x00\x01\x00\x00"
 
 # rosidl type name -> (struct code, size)
@@ -449,6 +451,17 @@ def _tail_struct(tail: list[tuple[str, Any]], cache: dict[tuple[int, ...], struc
     if len(cache) < 256:  # a few lengths per sequence and 8 offsets
         cache[key] = found
     return found
+
+
+def stamped_buffer(message: CdrCodec, frame_id: str, capacity: int = 256) -> tuple[np.ndarray, int]:
+    """A byte buffer holding the CDR of a ``message`` up to its header's frame id (stamp 0), with
+    ``capacity`` bytes after it, and the payload offset after the frame id: what a compiled kernel
+    writing the stamp and the other fields needs (:mod:`scan_nodes.core._cdr_kernel`)."""
+    message.require_fields(("header.stamp.sec", "header.stamp.nanosec", "header.frame_id"), user="stamped_buffer")
+    head = ENCAPSULATION_LE + struct.pack("<iI", 0, 0) + message._string_bytes(frame_id)
+    buffer = np.zeros(len(head) + capacity, np.uint8)
+    buffer[: len(head)] = np.frombuffer(head, np.uint8)
+    return buffer, len(head) - len(ENCAPSULATION_LE)
 
 
 _CODECS: dict[type, CdrCodec] = {}
