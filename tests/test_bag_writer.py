@@ -72,6 +72,37 @@ def test_topic_writer_writes_the_same_file_as_write(tmp_path: Path) -> None:
         assert (tmp_path / "fast" / "run" / name).read_bytes() == (tmp_path / "write" / "run" / name).read_bytes()
 
 
+def test_topic_writer_mixed_with_write_and_a_late_topic_writes_the_same_file(tmp_path: Path) -> None:
+    """The topic writer's batch goes into the chunk before anything else does: a message by
+    ``write``, a topic added mid-chunk, an explicit flush; the file is ``write``'s byte for byte
+    (``memoryview`` data copied when handed over, whatever the caller does with its buffer)."""
+    records = serialised(COUNT)
+    first, late = dict(list(SCAN_TOPICS.items())[:-1]), dict(list(SCAN_TOPICS.items())[-1:])
+    late_topic, late_type = next(iter(late.items()))
+
+    def run(path: Path, fast: bool) -> None:
+        with BagWriter(path, first, chunk_size=4096, flush_interval_s=None) as writer:
+            writers = {topic: writer.topic_writer(topic) for topic in first}
+            for k, (topic, timestamp, cdr) in enumerate(records):
+                if k == COUNT // 3:
+                    writer.add_topic(late_topic, late_type)
+                if k == COUNT // 2:
+                    writer.flush()
+                if topic == late_topic and k < COUNT // 3:
+                    continue
+                if fast and topic in writers and k % 5:
+                    buffer = bytearray(cdr)
+                    writers[topic](timestamp, memoryview(buffer))
+                    buffer[:] = b"\xff" * len(buffer)  # the caller reuses its buffer
+                else:
+                    writer.write(topic, timestamp, cdr)
+
+    run(tmp_path / "write" / "run", fast=False)
+    run(tmp_path / "fast" / "run", fast=True)
+    for name in ("run.mcap", "metadata.yaml"):
+        assert (tmp_path / "fast" / "run" / name).read_bytes() == (tmp_path / "write" / "run" / name).read_bytes()
+
+
 def test_topic_writer_refuses_a_closed_bag_and_a_bad_time(tmp_path: Path) -> None:
     writer = BagWriter(tmp_path / "b", SCAN_TOPICS).open()
     topic, timestamp, cdr = serialised(1)[0]

@@ -157,8 +157,15 @@ class _CheckedMcapWriter(McapWriter):
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[tuple[int, int, str]] = []
         self._definition_bytes = 0  # schema and channel records in the pending chunk
+        # Messages of the pending chunk that BagWriter.topic_writer handed over and that are not
+        # in the chunk's records yet: (channel id, log time, CDR), written out in one go
+        # (_materialize) when the chunk closes or before anything else goes into it.
+        self.batch: list[tuple[int, int, bytes]] = []
+        self.fill = 0  # bytes of message records in the pending chunk, the batch's included
+        self.owner: Writer | None = None  # the rosbags writer whose counts and time bounds the batch updates
 
     def add_msgtype(self, connection: Connection) -> None:
+        self._materialize()  # the records in the order they came
         before = self.chunk.bio.tell()
         super().add_msgtype(connection)
         self._definition_bytes += self.chunk.bio.tell() - before
@@ -170,6 +177,7 @@ class _CheckedMcapWriter(McapWriter):
         })[_U32.size:]  # rosbags' Channel keeps the map's entries without their length prefix
         if not isinstance(connection.ext, ConnectionExtRosbag2):
             raise BagError(f"topic {connection.topic}: a rosbag2 writer got a {type(connection.ext).__name__} connection")
+        self._materialize()  # the records in the order they came
         self.channels.append(Channel(
             connection.id, connection.msgtype, connection.topic, connection.ext.serialization_format, metadata,
         ))
@@ -182,7 +190,8 @@ class _CheckedMcapWriter(McapWriter):
         # Same records and statistics as rosbags' McapWriter.write, packed with one struct
         # instead of a BytesIO and five int.to_bytes per message (about 4x faster; the
         # recorder pays this for every message of the graph). BagWriter.topic_writer does the
-        # same, written out: change both together.
+        # same, batched: change both together.
+        self._materialize()  # the records in the order they came
         chunk = self.chunk
         if not self.pending_messages:
             self._chunk_opened_at = time.monotonic()
@@ -202,14 +211,62 @@ class _CheckedMcapWriter(McapWriter):
         # Message record: opcode 0x05, length, channel id, sequence 0, log and publish time (one write).
         size = 22 + len(data)
         bio.write(_MESSAGE_HEADER.pack(0x05, size, connection.id, 0, timestamp, timestamp) + data)
-        if start + 9 + size - self._definition_bytes >= self.chunk_size or (
+        self.fill = start + 9 + size - self._definition_bytes
+        if self.fill >= self.chunk_size or (
             self.flush_interval_s is not None
             and time.monotonic() - self._chunk_opened_at >= self.flush_interval_s
         ):
             self.close_chunk()
 
+    def _materialize(self) -> None:
+        """Write the batch's messages into the pending chunk, with the records, indexes,
+        statistics and counts :meth:`write` gives each (in one loop: the recorder hands over
+        about 70,000 messages per simulated second)."""
+        batch = self.batch
+        if not batch:
+            return
+        chunk = self.chunk
+        bio = chunk.bio
+        offset = bio.tell()
+        index, stats = chunk.msgs, self.channel_stats
+        owner_counts = self.owner.counts if self.owner is not None else None
+        pack = _MESSAGE_HEADER.pack
+        records: list[bytes] = []
+        low = high = batch[0][1]
+        for cid, timestamp, data in batch:
+            index[cid].append((timestamp, offset))
+            size = 22 + len(data)
+            records.append(pack(0x05, size, cid, 0, timestamp, timestamp))
+            records.append(data)
+            offset += 9 + size
+            stats[cid] += 1
+            if owner_counts is not None:
+                owner_counts[cid] += 1
+            if timestamp < low:
+                low = timestamp
+            elif timestamp > high:
+                high = timestamp
+        bio.write(b"".join(records))
+        self.pending_messages += len(batch)
+        if low < self.message_start_time:
+            self.message_start_time = low
+        if high > self.message_end_time:
+            self.message_end_time = high
+        if low < chunk.message_start_time:
+            chunk.message_start_time = low
+        if high > chunk.message_end_time:
+            chunk.message_end_time = high
+        owner = self.owner
+        if owner is not None:
+            if low < owner.min_timestamp:
+                owner.min_timestamp = low
+            if high > owner.max_timestamp:
+                owner.max_timestamp = high
+        batch.clear()
+
     def close_chunk(self) -> None:
         """Write the pending chunk (compressed, with CRC) and its message indexes; flush."""
+        self._materialize()
         chunk = self.chunk
         records = chunk.bio.getvalue()
         data = compress(records, self.compression)
@@ -242,6 +299,7 @@ class _CheckedMcapWriter(McapWriter):
         )
         self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
         self._definition_bytes = 0
+        self.fill = 0
         bio.flush()
         if self.fsync:
             os.fsync(bio.fileno())
@@ -252,7 +310,7 @@ class _CheckedMcapWriter(McapWriter):
 
     def flush_pending(self) -> None:
         """Close the pending chunk now if it holds messages."""
-        if self.pending_messages:
+        if self.pending_messages or self.batch:
             self.close_chunk()
 
     def write_metadata(self, name: str, values: Mapping[str, str]) -> None:
@@ -265,7 +323,7 @@ class _CheckedMcapWriter(McapWriter):
     def close(self, version: int, metadata: str) -> None:
         """Write the pending chunk, the rosbag2 metadata, DataEnd, summary and footer."""
         _ = version
-        if self.chunk.bio.tell():
+        if self.chunk.bio.tell() or self.batch:
             self.close_chunk()
         self.write_metadata("rosbag2", {"serialized_metadata": metadata})
         bio = self._crc_bio
@@ -427,6 +485,7 @@ class BagWriter:
         storage.fsync = self.fsync
         storage.on_chunk_flushed = self.on_chunk_flushed
         storage.compression = COMPRESSIONS[self.compression]
+        storage.owner = writer
         self._writer, self._storage = writer, storage
         try:
             if self._run_metadata:
@@ -449,6 +508,8 @@ class BagWriter:
         writer, self._writer = self._writer, None
         self._closed = True
         try:
+            if self._storage is not None:
+                self._storage._materialize()  # the counts and time bounds of metadata.yaml
             writer.close()
         except BaseException as err:
             # Keep whatever reached the file; repair_bag can restore the rest.
@@ -601,7 +662,7 @@ class BagWriter:
         For a recorder writing every message of a graph (about 70,000 per simulated second at
         0.1 ms control). Like :meth:`write`, it raises :class:`BagError` once the bag is closed.
         """
-        writer = self._require_open()
+        self._require_open()
         storage = self._storage
         if storage is None:
             raise BagError(f"bag writer for {self.path} has no storage open")
@@ -612,50 +673,38 @@ class BagWriter:
                 f"topic {topic} is not registered; registered: {sorted(self._connections)}"
             ) from None
         cid = connection.id
-        channel_stats, writer_counts, counts = storage.channel_stats, writer.counts, self._counts
-        pack = _MESSAGE_HEADER.pack
+        counts = self._counts
+        batch = storage.batch
+        append = batch.append
         chunk_size = storage.chunk_size
         interval = storage.flush_interval_s
+        monotonic = time.monotonic
 
         def write(timestamp_ns: int, cdr: bytes | memoryview) -> None:
-            if self._writer is None:
-                self._require_open()
-            if timestamp_ns < 0:
-                raise BagError(f"timestamp_ns must be >= 0 ns, got {timestamp_ns} on {topic}")
-            # _CheckedMcapWriter.write:
-            chunk = storage.chunk
-            if not storage.pending_messages:
-                storage._chunk_opened_at = time.monotonic()
-            storage.pending_messages += 1
-            if timestamp_ns < storage.message_start_time:
-                storage.message_start_time = timestamp_ns
-            if timestamp_ns > storage.message_end_time:
-                storage.message_end_time = timestamp_ns
-            channel_stats[cid] += 1
-            if timestamp_ns < chunk.message_start_time:
-                chunk.message_start_time = timestamp_ns
-            if timestamp_ns > chunk.message_end_time:
-                chunk.message_end_time = timestamp_ns
-            bio = chunk.bio
-            start = bio.tell()
-            chunk.msgs[cid].append((timestamp_ns, start))
-            size = 22 + len(cdr)
-            bio.write(pack(0x05, size, cid, 0, timestamp_ns, timestamp_ns) + cdr)  # one write: the record
-            if start + 9 + size - storage._definition_bytes >= chunk_size or (
-                interval is not None and time.monotonic() - storage._chunk_opened_at >= interval
-            ):
+            if timestamp_ns < 0 or self._writer is None:
+                self._refuse(topic, timestamp_ns)
+            if type(cdr) is not bytes:
+                cdr = bytes(cdr)  # kept until the chunk closes: a copy, not the caller's buffer
+            # _CheckedMcapWriter.write, the record and its statistics left to the batch
+            # (_CheckedMcapWriter._materialize): the same file.
+            if not batch and not storage.pending_messages:
+                storage._chunk_opened_at = monotonic()
+            append((cid, timestamp_ns, cdr))
+            fill = storage.fill + 31 + len(cdr)  # the message record: 9 bytes of record header, 22 of fields
+            storage.fill = fill
+            if fill >= chunk_size or (interval is not None and monotonic() - storage._chunk_opened_at >= interval):
                 storage.close_chunk()
-            # BagWriter.write:
-            writer_counts[cid] += 1
-            if timestamp_ns < writer.min_timestamp:
-                writer.min_timestamp = timestamp_ns
-            if timestamp_ns > writer.max_timestamp:
-                writer.max_timestamp = timestamp_ns
+            # BagWriter.write (the rosbags writer's counts and time bounds: _materialize):
             counts[topic] += 1
             if also_count is not None:
                 also_count[topic] += 1
 
         return write
+
+    def _refuse(self, topic: str, timestamp_ns: int) -> None:
+        """Raise what :meth:`write` raises for a closed bag or a negative time."""
+        self._require_open()
+        raise BagError(f"timestamp_ns must be >= 0 ns, got {timestamp_ns} on {topic}")
 
     def write_message(self, topic: str, timestamp_ns: int, message: object) -> None:
         """Serialise ``message`` (a typestore message object) to CDR and write it."""
