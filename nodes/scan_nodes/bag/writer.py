@@ -207,7 +207,7 @@ class _CheckedMcapWriter(McapWriter):
             chunk.message_end_time = timestamp
         bio = chunk.bio
         start = bio.tell()
-        chunk.msgs[connection.id].append((timestamp, start))
+        chunk.msgs[connection.id] += (timestamp, start)  # the chunk's index: flat (log time, offset) pairs
         # Message record: opcode 0x05, length, channel id, sequence 0, log and publish time (one write).
         size = 22 + len(data)
         bio.write(_MESSAGE_HEADER.pack(0x05, size, connection.id, 0, timestamp, timestamp) + data)
@@ -234,7 +234,7 @@ class _CheckedMcapWriter(McapWriter):
         records: list[bytes] = []
         low = high = batch[0][1]
         for cid, timestamp, data in batch:
-            index[cid].append((timestamp, offset))
+            index[cid] += (timestamp, offset)
             size = 22 + len(data)
             records.append(pack(0x05, size, cid, 0, timestamp, timestamp))
             records.append(data)
@@ -285,7 +285,7 @@ class _CheckedMcapWriter(McapWriter):
         index_offsets = []
         for channel_id, entries in chunk.msgs.items():
             index_offsets.append(_CHANNEL_OFFSET.pack(channel_id, bio.tell()))
-            flat = [value for entry in entries for value in entry]
+            flat = entries  # (log time, offset) pairs, flat (write, _materialize)
             body = _CHANNEL_ID.pack(channel_id) + _U32.pack(8 * len(flat))
             bio.write(RECORD_HEADER.pack(OP_MESSAGE_INDEX, len(body) + 8 * len(flat)))
             bio.write(body)
