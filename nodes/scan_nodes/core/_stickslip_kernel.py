@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from ._cdr_kernel import PAYLOAD, put_f64, put_i32, put_u8, put_u32
 from ._timeoptimal_kernel import _jit
 
 # ---- float64 workspace layout ----------------------------------------------------------------
@@ -530,3 +531,23 @@ def _refine(cws, n, omega0, q0, q1, q2, s, a, b, wa, wb):
             break
         t = t_new
     return t
+
+
+@_jit
+def plant_step_cdr(ws, cws, events, u, dt, state, state_start, sec, nanosec):
+    """:func:`plant_step`, then the state it reached written into the CDR bytes of the plant
+    node's ``MirrorState`` (layout: :mod:`._cdr_kernel`): ``state`` holds the message up to its
+    header's frame id (written by the caller once); the stamp ``sec, nanosec`` and the fields
+    after the frame id (from payload offset ``state_start``: angle, velocity, current, the voltage
+    ``u`` held over the step, the friction torque, stuck) are written here, the values
+    ``StickSlipPlant.outputs`` gives. Returns ``(events, message bytes)``."""
+    count = plant_step(ws, cws, events, u, dt)
+    put_i32(state, 0, sec)
+    put_u32(state, 4, nanosec)
+    off = put_f64(state, state_start, ws[X])
+    off = put_f64(state, off, ws[X + 1])
+    off = put_f64(state, off, ws[OUT_CURRENT])
+    off = put_f64(state, off, u)
+    off = put_f64(state, off, ws[OUT_FRICTION_TORQUE])
+    off = put_u8(state, off, 1 if ws[DIR] == 0.0 else 0)
+    return count, PAYLOAD + off

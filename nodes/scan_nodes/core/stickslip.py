@@ -304,6 +304,27 @@ class StickSlipPlant:
                 self._emit(t_start + elapsed, EVENT_KINDS[int(kind)])
         self._steps += 1
 
+    def step_cdr(self, voltage: float, dt: float, state: np.ndarray, state_start: int, sec: int, nanosec: int) -> int:
+        """:meth:`step`, and the state reached written into the CDR bytes of a ``MirrorState``
+        stamped ``sec, nanosec`` with ``voltage`` held (one compiled call for the plant node:
+        :func:`scan_nodes.core._stickslip_kernel.plant_step_cdr` says what ``state`` and
+        ``state_start`` are); returns the message's length in bytes. The same checks, arithmetic
+        and events as :meth:`step`."""
+        if dt != self._hot_dt:
+            if not (dt > 0.0 and math.isfinite(dt)):
+                raise ValueError(f"dt must be a finite number > 0 s, got {dt}")
+            self._prepare_dt(float(dt))
+        u = float(voltage)
+        if not math.isfinite(u):
+            raise ValueError(f"voltage must be finite, got {voltage}")
+        count, size = _k.plant_step_cdr(self._ws, self._cws, self._events, u, float(dt), state, state_start, sec, nanosec)
+        if count and (self.record_events or self.event_callback is not None):
+            t_start = self.time
+            for elapsed, kind in self._events[:count].tolist():
+                self._emit(t_start + elapsed, EVENT_KINDS[int(kind)])
+        self._steps += 1
+        return size
+
     def _emit(self, t: float, kind: str) -> None:
         if self.record_events:
             self.events.append((t, kind))
@@ -349,6 +370,7 @@ def warm_up() -> None:
     for order in (2, 3):
         plant = StickSlipPlant(linear_model("large", "c0", order), DEFAULT_FRICTION_TC_NM, record_events=False)
         plant.step(20.0, 1e-3)
+        plant.step_cdr(20.0, 1e-3, np.zeros(128, np.uint8), 18, 0, 0)
 
 
 if __name__ == "__main__":  # pragma: no cover - manual benchmark

@@ -23,7 +23,7 @@ from scan_nodes.nodes.common import (
     run_node,
     with_time_given,
 )
-from scan_nodes.nodes.fastcdr import codec
+from scan_nodes.nodes.fastcdr import codec, stamped_buffer
 
 MAX_VOLTAGE_V = 200.0  # a command beyond this is a fault upstream, not a drive
 COMMAND = codec(MirrorCommand)
@@ -57,6 +57,8 @@ class PlantNode(Node):
         self._pending: list[tuple[int, float]] = []  # (stamp ns, voltage) not yet in effect
         self._last_ns: int | None = None
         self._command_topic = f"{self.mirror}/command"
+        # The state's bytes, written by the compiled plant step (StickSlipPlant.step_cdr).
+        self._state_cdr, self._state_start = stamped_buffer(STATE, self.mirror)
         # Raw bytes in and out through the fast codec (see fastcdr): same wire format.
         self.create_subscription(MirrorCommand, self._command_topic, self.on_command, GRAPH_QOS, raw=True)
         self.state_pub = self.create_publisher(MirrorState, f"{self.mirror}/state", GRAPH_QOS)
@@ -90,6 +92,26 @@ class PlantNode(Node):
 
     def tick_at(self, t_ns: int) -> None:
         """The tick at ROS time ``t_ns`` (what :meth:`on_tick` reads from the node's clock)."""
+        last_ns = self._last_ns
+        pending = self._pending
+        if (last_ns is not None and t_ns > last_ns and not self._disturbed
+                and (not pending or (len(pending) == 1 and pending[0][0] <= last_ns))):
+            # The tick of every period in lockstep (the one command in effect from the period's
+            # start, or none): _integrate's one step, and the state written by the same compiled
+            # call (tests hold it to the path below).
+            if pending:
+                self._held_v = pending.pop()[1]
+            self._last_ns = t_ns
+            sec, nanosec = divmod(t_ns, 1_000_000_000)
+            state = self._state_cdr
+            size = self.plant.step_cdr(self._held_v, (t_ns - last_ns) * 1e-9, state, self._state_start, sec, nanosec)
+            self.state_pub.publish(state[:size].tobytes())
+            return
+        self.tick_general(t_ns)
+
+    def tick_general(self, t_ns: int) -> None:
+        """:meth:`tick_at` for any tick: the commands that took effect since the last one
+        (``_integrate``), the disturbance, the state encoded by the codec."""
         last_ns = self._last_ns
         if last_ns is not None:
             if self._disturbed:  # held over the whole plant step, taken at its start
