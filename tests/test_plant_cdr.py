@@ -66,7 +66,10 @@ def test_plant_node_fast_and_general_ticks_publish_the_same_states():
                 seen: list[bytes] = []
                 pub = nodes["large_plant"].state_pub
                 publish = pub.publish
-                pub.publish = lambda data: (seen.append(data), publish(data))[1]
+                def recording(data, seen=seen, publish=publish):
+                    seen.append(data)
+                    publish(data)
+                pub.publish = recording
                 for k in range(spec.n_steps()):
                     executor.step(k * spec.step_ns())
                 states[str(general)] = seen

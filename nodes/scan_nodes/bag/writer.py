@@ -62,7 +62,7 @@ from collections.abc import Callable, Mapping, Sequence
 from io import BytesIO
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Final
+from typing import TYPE_CHECKING, Final, cast
 
 from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
@@ -123,6 +123,12 @@ _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 # Name of the MCAP Metadata record holding the run metadata given to BagWriter.
 RUN_METADATA_RECORD = "scanner_run"
+
+
+def _flat_index(chunk: PendingChunk) -> dict[int, list[int]]:
+    """The pending chunk's message index per channel, kept as flat (log time, offset) pairs
+    (rosbags keeps a list of tuples there), packed as they are when the chunk closes."""
+    return cast("dict[int, list[int]]", chunk.msgs)
 
 
 class _CheckedMcapWriter(McapWriter):
@@ -207,7 +213,7 @@ class _CheckedMcapWriter(McapWriter):
             chunk.message_end_time = timestamp
         bio = chunk.bio
         start = bio.tell()
-        chunk.msgs[connection.id] += (timestamp, start)  # the chunk's index: flat (log time, offset) pairs
+        _flat_index(chunk)[connection.id] += (timestamp, start)
         # Message record: opcode 0x05, length, channel id, sequence 0, log and publish time (one write).
         size = 22 + len(data)
         bio.write(_MESSAGE_HEADER.pack(0x05, size, connection.id, 0, timestamp, timestamp) + data)
@@ -228,7 +234,7 @@ class _CheckedMcapWriter(McapWriter):
         chunk = self.chunk
         bio = chunk.bio
         offset = bio.tell()
-        index, stats = chunk.msgs, self.channel_stats
+        index, stats = _flat_index(chunk), self.channel_stats
         owner_counts = self.owner.counts if self.owner is not None else None
         pack = _MESSAGE_HEADER.pack
         records: list[bytes] = []
