@@ -13,6 +13,7 @@ steps completed and what the bag holds.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import os
 import sys
 import time
@@ -226,6 +227,25 @@ def private_context(*, domain_id: int | None = None) -> Iterator[Context]:
 
 
 @contextmanager
+def frozen_heap() -> Iterator[None]:
+    """Every object made so far (the modules, numba's compiled kernels, the built graph) out of
+    the garbage collector's sight while the block runs (``gc.freeze``), back in it afterwards.
+
+    The step allocates little that the collector tracks, but the first full collection of a run
+    walks the whole heap of rclpy, numpy, scipy and numba: about 180 ms of CPU (printed by a
+    ``gc.callbacks`` count over 10,000 steps of section 7.2 on the loaded machine), a pause at
+    one step that a 1 s run pays as 18 us per step. Frozen, that heap is skipped; nothing of
+    it is garbage while the graph runs. Nested blocks (the engine inside a study's worker) each
+    unfreeze at their end, which only gives the collector back its full heap early.
+    """
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
+@contextmanager
 def graph_in_process(
     spec: GraphSpec,
     *,
@@ -247,7 +267,8 @@ def graph_in_process(
         try:
             for node in built.values():
                 executor.add_node(node)
-            yield executor, built
+            with frozen_heap():
+                yield executor, built
         finally:
             close_nodes(built)
             executor.shutdown()
