@@ -17,8 +17,9 @@ one of their timers is due. Subscription callbacks in this graph only store the 
 message, so this gives the same values while skipping work; a subscriber that needs only the
 latest value uses a depth-1 queue. Nodes without timers (the recorder) are drained every step.
 
-Timers are rclpy timers on the nodes' ROS clocks; readiness is asked of rcl itself, so a timer
-fires exactly when rclpy would fire it, once per due step.
+Timers are rclpy timers on the nodes' ROS clocks, called through rcl, whose next call time the
+engine reads back after each call, so a timer fires exactly when rclpy would fire it, once per
+due step (a call before rcl had the timer ready would show there, and stops the run).
 
 Work skipped, because it would not change anything (the simulation runs 10,000 steps per
 simulated second at 0.1 ms): the engine counts what the nodes it steps publish, per topic, and
@@ -102,9 +103,11 @@ class _TimerEntry:
     next_ns: int = 0  # next call time on the simulated clock
     handle: Any = None  # the timer's rcl handle
     at_time: Any = None  # the callback with the call time given (nodes.common.with_time_given), or None
+    period_ns: int = 0  # the timer's period (a call before it was due leaves more than this to the next)
 
     def __post_init__(self) -> None:
         self.handle = self.timer.handle
+        self.period_ns = self.timer.timer_period_ns
 
 
 @dataclass(slots=True)
@@ -353,16 +356,23 @@ class LockstepExecutor(Executor):
                     # By convention a timer also fires at the instant the run starts (its creation
                     # instant on the simulated clock), so that t = 0 is a control instant like any other.
                     if not first:
-                        if not handle.is_timer_ready():
-                            raise EngineError(
-                                f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
-                            )
                         handle.call_timer()
                     if te.at_time is not None:
                         te.at_time(t_ns)  # the clock was set to t_ns above
                     else:
                         te.timer.callback()
-                    te.next_ns = t_ns + max(int(handle.time_until_next_call()), 1)
+                    until = handle.time_until_next_call()
+                    # rcl moves a called timer's next call one period on from the call that was
+                    # due (and past the present, if it missed some): a timer that was not ready
+                    # is left more than a period away. This checks what is_timer_ready would
+                    # have said before the call, without the call.
+                    if until > te.period_ns and not first:
+                        te.period_ns = te.timer.timer_period_ns  # (changed by a callback?)
+                        if until > te.period_ns:
+                            raise EngineError(
+                                f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
+                            )
+                    te.next_ns = t_ns + (until if until > 1 else 1)
                 if next_ns is None or te.next_ns < next_ns:
                     next_ns = te.next_ns
             entry.next_ns = 0 if next_ns is None else next_ns
