@@ -5,7 +5,8 @@
 1. sets every node's ROS clock to ``t_ns`` (``set_ros_time_override``, the public API for
    driving a ``use_sim_time`` clock without ``/clock`` round trips) and publishes ``/clock``;
 2. visits the nodes in the order they were added; for each node it first delivers the messages
-   waiting on its subscriptions (in creation order), then runs its timers that are due.
+   waiting on its subscriptions (in creation order; what a subscription's callback publishes to
+   a later subscription of the same node is waiting by then), then runs its timers that are due.
 
 So a node sees everything published earlier in the same step by nodes added before it, and
 the rest one step later: every link is a fixed, documented delay, independent of DDS arrival
