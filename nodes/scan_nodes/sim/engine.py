@@ -5,7 +5,8 @@
 1. sets every node's ROS clock to ``t_ns`` (``set_ros_time_override``, the public API for
    driving a ``use_sim_time`` clock without ``/clock`` round trips) and publishes ``/clock``;
 2. visits the nodes in the order they were added; for each node it first delivers the messages
-   waiting on its subscriptions (in creation order), then runs its timers that are due.
+   waiting on its subscriptions (in creation order; what a subscription's callback publishes to
+   a later subscription of the same node is waiting by then), then runs its timers that are due.
 
 So a node sees everything published earlier in the same step by nodes added before it, and
 the rest one step later: every link is a fixed, documented delay, independent of DDS arrival
@@ -17,8 +18,9 @@ one of their timers is due. Subscription callbacks in this graph only store the 
 message, so this gives the same values while skipping work; a subscriber that needs only the
 latest value uses a depth-1 queue. Nodes without timers (the recorder) are drained every step.
 
-Timers are rclpy timers on the nodes' ROS clocks; readiness is asked of rcl itself, so a timer
-fires exactly when rclpy would fire it, once per due step.
+Timers are rclpy timers on the nodes' ROS clocks, called through rcl, whose next call time the
+engine reads back after each call, so a timer fires exactly when rclpy would fire it, once per
+due step (a call before rcl had the timer ready would show there, and stops the run).
 
 Work skipped, because it would not change anything (the simulation runs 10,000 steps per
 simulated second at 0.1 ms): the engine counts what the nodes it steps publish, per topic, and
@@ -54,12 +56,13 @@ from scan_nodes.nodes.common import GRAPH_QOS, TIME_GIVEN_ATTRIBUTE
 from scan_nodes.nodes.fastcdr import codec
 from scan_nodes.sim.errors import GraphError, SimError
 from scan_nodes.sim.rclpy_internals import (
+    ROS_TIME,
     Inbox,
+    TimePoint,
     counting_publish,
     deliver,
     drop_clock_subscription,
     out_of_sequence,
-    ros_time_point,
     too_many_taken,
 )
 
@@ -101,9 +104,11 @@ class _TimerEntry:
     next_ns: int = 0  # next call time on the simulated clock
     handle: Any = None  # the timer's rcl handle
     at_time: Any = None  # the callback with the call time given (nodes.common.with_time_given), or None
+    period_ns: int = 0  # the timer's period (a call before it was due leaves more than this to the next)
 
     def __post_init__(self) -> None:
         self.handle = self.timer.handle
+        self.period_ns = self.timer.timer_period_ns
 
 
 @dataclass(slots=True)
@@ -269,13 +274,14 @@ class LockstepExecutor(Executor):
 
     def step(self, t_ns: int) -> None:
         """Advance simulated time to ``t_ns`` and run everything due at that instant."""
-        if self.now_ns is not None and t_ns <= self.now_ns:
-            raise EngineError(f"simulated time must increase: step to {t_ns} ns after {self.now_ns} ns")
-        first = self.now_ns is None
+        previous = self.now_ns
+        if previous is not None and t_ns <= previous:
+            raise EngineError(f"simulated time must increase: step to {t_ns} ns after {previous} ns")
+        first = previous is None
         if self.graph_check_every and self.steps % self.graph_check_every == 0:
             self.check_graph()
         self.now_ns = t_ns
-        now = ros_time_point(t_ns)
+        now = TimePoint(t_ns, ROS_TIME)  # rclpy_internals.ros_time_point, without its frame
         if self._publish_clock and self._clock_pub is not None:
             self._clock_pub.publish(CLOCK.encode(divmod(t_ns, 1_000_000_000)))
         published = self._published
@@ -283,16 +289,24 @@ class LockstepExecutor(Executor):
             timers = entry.timers
             if timers and entry.next_ns > t_ns:
                 continue  # lazy delivery: nothing of this node runs in this step
-            pending = [se for se in entry.subscriptions if not se.tracked or published[se.topic] != se.seen]
-            if not timers and not pending:
-                continue
-            # The rcl handles are used without rclpy's ``with handle`` (a use count against
-            # destruction by another thread, about 2 us per use on a busy machine): the engine
-            # runs every callback in this one thread, and rcl refuses a destroyed handle itself.
-            entry.clock.set_ros_time_override(now)
-            for se in pending:
-                count = published.get(se.topic, 0)
-                seen = se.seen
+            # The node's clock is set at its first delivery, or before its timers: only in steps
+            # where it has something to do. The rcl handles are used without rclpy's ``with
+            # handle`` (a use count against destruction by another thread, about 2 us per use
+            # on a busy machine): the engine runs every callback in this one thread, and rcl
+            # refuses a destroyed handle itself.
+            clock_set = False
+            for se in entry.subscriptions:
+                if se.tracked:
+                    count = published[se.topic]
+                    seen = se.seen
+                    if count == seen:
+                        continue  # nothing new on the topic since the last drain
+                else:
+                    count = published.get(se.topic, 0)
+                    seen = se.seen
+                if not clock_set:
+                    entry.clock.set_ros_time_override(now)
+                    clock_set = True
                 if not se.fast or seen < 0:
                     # A tracked topic got exactly count - seen messages: take no more than that
                     # (saves the empty take that would end the loop).
@@ -305,31 +319,37 @@ class LockstepExecutor(Executor):
                 # of the graph, 11 per step. The checks and their order are deliver's.
                 box = se.box
                 take, msg_type, raw = se.take, box.msg_type, box.raw
-                at_time, callback = se.at_time, box.callback
-                taken, last = box.taken, box.last_sequence
-                for _ in range(count - seen):
-                    item = take(msg_type, raw)
-                    if item is None:
-                        break
-                    taken += 1
-                    if taken > count:
-                        box.taken, box.last_sequence = taken, last
-                        raise EngineError(too_many_taken(se.topic, taken, count))
-                    sequence = item[1]["publication_sequence_number"]
-                    if sequence:
-                        if sequence <= last:
-                            box.taken, box.last_sequence = taken, last
-                            raise EngineError(out_of_sequence(se.topic, sequence, last))
-                        last = sequence
-                    else:
-                        last += 1
-                    # What was taken is recorded before the callback runs (a callback may raise).
-                    box.taken, box.last_sequence = taken, last
-                    if at_time is not None:
-                        at_time(t_ns, item[0])  # the clock was set to t_ns above
-                    else:
-                        callback(item[0])
+                at_time = se.at_time
+                taken = box.taken
+                last = box.last_sequence
+                try:
+                    for _ in range(count - seen):
+                        item = take(msg_type, raw)
+                        if item is None:
+                            break
+                        taken += 1
+                        if taken > count:
+                            raise EngineError(too_many_taken(se.topic, taken, count))
+                        sequence = item[1]["publication_sequence_number"]
+                        if sequence:
+                            if sequence <= last:
+                                raise EngineError(out_of_sequence(se.topic, sequence, last))
+                            last = sequence
+                        else:
+                            last += 1
+                        if at_time is not None:
+                            at_time(t_ns, item[0])  # the clock was set to t_ns above
+                        else:
+                            box.callback(item[0])
+                finally:
+                    # What was taken is recorded whatever a check or a callback raised.
+                    box.taken = taken
+                    box.last_sequence = last
                 se.seen = count
+            if not timers:
+                continue
+            if not clock_set:
+                entry.clock.set_ros_time_override(now)
             next_ns = None
             for te in timers:
                 if te.next_ns <= t_ns:
@@ -337,16 +357,23 @@ class LockstepExecutor(Executor):
                     # By convention a timer also fires at the instant the run starts (its creation
                     # instant on the simulated clock), so that t = 0 is a control instant like any other.
                     if not first:
-                        if not handle.is_timer_ready():
-                            raise EngineError(
-                                f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
-                            )
                         handle.call_timer()
                     if te.at_time is not None:
                         te.at_time(t_ns)  # the clock was set to t_ns above
                     else:
                         te.timer.callback()
-                    te.next_ns = t_ns + max(int(handle.time_until_next_call()), 1)
+                    until = handle.time_until_next_call()
+                    # rcl moves a called timer's next call one period on from the call that was
+                    # due (and past the present, if it missed some): a timer that was not ready
+                    # is left more than a period away. This checks what is_timer_ready would
+                    # have said before the call, without the call.
+                    if until > te.period_ns and not first:
+                        te.period_ns = te.timer.timer_period_ns  # (changed by a callback?)
+                        if until > te.period_ns:
+                            raise EngineError(
+                                f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
+                            )
+                    te.next_ns = t_ns + (until if until > 1 else 1)
                 if next_ns is None or te.next_ns < next_ns:
                     next_ns = te.next_ns
             entry.next_ns = 0 if next_ns is None else next_ns
