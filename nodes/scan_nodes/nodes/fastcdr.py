@@ -177,21 +177,7 @@ class CdrCodec:
                 if static is not None:
                     lines.append(f"    off = {static}")
                     static = None
-                # _sequence_bytes written out (a call less per sequence field: the controller
-                # status has three, 20,000 statuses per simulated second)
-                lines += [
-                    f"    n{k} = len(v{i})",
-                    f"    if n{k}:",
-                    f"        st{k} = _S{k}.get((off & 7, n{k}))",
-                    f"        if st{k} is None:",
-                    f"            b{k}, off = _sequence(_S{k}, off, v{i})",
-                    "        else:",
-                    f"            b{k} = st{k}.pack(n{k}, *v{i})",
-                    f"            off += st{k}.size",
-                    "    else:",
-                    f"        b{k} = _EMPTY[off & 3]",
-                    "        off += (-off & 3) + 4",
-                ]
+                lines += _sequence_lines(k, i)
                 parts.append(f"b{k}")
                 i += 1
         lines.append(f"    return b''.join(({', '.join(parts)},))")
@@ -473,3 +459,22 @@ def codec(msg_class: type) -> CdrCodec:
     if found is None:
         found = _CODECS[msg_class] = CdrCodec(msg_class)
     return found
+
+
+def _sequence_lines(k: int, i: int) -> list[str]:
+    """The encoder's code for sequence field ``v{i}`` (op ``k``, its struct cache ``_S{k}``,
+    from offset ``off``): :func:`_sequence_bytes` written out, a call less per sequence field
+    (the controller status has three, 20,000 statuses per simulated second)."""
+    return [
+        f"    n{k} = len(v{i})",
+        f"    if n{k}:",
+        f"        st{k} = _S{k}.get((off & 7, n{k}))",
+        f"        if st{k} is None:",
+        f"            b{k}, off = _sequence(_S{k}, off, v{i})",
+        "        else:",
+        f"            b{k} = st{k}.pack(n{k}, *v{i})",
+        f"            off += st{k}.size",
+        "    else:",
+        f"        b{k} = _EMPTY[off & 3]",
+        "        off += (-off & 3) + 4",
+    ]

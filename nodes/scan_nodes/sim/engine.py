@@ -312,71 +312,14 @@ class LockstepExecutor(Executor):
                     # (saves the empty take that would end the loop).
                     deliver(se.box, EngineError, limit=count - seen if se.tracked and seen >= 0 else -1,
                             published=count if se.counted else None, single=se.single)
-                    se.seen = count
-                    continue
-                # rclpy_internals.deliver for the common case (a topic of one counted publisher,
-                # a callback of the message alone), written out here: it runs for every message
-                # of the graph, 11 per step. The checks and their order are deliver's.
-                box = se.box
-                take, msg_type, raw = se.take, box.msg_type, box.raw
-                at_time = se.at_time
-                taken = box.taken
-                last = box.last_sequence
-                try:
-                    for _ in range(count - seen):
-                        item = take(msg_type, raw)
-                        if item is None:
-                            break
-                        taken += 1
-                        if taken > count:
-                            raise EngineError(too_many_taken(se.topic, taken, count))
-                        sequence = item[1]["publication_sequence_number"]
-                        if sequence:
-                            if sequence <= last:
-                                raise EngineError(out_of_sequence(se.topic, sequence, last))
-                            last = sequence
-                        else:
-                            last += 1
-                        if at_time is not None:
-                            at_time(t_ns, item[0])  # the clock was set to t_ns above
-                        else:
-                            box.callback(item[0])
-                finally:
-                    # What was taken is recorded whatever a check or a callback raised.
-                    box.taken = taken
-                    box.last_sequence = last
+                else:
+                    _deliver_counted(se, seen, count, t_ns)
                 se.seen = count
             if not timers:
                 continue
             if not clock_set:
                 entry.clock.set_ros_time_override(now)
-            next_ns = None
-            for te in timers:
-                if te.next_ns <= t_ns:
-                    handle = te.handle
-                    # By convention a timer also fires at the instant the run starts (its creation
-                    # instant on the simulated clock), so that t = 0 is a control instant like any other.
-                    if not first:
-                        handle.call_timer()
-                    if te.at_time is not None:
-                        te.at_time(t_ns)  # the clock was set to t_ns above
-                    else:
-                        te.timer.callback()
-                    until = handle.time_until_next_call()
-                    # rcl moves a called timer's next call one period on from the call that was
-                    # due (and past the present, if it missed some): a timer that was not ready
-                    # is left more than a period away. This checks what is_timer_ready would
-                    # have said before the call, without the call.
-                    if until > te.period_ns and not first:
-                        te.period_ns = te.timer.timer_period_ns  # (changed by a callback?)
-                        if until > te.period_ns:
-                            raise EngineError(
-                                f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl"
-                            )
-                    te.next_ns = t_ns + (until if until > 1 else 1)
-                if next_ns is None or te.next_ns < next_ns:
-                    next_ns = te.next_ns
-            entry.next_ns = 0 if next_ns is None else next_ns
+            entry.next_ns = _run_due_timers(entry, t_ns, first)
         self.steps += 1
 
     def traffic(self) -> Traffic:
@@ -405,3 +348,68 @@ class LockstepExecutor(Executor):
                 se.seen = self._published.get(se.topic, 0)
                 _deliver(se, se.seen)
 
+
+def _deliver_counted(se: _SubEntry, seen: int, count: int, t_ns: int) -> None:
+    """Take and hand on the ``count - seen`` new messages of a subscription to one counted
+    publisher whose callback takes the message alone: :func:`rclpy_internals.deliver` for the
+    common case, written out (it runs for every message of the graph, 11 per step at 0.1 ms).
+    The checks and their order are ``deliver``'s; the node's clock was set to ``t_ns``."""
+    box = se.box
+    take, msg_type, raw = se.take, box.msg_type, box.raw
+    at_time = se.at_time
+    taken = box.taken
+    last = box.last_sequence
+    try:
+        for _ in range(count - seen):
+            item = take(msg_type, raw)
+            if item is None:
+                break
+            taken += 1
+            if taken > count:
+                raise EngineError(too_many_taken(se.topic, taken, count))
+            sequence = item[1]["publication_sequence_number"]
+            if sequence:
+                if sequence <= last:
+                    raise EngineError(out_of_sequence(se.topic, sequence, last))
+                last = sequence
+            else:
+                last += 1
+            if at_time is not None:
+                at_time(t_ns, item[0])
+            else:
+                box.callback(item[0])
+    finally:
+        # What was taken is recorded whatever a check or a callback raised.
+        box.taken = taken
+        box.last_sequence = last
+
+
+def _run_due_timers(entry: _NodeEntry, t_ns: int, first: bool) -> int:
+    """Call the node's timers due at ``t_ns`` (its clock set to ``t_ns``); the node's next due
+    time (0: no timer). The rcl handles are used without rclpy's ``with handle``, as in
+    :meth:`LockstepExecutor.step`."""
+    next_ns = None
+    for te in entry.timers:
+        if te.next_ns <= t_ns:
+            handle = te.handle
+            # By convention a timer also fires at the instant the run starts (its creation
+            # instant on the simulated clock), so that t = 0 is a control instant like any other.
+            if not first:
+                handle.call_timer()
+            if te.at_time is not None:
+                te.at_time(t_ns)
+            else:
+                te.timer.callback()
+            until = handle.time_until_next_call()
+            # rcl moves a called timer's next call one period on from the call that was
+            # due (and past the present, if it missed some): a timer that was not ready
+            # is left more than a period away. This checks what is_timer_ready would
+            # have said before the call, without the call.
+            if until > te.period_ns and not first:
+                te.period_ns = te.timer.timer_period_ns  # (changed by a callback?)
+                if until > te.period_ns:
+                    raise EngineError(f"timer of {entry.node.get_name()} expected at {t_ns} ns is not ready in rcl")
+            te.next_ns = t_ns + (until if until > 1 else 1)
+        if next_ns is None or te.next_ns < next_ns:
+            next_ns = te.next_ns
+    return 0 if next_ns is None else next_ns
