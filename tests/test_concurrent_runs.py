@@ -1,14 +1,15 @@
 """Simultaneous runs cannot disturb each other, whatever ROS settings the user's shell holds.
 
-Four ``./scanner sim`` commands (as a user starts them) are started at once, in one
+Two ``./scanner sim`` commands (as a user starts them) are started at once, in one
 process each and with ``--processes``, under ``ROS_LOCALHOST_ONLY=1``, under ``ROS_DOMAIN_ID=7``
 and in a clean environment. Every bag must equal a solo run's value for value (the solver's
 wall-clock ``solve_time`` aside): a plant that integrated another run's commands, or a recorder
 that took another run's states, would differ at once (the loop chatters: section 7.2, 0.1 ms).
 Before runs were isolated, two in-process runs under ``ROS_LOCALHOST_ONLY=1`` recorded each
 other's ``/small/state`` messages, and two ``--processes`` runs under ``ROS_DOMAIN_ID=7`` shared
-one domain. Four runs at once hold every pair of runs at once (the same commands), so two at
-once is not run on its own: a pair that disturbed each other would do so among the four.
+one domain: two runs of the same command at once are the case that shows a leak between runs
+(a third or a fourth run adds pairs of the same commands, not another case, at the cost of a
+whole set of node processes each).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from test_graph_determinism import differences
 pytestmark = requires_ros
 
 SCENARIO, DURATION_S = "section7.2", 0.05  # 501 steps of 0.1 ms: stepping overlaps in every group
-RUNS = 4
+RUNS = 2
 USER_SETTINGS = {
     "localhost_only": {"ROS_LOCALHOST_ONLY": "1"},
     "domain_7": {"ROS_DOMAIN_ID": "7"},

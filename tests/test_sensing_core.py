@@ -12,7 +12,6 @@ import dataclasses
 import math
 from collections import defaultdict
 
-import control
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -32,6 +31,8 @@ from scan_nodes.core.stickslip import StickSlipPlant
 @pytest.mark.parametrize("order", [3, 2])
 def test_steady_state_gain_equals_dlqe(mirror: str, disturbance: str, order: int) -> None:
     config = EstimatorConfig(mirror, order=order, period_s=1e-4, disturbance=disturbance, angle_std_deg=2.6e-4, current_std_a=1e-3)
+    import control  # here, not at the top: a second of imports (scipy.signal) for every worker's collection
+
     est = KalmanEstimator(config)
     size = est.phi.shape[0]
     # dlqe's L is the predictor's gain A P C^T (C P C^T + R)^-1; ours is the filter's K = L / A.

@@ -3,16 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from scan_nodes.cli.solve import main
-
-NODES = Path(__file__).resolve().parents[1] / "nodes"
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -93,12 +89,12 @@ def test_bad_input_names_the_parameter(capsys: pytest.CaptureFixture[str], argv:
 
 
 def test_module_runs_as_a_program() -> None:
-    env = dict(os.environ, PYTHONPATH=str(NODES) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    # The installed package (on the PYTHONPATH that ./scanner sets), whose kernels' compiled cache
+    # the build warmed: the source tree's copy would compile every kernel afresh in a clean clone.
     done = subprocess.run(
         [sys.executable, "-m", "scan_nodes.cli.solve", "--mirror", "small", "--u0", "20", "--target-deg", "3.57", "--json"],
         capture_output=True,
         text=True,
-        env=env,
         timeout=120,
     )
     assert done.returncode == 0, done.stderr
@@ -108,7 +104,6 @@ def test_module_runs_as_a_program() -> None:
         [sys.executable, "-m", "scan_nodes.cli.solve", "--design", "nominal", "--target-deg", "1"],
         capture_output=True,
         text=True,
-        env=env,
         timeout=120,
     )
     assert bad.returncode == 2 and "Traceback" not in bad.stderr

@@ -253,7 +253,10 @@ def test_the_readmes_example_study_is_valid(repo: Path) -> None:
     ("tcp://127.0.0.1:9", "--scheduler tcp://127.0.0.1:9: cannot connect"),  # the discard port: nothing listens
 ], ids=["no-protocol", "nothing-listening"])
 def test_a_scheduler_that_cannot_be_used_is_one_line(address: str, expected: str, tmp_path: Path,
-                                                     capsys: pytest.CaptureFixture[str]) -> None:
+                                                     capsys: pytest.CaptureFixture[str],
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    # Dask tries a refused connection again until its timeout (10 s): the message is the same after 1 s.
+    monkeypatch.setattr("scan_nodes.study.distribute.CONNECT_TIMEOUT_S", 1.0)
     code, err = _run_cli(tmp_path, GOOD_HEAD + GRID, capsys, "--scheduler", address)
     assert code == 2
     err = [line for line in err if not line.startswith("study ")]  # the line saying what runs where
