@@ -1,10 +1,13 @@
 """Studies on real Dask clusters: every point exactly once, whatever happens to the run.
 
-One small study (30 points of 0.1 s at 0.1 ms control) is run straight through on a
-``LocalCluster`` of two worker processes; that table is the reference. The same study then
+One small study (30 points of 0.1 s at 0.1 ms control; its summary plots one metric, not the
+default five: the tests read its table, and the CLI draws the summary's figures at the end of every
+study) is run straight through on a ``LocalCluster`` of two worker processes; that table is the
+reference. The same study then
 runs on a scheduler and a worker started as separate processes over TCP (``./scanner dask``),
-with a worker SIGKILLed mid-study, and as ``./scanner study`` interrupted by SIGINT and resumed:
-each must give the reference table (wall-clock columns aside), with every point once. Each
+with a worker SIGKILLed mid-study, and as ``./scanner study`` interrupted by SIGINT and resumed
+(the same points of 0.5 s, against a reference of their own): each must give the reference table
+(wall-clock columns aside), with every point once. Each
 point's values are also held to the same point run in this process (runs are deterministic
 across processes).
 """
@@ -29,6 +32,7 @@ STUDY = """\
 description: a small study for the tests
 base: sine-0.1ms-u20
 duration_s: 0.1
+metrics: [scan.steady.rms_m]
 grid:
   large_controller.u0_v: [10, 12.5, 15, 17.5, 20]
   small_controller.u0_v: [15, 20, 25]
@@ -252,6 +256,33 @@ def test_a_lost_scheduler_stops_the_study_and_resume_completes_it(plan, referenc
 # The studies stopped by signals (each its own ``./scanner study`` and local cluster) as a group of
 # their own in the parallel suite: another worker takes them while one runs the tests above.
 SIGNALLED_STUDIES = pytest.mark.xdist_group("study_dask_signals")
+# Their study: the same points, of 0.5 s each (about 50 ms of a worker's time, against 10 ms at
+# 0.1 s; still little beside the start of a study and its cluster, several seconds). The time
+# from the first points the table shows to the last point is five times longer, so the signal
+# lands mid-study on a busy machine too: at 0.1 s, a study under load had recorded all its
+# points (exit 0) before the test could stop its workers, and was started again.
+SIGNALLED_STUDY = STUDY.replace("duration_s: 0.1\n", "duration_s: 0.5\n")
+
+
+@pytest.fixture(scope="module")
+def signalled_study_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("signalled") / "signalled.yaml"
+    path.write_text(SIGNALLED_STUDY)
+    return path
+
+
+@pytest.fixture(scope="module")
+def signalled_reference(signalled_study_file: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The signalled studies' study straight through (on one worker: runs are deterministic
+    across processes, and a cluster of one starts in half the time of two)."""
+    from scan_nodes.study.check import check_study
+    from scan_nodes.study.distribute import run_plan
+    from scan_nodes.study.spec import load_study
+
+    out = tmp_path_factory.mktemp("signalled_reference")
+    outcome = run_plan(check_study(load_study(str(signalled_study_file)), "core"), out, workers=1)
+    assert outcome.complete and outcome.ran == POINTS and outcome.failed == 0
+    return out / "results.parquet"
 
 
 def interrupt_mid_study(run: subprocess.Popen, table: Path, send) -> tuple[str, str]:
@@ -283,7 +314,7 @@ ATTEMPTS = 3
 
 def signalled_mid_study(tmp_path: Path, start, send, kill) -> tuple[subprocess.Popen, str, Path]:
     """``start(out)`` a study, signal it mid-study (:func:`interrupt_mid_study`, ``send(run)``); its
-    process, its stderr and its folder. The study's 30 points of 0.1 s take about a second in all:
+    process, its stderr and its folder. The study's 30 points of 0.5 s take a few seconds in all:
     on a loaded machine this process can be held back that long between seeing the first points
     and stopping the workers, and a study that recorded every point before the signal (exit 0, a
     full table) shows nothing of the signal; that attempt is made again in a fresh folder, up to
@@ -304,8 +335,10 @@ def signalled_mid_study(tmp_path: Path, start, send, kill) -> tuple[subprocess.P
 
 
 @SIGNALLED_STUDIES
-def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study_file: Path, reference: Path,
+def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(signalled_study_file: Path,
+                                                                          signalled_reference: Path,
                                                                           tmp_path: Path) -> None:
+    study_file, reference = signalled_study_file, signalled_reference
     run, stderr, out = signalled_mid_study(
         tmp_path,
         lambda out: subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--write-every", "0"],
@@ -335,10 +368,12 @@ def test_interrupted_study_resumed_gives_the_table_of_an_uninterrupted_one(study
 
 
 @SIGNALLED_STUDIES
-def test_sigint_to_the_process_group_of_a_study_started_in_the_background_stops_it(study_file: Path, reference: Path,
+def test_sigint_to_the_process_group_of_a_study_started_in_the_background_stops_it(signalled_study_file: Path,
+                                                                                  signalled_reference: Path,
                                                                                   tmp_path: Path) -> None:
     """``setsid ./scanner study ... &`` from a script (SIGINT ignored on entry), then SIGINT to its
     process group: the study stops with 130 and its table, whatever its workers got."""
+    study_file, reference = signalled_study_file, signalled_reference
     run, stderr, out = signalled_mid_study(
         tmp_path,
         lambda out: subprocess.Popen(CLI + ["study", str(study_file), "--out", str(out), "--workers", "2", "--write-every", "0"],
@@ -358,7 +393,8 @@ def test_sigint_to_the_process_group_of_a_study_started_in_the_background_stops_
 
 
 @SIGNALLED_STUDIES
-def test_sigterm_stops_a_study_with_143(study_file: Path, tmp_path: Path) -> None:
+def test_sigterm_stops_a_study_with_143(signalled_study_file: Path, tmp_path: Path) -> None:
+    study_file = signalled_study_file
     # One worker: SIGTERM goes to the study's process, which stops its cluster whatever its size.
     run, stderr, out = signalled_mid_study(
         tmp_path,
