@@ -3,10 +3,12 @@
 The soak interrupts a study each time its table shows the next quarter of the points (at least one
 more than the segment started with), with the study's workers stopped meanwhile (no point can finish between the
 look at the table and the signal), so each interruption lands mid-study whatever the machine's
-speed, as long as a point takes longer than a rewrite of a table of a few rows: here 10 s
-simulated a point on one worker. A run that the signal reached after its last point (exit 0)
-would not be one of the three, and the soak says so (issue 17: its 200-point run was interrupted
-once, not three times).
+speed, as long as a point takes longer than the study's work on a batch of points (the rewrite of
+a table of a few rows): here 30 s simulated a point (0.1 s of a core) on one worker. At 10 s
+(0.035 s), a study under load (load average 11 on two cores) had its table show 12 of its 16
+points at once, its next segments began past their quarters and the third ran to its end. A run
+that the signal reached after its last point (exit 0) would not be one of the three, and the
+soak says so (issue 17: its 200-point run was interrupted once, not three times).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ CLI = [sys.executable, "-m", "scan_nodes.cli.main"]
 
 @requires_ros
 def test_the_soak_interrupts_three_times_mid_study_and_the_tables_are_equal() -> None:
-    run = subprocess.run(CLI + ["bench", "soak", "--points", "16", "--duration", "10", "--workers", "1"],
+    run = subprocess.run(CLI + ["bench", "soak", "--points", "16", "--duration", "30", "--workers", "1"],
                          capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stdout + run.stderr
     lines = run.stdout.splitlines()

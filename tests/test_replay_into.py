@@ -9,6 +9,7 @@ the recorded states and demands (an independent path: no ROS, no engine, no bag 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -44,23 +45,32 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return out
 
 
+@pytest.fixture(scope="module")
+def recorded(bags: dict[str, Path]) -> dict[str, Any]:
+    """The two recorded bags, loaded once for the file's tests (each load reads and decodes every message)."""
+    from scan_nodes.bag import load_bag
+
+    return {name: load_bag(bag) for name, bag in bags.items()}
+
+
 @pytest.mark.parametrize("scenario_name", ["section6", "section7.2"])
 @pytest.mark.parametrize("kind", list(KINDS))
-def test_unchanged_nodes_reproduce_their_recorded_outputs(bags: dict[str, Path], scenario_name: str, kind: str) -> None:
-    from scan_nodes.bag import load_bag
+def test_unchanged_nodes_reproduce_their_recorded_outputs(bags: dict[str, Path], recorded: dict[str, Any],
+                                                          scenario_name: str, kind: str) -> None:
     from scan_nodes.sim.replay_into import replay_into
 
     comparison = replay_into(bags[scenario_name], KINDS[kind], spec_of(scenario_name))
-    recorded = load_bag(bags[scenario_name])
+    recording = recorded[scenario_name]
     assert comparison.identical, [t for t in comparison.topics if not t.identical]
-    assert comparison.steps == recorded.count("/clock")
+    assert comparison.steps == recording.count("/clock")
     for topic in comparison.topics:
-        n = recorded.count(topic.topic)
+        n = recording.count(topic.topic)
         assert n > 0 and topic.recorded == topic.replayed == topic.equal == n, topic
         assert topic.fields == () and topic.first_difference_ns is None
 
 
-def test_replayed_loop_records_a_bag_equal_to_the_recording(bags: dict[str, Path], tmp_path: Path) -> None:
+def test_replayed_loop_records_a_bag_equal_to_the_recording(bags: dict[str, Path], recorded: dict[str, Any],
+                                                            tmp_path: Path) -> None:
     """Plants and controllers replayed together (they feed each other; only the demand comes from the
     bag): the whole new bag, stand-ins' topics included, equals the recorded one but for wall-clock times."""
     from scan_nodes.bag import load_bag
@@ -71,7 +81,7 @@ def test_replayed_loop_records_a_bag_equal_to_the_recording(bags: dict[str, Path
     nodes = KINDS["plant"] + KINDS["controller"]
     comparison = replay_into(bags["section7.2"], nodes, spec_of("section7.2"), out)
     assert comparison.identical and comparison.out_bag == out
-    differences = compare_columns(load_bag(bags["section7.2"]).topics, load_bag(out).topics)
+    differences = compare_columns(recorded["section7.2"].topics, load_bag(out).topics)
     assert [d for d in differences if ".solve_time:" not in d] == []
     # The check can fail: the solve times are wall-clock, so they do differ.
     assert any(".solve_time:" in d for d in differences)
@@ -93,24 +103,22 @@ def open_loop_commands(recorded, mirror: str, u0_v: float, control_period_s: flo
     return np.asarray(voltages)
 
 
-def test_open_loop_core_controller_reproduces_the_recorded_commands(bags: dict[str, Path]) -> None:
+def test_open_loop_core_controller_reproduces_the_recorded_commands(recorded: dict[str, Any]) -> None:
     """The reference of the next test is right: at the recorded bound it gives the recorded voltages."""
-    from scan_nodes.bag import load_bag
-
-    recorded = load_bag(bags["section6"])
-    np.testing.assert_array_equal(open_loop_commands(recorded, "large", 20.0, 0.004), recorded["/large/command"]["voltage"])
+    bag = recorded["section6"]
+    np.testing.assert_array_equal(open_loop_commands(bag, "large", 20.0, 0.004), bag["/large/command"]["voltage"])
 
 
-def test_changed_bound_differs_where_the_open_loop_core_controller_says(bags: dict[str, Path], tmp_path: Path) -> None:
+def test_changed_bound_differs_where_the_open_loop_core_controller_says(bags: dict[str, Path], recorded: dict[str, Any],
+                                                                       tmp_path: Path) -> None:
     from scan_nodes.bag import load_bag
     from scan_nodes.sim.replay_into import format_comparison, replay_into
 
     out = tmp_path / "u10"
     comparison = replay_into(bags["section6"], "large_controller", spec_of("section6"), out,
                              params={"large_controller.u0_v": 10})
-    recorded = load_bag(bags["section6"])
-    command = recorded["/large/command"]
-    expected = open_loop_commands(recorded, "large", 10.0, 0.004)
+    command = recorded["section6"]["/large/command"]
+    expected = open_loop_commands(recorded["section6"], "large", 10.0, 0.004)
     differ = expected != command["voltage"]
     assert differ.any() and not differ.all()  # the first period's 0 V is common to both bounds
 

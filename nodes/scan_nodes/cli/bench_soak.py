@@ -1,11 +1,11 @@
 """``./scanner bench soak``: a long study interrupted and resumed gives the table of one run straight through.
 
 A study of ``--points`` short points (default 2,000: a 40 x 50 grid of the two controllers'
-``u0_v`` over ``sine-4ms-u20``, 0.02 s simulated each, core engine) runs as ``./scanner study``
-on a local cluster of ``--workers`` workers (default 2), its table written after every batch of
-points (``--write-every 0``), so that the table shows what is done. Once the table shows the
-next quarter of the points (a quarter, a half, three quarters of them; at least one point more
-than the segment started with: a state, not a time), the study's
+``u0_v`` over ``sine-4ms-u20``, 0.02 s simulated each, core engine; its summary plots one
+metric) runs as ``./scanner study`` on a local cluster of ``--workers`` workers (default 2), its
+table written after every batch of points (``--write-every 0``), so that the table shows what is
+done. Once the table shows the next quarter of the points (a quarter, a half, three quarters of
+them; at least one point more than the segment started with: a state, not a time), the study's
 workers are stopped (SIGSTOP: no point can finish meanwhile, so the study is surely mid-way),
 the study gets SIGINT, the workers go on (SIGCONT): a real interruption, which must end with
 exit 130, every point the table showed still there and points left to run. Then ``--resume``,
@@ -45,7 +45,10 @@ def study_text(points: int, duration_s: float) -> tuple[str, int]:
     small = max(1, points // large)
     u_large = [round(5.0 + 15.0 * i / max(large - 1, 1), 6) for i in range(large)]
     u_small = [round(5.0 + 25.0 * i / max(small - 1, 1), 6) for i in range(small)]
+    # One metric in the summary, not the five by default: the soak compares tables, and each of its
+    # five studies draws the summary's figures as it ends (a third of a second of a core a figure).
     text = (f"description: soak of {large * small} short points\nbase: sine-4ms-u20\nduration_s: {duration_s}\n"
+            "metrics: [scan.steady.rms_m]\n"
             f"grid:\n  large_controller.u0_v: {json.dumps(u_large)}\n  small_controller.u0_v: {json.dumps(u_small)}\n")
     return text, large * small
 
