@@ -122,19 +122,20 @@ def serialised(count: int) -> list[tuple[str, int, bytes]]:
 # the most tests first, these few-test files started last and bounded the whole suite). An order
 # of work, not a bound on any test; a file missing here runs after them, in collection order.
 LONGEST_FIRST = (
-    "test_study_dask.py",
-    "test_concurrent_runs.py",
     "test_graph_interruption.py",
-    "test_replay_into.py",
+    "test_study_dask.py",
+    "test_bench_soak.py",
     "test_graph_foreign.py",
+    "test_executables.py",
+    "test_graph_multiprocess.py",
+    "test_concurrent_runs.py",
     "test_testing_plugin.py",
+    "test_replay_into.py",
     "test_study_sensing.py",
     "test_foxglove_live.py",
     "test_graph_reference.py",
     "test_analyze.py",
     "test_study_engines.py",
-    "test_graph_multiprocess.py",
-    "test_executables.py",
 )
 
 
