@@ -59,3 +59,10 @@ def test_the_users_choice_of_workers_is_kept(root: Path, choice: list[str]) -> N
 def test_chosen_paths_run_in_one_process(root: Path) -> None:
     cmd = command([str(root / "tests" / "test_a.py")], root)
     assert "-n" not in cmd
+
+
+def test_openblas_runs_one_thread_unless_the_user_chose() -> None:
+    from scan_nodes.cli.test import pytest_environment
+
+    assert pytest_environment({"PATH": "/bin"}) == {"PATH": "/bin", "OPENBLAS_NUM_THREADS": "1"}
+    assert pytest_environment({"OPENBLAS_NUM_THREADS": "4"})["OPENBLAS_NUM_THREADS"] == "4"

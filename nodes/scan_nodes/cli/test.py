@@ -60,8 +60,18 @@ def pytest_command(args: list[str], root: Path) -> list[str]:
     return [sys.executable, "-m", "pytest", *options, *args]
 
 
+def pytest_environment(environ: dict[str, str]) -> dict[str, str]:
+    """The environment of the pytest process: ``environ`` with one OpenBLAS thread per process
+    unless the user chose a number. The suite's workers already take a core each, and so do the
+    node processes and study workers the tests start: OpenBLAS's own threads (one per core in
+    every process that calls it) then spin on cores that other processes hold, and a test of
+    10,000 plans checked with ``expm`` took 13.70 s of CPU (41.85 s) against 2.13 s (10.69 s)
+    with one thread, on a loaded machine."""
+    return {**environ, "OPENBLAS_NUM_THREADS": environ.get("OPENBLAS_NUM_THREADS", "1")}
+
+
 def main(argv: list[str] | None = None) -> int:
-    process = subprocess.Popen(pytest_command(list(argv or []), repo_root()))
+    process = subprocess.Popen(pytest_command(list(argv or []), repo_root()), env=pytest_environment(dict(os.environ)))
     try:
         code = process.wait()
     except KeyboardInterrupt:
