@@ -114,6 +114,7 @@ def _run(args: argparse.Namespace, study: Any, plan: Any, out: Path, worker_time
     from scan_nodes.study.distribute import TABLE_WRITE_EVERY_S, results_table, run_plan
     from scan_nodes.study.errors import StudyError
     from scan_nodes.study.summary import write_summary
+    from scan_nodes.study.workerlog import WORKER_LOG_NAME
 
     if not args.resume and (out / "results.parquet").exists():
         return fail(f"{out / 'results.parquet'} exists: --resume continues that study, or give another --out")
@@ -123,8 +124,12 @@ def _run(args: argparse.Namespace, study: Any, plan: Any, out: Path, worker_time
 
     before = len(recorded_rows()) if args.resume else 0  # a table that cannot be read: one line, before the header
     where = args.scheduler or ("a local cluster of " + (f"{args.workers} workers" if args.workers else "one worker per core"))
-    print(f"study {study.name}: {len(plan.points)} points, engine {plan.engine}, on {where}; results in {out}",
-          file=sys.stderr, flush=True)
+    # The local cluster's workers write their output (distributed's log lines, warnings) there,
+    # not between the study's lines.
+    worker_log = None if args.scheduler else out / WORKER_LOG_NAME
+    logged = _size(worker_log)
+    print(f"study {study.name}: {len(plan.points)} points, engine {plan.engine}, on {where}; results in {out}"
+          + (f" (workers' log: {worker_log})" if worker_log else ""), file=sys.stderr, flush=True)
     try:
         outcome = run_plan(plan, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
                            worker_timeout_s=worker_timeout_s,
@@ -142,11 +147,21 @@ def _run(args: argparse.Namespace, study: Any, plan: Any, out: Path, worker_time
         print(f"interrupted: {recorded}; continue with: {again}", file=sys.stderr)
         return stop.exit_code or 130
     if outcome.lost:
-        print(f"stopped: {outcome.lost}; {recorded}; continue with: {again}", file=sys.stderr)
+        wrote = f" (the workers wrote to {worker_log})" if worker_log and _size(worker_log) > logged else ""
+        print(f"stopped: {outcome.lost}{wrote}; {recorded}; continue with: {again}", file=sys.stderr)
         return 1
     took = f" in {outcome.wall_s:.1f} s" if outcome.ran else " (nothing left to run)"
-    print(f"done: {recorded}{took}" + (f"; summary {summary}" if summary else ""))
+    wrote = f"; the workers wrote to {worker_log}" if worker_log and _size(worker_log) > logged else ""
+    print(f"done: {recorded}{took}" + (f"; summary {summary}" if summary else "") + wrote)
     return 0
+
+
+def _size(path: Path | None) -> int:
+    """The size of ``path`` in bytes (0 when there is none)."""
+    try:
+        return path.stat().st_size if path is not None else 0
+    except OSError:
+        return 0
 
 
 if __name__ == "__main__":

@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from scan_nodes.sim.signals import StopRequest, stop_on_signals
+from scan_nodes.study import workerlog
 from scan_nodes.study.check import Plan
 from scan_nodes.study.errors import StudyError
 from scan_nodes.study.results import ResultsTable
@@ -105,8 +106,12 @@ def _prepare_worker(local: bool) -> str:
 
 
 @contextmanager
-def dask_client(scheduler: str | None = None, workers: int | None = None) -> Iterator[Any]:
-    """A ``distributed.Client``: of a new LocalCluster, or of the cluster at ``scheduler``."""
+def dask_client(scheduler: str | None = None, workers: int | None = None,
+                worker_log: Path | None = None) -> Iterator[Any]:
+    """A ``distributed.Client``: of a new LocalCluster, or of the cluster at ``scheduler``.
+
+    ``worker_log``: the file the local cluster's worker processes write their output to
+    (:mod:`scan_nodes.study.workerlog`); without it they write to this process's terminal."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -134,10 +139,13 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     cluster = None
     scheduler_log = logging.getLogger("distributed.scheduler")
     scheduler_level = scheduler_log.level
+    to_log: dict[str, Any] = {} if worker_log is None else {
+        "preload": [workerlog.__name__], "env": {workerlog.WORKER_LOG_ENV: str(worker_log)}}
     try:
         with _sigint_blocked_for_workers(), dask.config.set(LOCAL_CLUSTER_CONFIG):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
+                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR,
+                                   **to_log)
         client = Client(cluster)
         try:
             yield client
@@ -378,7 +386,8 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
         leading = _leading_values(plan)
         bags = str(out / "bags") if plan.engine == "graph" else None
         tag = hashlib.sha256(f"{plan.fingerprint}{out}".encode()).hexdigest()[:10]
-        with dask_client(scheduler, workers) as client:
+        log = out / workerlog.WORKER_LOG_NAME if scheduler is None else None
+        with dask_client(scheduler, workers, log) as client:
             if not _check_workers(client, scheduler, stream, stop, worker_timeout_s):
                 outcome.interrupted = True
             else:
