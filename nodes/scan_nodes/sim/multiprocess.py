@@ -279,7 +279,8 @@ def run_in_processes(
             return coordinator.run()
     finally:
         exit_codes = coordinator.exit_codes if coordinator is not None else {}
-        shm.remove_left_by_dead_nodes(shm_before, exit_codes)  # a SIGKILLed node could not remove its own
+        held = coordinator.shm_held if coordinator is not None else ()
+        shm.remove_left_by_dead_nodes(shm_before, exit_codes, held=held)  # a SIGKILLed node could not remove its own
         # A node that did not exit by itself with 0 (killed) may still be announced on the domain.
         codes = exit_codes.values()
         reservation.release(clean=all(code == 0 for code in codes))
@@ -325,6 +326,7 @@ class Coordinator:
         self.clock_codec: Any = None
         self.workers: dict[str, _Worker] = {}  # in graph order once connected
         self.exit_codes: dict[str, int | None] = {}  # of the nodes, filled as they exit
+        self.shm_held: frozenset[str] = frozenset()  # the Fast DDS lock files the nodes held once discovered
         self.pidfds: list[int] = []  # of every node: readable when it has ended
         self.graph: list[_Worker] = []  # the nodes another node waits for, in graph order
         self.sinks: list[_Worker] = []  # the nodes whose output nobody waits for (the recorder)
@@ -354,6 +356,8 @@ class Coordinator:
                 self.start_nodes()
                 self.connect()
                 self.discover()
+                # Before any can die: the files to clean should one be killed (see sim/shm.py).
+                self.shm_held = shm.held_by(w.proc.pid for w in self.workers.values())
                 self.step_all(stop)
                 self.finish()
         except BaseException as exc:

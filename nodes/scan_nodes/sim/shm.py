@@ -7,10 +7,14 @@ killed with SIGKILL cannot (36-38 files per killed node of a ``--processes`` run
 owner holds an ``flock`` on each lock file while it lives, so a lock file nobody holds marks a
 dead owner's files: the rule of Fast DDS's own ``fastdds shm clean``.
 
-That tool cleans every such file of the machine; here only the files that appeared while this
-run ran (:func:`snapshot` before, :func:`remove_left_by_dead_nodes` after) and that no live
-process holds are removed, so the leftovers of other users' or other runs' processes, and any
-file a live process uses, are left alone.
+That tool cleans every such file of the machine; here only the files of this run that no live
+process holds are removed: those that appeared while it ran (:func:`snapshot` before,
+:func:`remove_left_by_dead_nodes` after) and those its nodes held once they had all started
+(:func:`held_by`). The second set matters because some port numbers are shared by the whole
+machine (Fast DDS gives a participant the first free ``fastrtps_port7000``, ``7001``, ...
+whatever its domain): a node can take over a port whose files another process left before the
+run began. The leftovers of other users' or other runs' processes, and any file a live process
+uses (a port another process took after the node died, say), are left alone.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
-__all__ = ["SHM_DIR", "remove_left_by_dead_nodes", "snapshot"]
+__all__ = ["SHM_DIR", "held_by", "remove_left_by_dead_nodes", "snapshot"]
 
 SHM_DIR = Path("/dev/shm")
 _LOCK = re.compile(r"fastrtps_(?:[0-9a-z]{16}|port\d{1,5})_(?:el|sl)")
@@ -33,6 +37,27 @@ def snapshot(directory: Path = SHM_DIR) -> frozenset[str]:
         return frozenset(n for n in os.listdir(directory) if n.startswith(("fastrtps_", "sem.fastrtps_")))
     except OSError:
         return frozenset()
+
+
+def held_by(pids: Iterable[int], directory: Path = SHM_DIR) -> frozenset[str]:
+    """The Fast DDS lock files in ``directory`` that one of ``pids`` has open now (its
+    ``/proc/<pid>/fd``: the owner keeps each lock file open with its ``flock``)."""
+    where = directory.resolve()
+    found = set()
+    for pid in pids:
+        fd_dir = f"/proc/{pid}/fd"
+        try:
+            fds = os.listdir(fd_dir)
+        except OSError:
+            continue  # ended, or not ours to look at
+        for fd in fds:
+            try:
+                target = Path(os.readlink(f"{fd_dir}/{fd}"))
+            except OSError:
+                continue
+            if target.parent == where and _LOCK.fullmatch(target.name):
+                found.add(target.name)
+    return frozenset(found)
 
 
 def held_by_a_live_process(path: Path) -> bool:
@@ -58,15 +83,16 @@ def _files_of(lock_name: str) -> tuple[str, ...]:
 
 
 def remove_left_by_dead_nodes(before: Iterable[str], exit_codes: Mapping[str, int | None],
-                              directory: Path = SHM_DIR) -> list[str]:
-    """Remove the Fast DDS files that appeared since ``before`` and whose owner is dead, when a
-    node of the run did not exit by itself with 0 (``exit_codes``: node -> exit code); the names
-    removed. Nothing to do after a clean run: its nodes removed their own files."""
+                              directory: Path = SHM_DIR, *, held: Iterable[str] = ()) -> list[str]:
+    """Remove the Fast DDS files of the run whose owner is dead, when a node of the run did not
+    exit by itself with 0 (``exit_codes``: node -> exit code): those that appeared since
+    ``before`` and those of the lock files its nodes held (``held``, from :func:`held_by`);
+    the names removed. Nothing to do after a clean run: its nodes removed their own files."""
     if all(code == 0 for code in exit_codes.values()):
         return []
-    known = set(before)
+    present = snapshot(directory)
     removed: list[str] = []
-    for name in sorted(snapshot(directory) - known):
+    for name in sorted((present - set(before)) | (present & set(held))):
         if not _LOCK.fullmatch(name) or held_by_a_live_process(directory / name):
             continue
         for file in _files_of(name):
