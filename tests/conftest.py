@@ -104,6 +104,29 @@ def shm_files_locked_by(pids: set[int]) -> set[str]:
     return found
 
 
+def unheld_files_of(lock_files: set[str], *, segments: bool = False) -> list[str]:
+    """The lock files of ``lock_files`` (Fast DDS's ``*_el``, from :func:`shm_files_locked_by`),
+    and with ``segments`` their segments or ports, still in /dev/shm while no live process holds
+    the lock: left behind. A lock a live process holds is that process's: port numbers 7000,
+    7001, ... are the whole machine's, and another participant (another run, another test suite,
+    on any domain) may take the port of a process that ended."""
+    left = []
+    for lock in sorted(lock_files):
+        held = Path("/dev/shm", lock).exists() and held_by_a_live_process(lock)
+        names = (lock, lock[:-3]) if segments else (lock,)
+        left += [name for name in names if not held and Path("/dev/shm", name).exists()]
+    return left
+
+
+def none_left_unheld(lock_files: set[str], *, segments: bool = False) -> list[str]:
+    """:func:`unheld_files_of`, looked at again for a while when not empty: a process taking one
+    of the ports makes its file before it locks it (a leftover stays unheld)."""
+    deadline = time.monotonic() + 10
+    while (left := unheld_files_of(lock_files, segments=segments)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return left
+
+
 def serialised(count: int) -> list[tuple[str, int, bytes]]:
     """``count`` sample messages of every scanner topic as (topic, bag time, CDR bytes)."""
     from scan_nodes.bag import SCAN_TOPICS, scanner_typestore

@@ -15,7 +15,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from conftest import held_by_a_live_process, requires_ros, wait_for
+from conftest import none_left_unheld, requires_ros, shm_files_locked_by, wait_for
 
 pytestmark = requires_ros
 
@@ -34,19 +34,6 @@ def executable_path(exe: str) -> Path:
     from ament_index_python.packages import get_package_prefix
 
     return Path(get_package_prefix("scan_nodes")) / "lib" / "scan_nodes" / exe
-
-
-def shm_entries() -> set[str]:
-    try:
-        return {p.name for p in Path("/dev/shm").iterdir() if p.name.startswith(("fastrtps", "fast_datasharing", "sem.fastrtps"))}
-    except FileNotFoundError:
-        return set()
-
-
-def leaked_segments(before: set[str]) -> list[str]:
-    """Segments created since ``before`` whose owner is dead (others' live ones are ignored:
-    tests and sessions may run Fast DDS participants side by side)."""
-    return sorted(n for n in shm_entries() - before if n.endswith("_el") and not held_by_a_live_process(n))
 
 
 def isolated_env() -> dict[str, str]:
@@ -109,10 +96,13 @@ def test_executable_starts_spins_and_stops_on_sigint(exe: str, tmp_path: Path) -
     args = list(EXECUTABLES[exe])
     if exe == "recorder":
         args += ["-p", f"bag_path:={tmp_path / 'bag'}"]
-    before = shm_entries()
     proc = start(exe, args)
     try:
         wait_until_spinning(f"test_{exe}", proc)  # its graph is empty: it spins waiting for /clock
+        # Its own Fast DDS files (what appears in /dev/shm meanwhile may be any process's: a node
+        # another test killed, another suite's run).
+        files = shm_files_locked_by({proc.pid})
+        assert any(name.endswith("_el") for name in files), files
         proc.send_signal(signal.SIGINT)
         # A hang detector, not a speed bound: a clean exit takes a fraction of this.
         out, err = proc.communicate(timeout=120.0)
@@ -122,7 +112,7 @@ def test_executable_starts_spins_and_stops_on_sigint(exe: str, tmp_path: Path) -
         raise
     assert proc.returncode == 0, err
     assert "Traceback" not in err
-    leftover = leaked_segments(before)
+    leftover = none_left_unheld(files)
     assert not leftover, f"{exe} left Fast DDS files in /dev/shm: {sorted(leftover)}"
     if exe == "recorder":
         assert (tmp_path / "bag" / "metadata.yaml").is_file()
@@ -164,9 +154,11 @@ def test_a_shutdown_while_the_node_is_starting_is_an_interruption_not_a_tracebac
 def test_bad_parameter_is_refused_at_start_with_its_name(exe: str, args: list[str], expected: str) -> None:
     proc = start(exe, args)
     try:
-        out, err = proc.communicate(timeout=10.0)
+        # A hang detector, not a speed bound: a node refuses as soon as it has read its
+        # parameters, after its imports (seconds on a busy machine: 10 s was seen too short).
+        out, err = proc.communicate(timeout=300.0)
     except subprocess.TimeoutExpired:
         proc.kill()
-        pytest.fail(f"{exe} did not refuse {args}")
+        pytest.fail(f"{exe} neither refused {args} nor exited within 300 s")
     assert proc.returncode == 2, (out, err)
     assert expected in err and "Traceback" not in err, err

@@ -19,12 +19,11 @@ import os
 import signal
 import subprocess
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import held_by_a_live_process, requires_ros, shm_files_locked_by, wait_for
+from conftest import held_by_a_live_process, none_left_unheld, requires_ros, shm_files_locked_by, wait_for
 
 pytestmark = requires_ros
 
@@ -320,18 +319,6 @@ def test_signal_during_scanner_sim_processes_leaves_nothing_behind(repo: Path, t
     assert left == [], f"Fast DDS files of the run left in /dev/shm: {left}"
 
 
-def unheld_files_of(lock_files: set[str]) -> list[str]:
-    """The files of ``lock_files`` (Fast DDS's ``*_el``) and of their segments or ports still in
-    /dev/shm while no live process holds the lock: left behind. One a live process holds is that
-    process's: port numbers 7000, 7001, ... are the whole machine's, and another participant
-    (another run, another test suite on any domain) may take the port of a node that died."""
-    left = []
-    for lock in sorted(lock_files):
-        held = Path("/dev/shm", lock).exists() and held_by_a_live_process(lock)
-        left += [name for name in (lock, lock[:-3]) if not held and Path("/dev/shm", name).exists()]
-    return left
-
-
 def test_sigkill_of_a_node_leaves_no_fast_dds_file_of_it(repo: Path, tmp_path: Path) -> None:
     """A SIGKILLed node cannot remove its shared-memory files: the run does, once it has ended."""
     bag = tmp_path / "bag"
@@ -348,9 +335,6 @@ def test_sigkill_of_a_node_leaves_no_fast_dds_file_of_it(repo: Path, tmp_path: P
             proc.kill()
             proc.wait()
     assert proc.returncode == 1 and "node large_controller died" in err, err
-    # A process taking one of the ports makes its file before it locks it: a file seen unheld
-    # once is looked at again until it is held or gone (a leftover stays unheld).
-    deadline = time.monotonic() + 10
-    while (left := unheld_files_of(files)) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    # Its files (a port another participant took since is that one's: held by a live process).
+    left = none_left_unheld(files, segments=True)
     assert left == [], f"Fast DDS files of the killed node left in /dev/shm, held by no process: {left}"
