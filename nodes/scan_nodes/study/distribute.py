@@ -137,8 +137,9 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
     # No dashboard; the scheduler's small HTTP server (health, metrics) on a free local port, so
     # that several studies (or another Dask cluster on 8787) never collide.
     cluster = None
-    scheduler_log = logging.getLogger("distributed.scheduler")
-    scheduler_level = scheduler_log.level
+    # The scheduler and the nannies run in this process (the workers in their own, see worker_log).
+    shutdown_logs = [logging.getLogger(name) for name in ("distributed.scheduler", "distributed.nanny")]
+    levels = [log.level for log in shutdown_logs]
     to_log: dict[str, Any] = {} if worker_log is None else {
         "preload": [workerlog.__name__], "env": {workerlog.WORKER_LOG_ENV: str(worker_log)}}
     try:
@@ -150,15 +151,19 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
         try:
             yield client
         finally:
-            # Tasks cancelled at a stop may still finish meanwhile: the scheduler (in this
-            # process) then logs a CRITICAL traceback per message it can no longer send to the
-            # client that left, hundreds of lines after Ctrl-C (once enough to fill a pipe).
-            scheduler_log.setLevel(logging.CRITICAL + 1)
+            # The shutdown this study begins is not news to its user: tasks cancelled at a stop
+            # may still finish meanwhile, and the scheduler then logs a CRITICAL traceback per
+            # message it can no longer send to the client that left, hundreds of lines after
+            # Ctrl-C (once enough to fill a pipe); a nanny whose worker ends before it logs the
+            # failure to unregister it from the scheduler already closed, with a traceback.
+            for log in shutdown_logs:
+                log.setLevel(logging.CRITICAL + 1)
             client.close()
     finally:
         if cluster is not None:
             cluster.close()
-        scheduler_log.setLevel(scheduler_level)
+        for log, level in zip(shutdown_logs, levels, strict=True):
+            log.setLevel(level)
 
 
 @contextmanager
