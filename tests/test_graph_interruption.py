@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import held_by_a_live_process, requires_ros, shm_files_locked_by, wait_for
+from conftest import held_by_a_live_process, none_left_unheld, requires_ros, shm_files_locked_by, wait_for
 
 pytestmark = requires_ros
 
@@ -335,7 +335,6 @@ def test_sigkill_of_a_node_leaves_no_fast_dds_file_of_it(repo: Path, tmp_path: P
             proc.kill()
             proc.wait()
     assert proc.returncode == 1 and "node large_controller died" in err, err
-    left = sorted(name for name in files if Path("/dev/shm", name).exists())
-    assert left == [], f"Fast DDS files of the killed node left in /dev/shm: {left}"
-    segments = sorted(name[:-3] for name in files if Path("/dev/shm", name[:-3]).exists())
-    assert segments == [], f"segments of the killed node left in /dev/shm: {segments}"
+    # Its files (a port another participant took since is that one's: held by a live process).
+    left = none_left_unheld(files, segments=True)
+    assert left == [], f"Fast DDS files of the killed node left in /dev/shm, held by no process: {left}"

@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from scan_nodes.sim.signals import StopRequest, stop_on_signals
+from scan_nodes.study import workerlog
 from scan_nodes.study.check import Plan
 from scan_nodes.study.errors import StudyError
 from scan_nodes.study.results import ResultsTable
@@ -105,8 +106,12 @@ def _prepare_worker(local: bool) -> str:
 
 
 @contextmanager
-def dask_client(scheduler: str | None = None, workers: int | None = None) -> Iterator[Any]:
-    """A ``distributed.Client``: of a new LocalCluster, or of the cluster at ``scheduler``."""
+def dask_client(scheduler: str | None = None, workers: int | None = None,
+                worker_log: Path | None = None) -> Iterator[Any]:
+    """A ``distributed.Client``: of a new LocalCluster, or of the cluster at ``scheduler``.
+
+    ``worker_log``: the file the local cluster's worker processes write their output to
+    (:mod:`scan_nodes.study.workerlog`); without it they write to this process's terminal."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -132,25 +137,33 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     # No dashboard; the scheduler's small HTTP server (health, metrics) on a free local port, so
     # that several studies (or another Dask cluster on 8787) never collide.
     cluster = None
-    scheduler_log = logging.getLogger("distributed.scheduler")
-    scheduler_level = scheduler_log.level
+    # The scheduler and the nannies run in this process (the workers in their own, see worker_log).
+    shutdown_logs = [logging.getLogger(name) for name in ("distributed.scheduler", "distributed.nanny")]
+    levels = [log.level for log in shutdown_logs]
+    to_log: dict[str, Any] = {} if worker_log is None else {
+        "preload": [workerlog.__name__], "env": {workerlog.WORKER_LOG_ENV: str(worker_log)}}
     try:
         with _sigint_blocked_for_workers(), dask.config.set(LOCAL_CLUSTER_CONFIG):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
+                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR,
+                                   **to_log)
         client = Client(cluster)
         try:
             yield client
         finally:
-            # Tasks cancelled at a stop may still finish meanwhile: the scheduler (in this
-            # process) then logs a CRITICAL traceback per message it can no longer send to the
-            # client that left, hundreds of lines after Ctrl-C (once enough to fill a pipe).
-            scheduler_log.setLevel(logging.CRITICAL + 1)
+            # The shutdown this study begins is not news to its user: tasks cancelled at a stop
+            # may still finish meanwhile, and the scheduler then logs a CRITICAL traceback per
+            # message it can no longer send to the client that left, hundreds of lines after
+            # Ctrl-C (once enough to fill a pipe); a nanny whose worker ends before it logs the
+            # failure to unregister it from the scheduler already closed, with a traceback.
+            for log in shutdown_logs:
+                log.setLevel(logging.CRITICAL + 1)
             client.close()
     finally:
         if cluster is not None:
             cluster.close()
-        scheduler_log.setLevel(scheduler_level)
+        for log, level in zip(shutdown_logs, levels, strict=True):
+            log.setLevel(level)
 
 
 @contextmanager
@@ -378,7 +391,8 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
         leading = _leading_values(plan)
         bags = str(out / "bags") if plan.engine == "graph" else None
         tag = hashlib.sha256(f"{plan.fingerprint}{out}".encode()).hexdigest()[:10]
-        with dask_client(scheduler, workers) as client:
+        log = out / workerlog.WORKER_LOG_NAME if scheduler is None else None
+        with dask_client(scheduler, workers, log) as client:
             if not _check_workers(client, scheduler, stream, stop, worker_timeout_s):
                 outcome.interrupted = True
             else:
