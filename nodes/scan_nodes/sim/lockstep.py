@@ -128,9 +128,7 @@ class LockstepWorker:
         # rcl refuses a destroyed handle itself (as the in-process engine does).
         self._timer_handles = [(t, t.handle) for t in self.timers]
         self._interval_s = 0.0  # seen between two publications of a topic waited for (0: not yet)
-        self.inboxes = [Inbox(s) for s in self.subscriptions]
-        self.received = {box.topic: 0 for box in self.inboxes}  # messages taken
-        self.seen = {box.topic: 0 for box in self.inboxes}  # last publication delivered
+        self.inboxes = [Inbox(s) for s in self.subscriptions]  # each counts what it delivered
         self.published: dict[str, int] = {}
         for pub in node.publishers:
             if pub.topic_name == "/parameter_events" or pub.topic_name.startswith("/rosout"):
@@ -147,22 +145,31 @@ class LockstepWorker:
             raise LockstepError(f"node {node.get_name()}: its clock is not a ROS clock")
         self._clock = clock.handle
 
-    def _take(self, box: Inbox, upto: int | None) -> bool:
-        """Deliver ``box``'s waiting messages up to publication ``upto`` (all when None);
-        True when that publication has been delivered."""
-        deliver(box, LockstepError, upto=upto)
-        self.received[box.topic] = box.taken
-        self.seen[box.topic] = box.last_sequence
-        return upto is None or box.last_sequence >= upto
+    def _plan(self, expected: dict[str, list[int]]) -> list[tuple[Inbox, list[int] | None]]:
+        """Each subscription with its expected publications over a window's steps (None: a topic
+        the coordinator gives no count for, delivered as it comes); built once per window, so a
+        step reads its counts by index instead of building a dict."""
+        return [(box, expected.get(box.topic)) for box in self.inboxes]
 
-    def _deliver_until(self, expected: dict[str, int]) -> None:
-        waiting = []
-        for box in self.inboxes:
-            upto = expected.get(box.topic)
+    def received(self) -> dict[str, int]:
+        """The messages taken so far, per subscribed topic."""
+        return {box.topic: box.taken for box in self.inboxes}
+
+    def _deliver_until(self, plan: list[tuple[Inbox, list[int] | None]], i: int) -> None:
+        """Deliver each subscription's messages up to its publication expected at the window's
+        step ``i``, waiting for those not in yet."""
+        waiting: list[tuple[Inbox, int]] = []
+        for box, counts in plan:
+            if counts is None:
+                deliver(box, LockstepError)
+                continue
+            upto = counts[i]
             # A topic whose expected publication is already delivered is not asked (the
             # recorder subscribes to 13 topics, 6 of them published every few ms only).
-            if (upto is None or box.last_sequence < upto) and not self._take(box, upto):
-                waiting.append(box)
+            if box.last_sequence < upto:
+                deliver(box, LockstepError, upto=upto)
+                if box.last_sequence < upto:
+                    waiting.append((box, upto))
         if not waiting:
             return
         deadline = time.monotonic() + DELIVERY_TIMEOUT_S
@@ -170,22 +177,27 @@ class LockstepWorker:
         wait_set = self._wait_set
         while waiting:
             wait_set.clear_entities()
-            for box in waiting:
+            for box, _ in waiting:
                 wait_set.add_subscription(box.handle)
             wait_set.wait(_WAIT_SLICE_NS)
-            waiting = [box for box in waiting if not self._take(box, expected[box.topic])]
+            still = []
+            for box, upto in waiting:
+                deliver(box, LockstepError, upto=upto)
+                if box.last_sequence < upto:
+                    still.append((box, upto))
+            waiting = still
             if not waiting:
                 return
             if self.channel.abort_requested():
                 raise _AbortRequested()
             now = time.monotonic()
             if now > deadline:
-                detail = ", ".join(f"{b.topic}: {self.seen[b.topic]} of {expected[b.topic]}" for b in waiting)
+                detail = ", ".join(f"{b.topic}: {b.last_sequence} of {upto}" for b, upto in waiting)
                 raise LockstepError(f"messages did not arrive within {DELIVERY_TIMEOUT_S:g} s ({detail})")
-            mark = self._pace(waiting, expected, mark, now)
+            mark = self._pace(waiting, mark, now)
 
     def _pace(
-        self, waiting: list[Inbox], expected: dict[str, int], mark: tuple[Inbox, float, int] | None, now: float
+        self, waiting: list[tuple[Inbox, int]], mark: tuple[Inbox, float, int] | None, now: float
     ) -> tuple[Inbox, float, int]:
         """When more than one publication of a topic is still to come (the node was sent a step
         the publishers have not reached yet: the scan geometry, stepped every 40 steps, gets
@@ -197,11 +209,11 @@ class LockstepWorker:
         Values are unchanged: the step still takes each message up to the expected one, in
         order; only the wake-ups are fewer (for the scan geometry, a few per step instead of
         about 40, on a core the plants and controllers need)."""
-        box = max(waiting, key=lambda b: expected[b.topic] - b.last_sequence)
+        box, upto = max(waiting, key=lambda entry: entry[1] - entry[0].last_sequence)
         if mark is not None and mark[0] is box and box.last_sequence > mark[2]:
             interval = (now - mark[1]) / (box.last_sequence - mark[2])
             self._interval_s = interval if self._interval_s == 0.0 else 0.5 * (self._interval_s + interval)
-        sleep_s = (expected[box.topic] - box.last_sequence - 1) * self._interval_s * _PACE_FRACTION
+        sleep_s = (upto - box.last_sequence - 1) * self._interval_s * _PACE_FRACTION
         if sleep_s >= _PACE_MIN_S:
             self.channel.wait_input(min(sleep_s, _PACE_MAX_S))
         return box, now, box.last_sequence
@@ -224,10 +236,11 @@ class LockstepWorker:
                 raise LockstepError("discovery incomplete after 30 s: " + "; ".join(missing))
             time.sleep(0.005)
 
-    def _step(self, t_ns: int, expected: dict[str, int]) -> int | None:
-        """Run the step at ``t_ns``; return when this node is next due (None: no timer)."""
+    def _step(self, t_ns: int, plan: list[tuple[Inbox, list[int] | None]], i: int) -> int | None:
+        """Run the step at ``t_ns`` (step ``i`` of the window ``plan`` is for); return when this
+        node is next due (None: no timer)."""
         self._clock.set_ros_time_override(ros_time_point(t_ns))
-        self._deliver_until(expected)
+        self._deliver_until(plan, i)
         first = self.steps == 0
         due = self._timer_handles if first else [(t, h) for t, h in self._timer_handles if h.is_timer_ready()]
         for timer, handle in due:
@@ -254,7 +267,7 @@ class LockstepWorker:
         (``os._exit(0)``): the interpreter's own teardown (hundreds of ms with numba and scipy
         loaded on a busy machine) would only delay the end of the run."""
         ch = self.channel
-        ch.send(Hello(self.node.get_name(), tuple(sorted(self.received)), tuple(sorted(self.published))))
+        ch.send(Hello(self.node.get_name(), tuple(sorted(self.received())), tuple(sorted(self.published))))
         abandoned = False  # a step was given up on a close request: only the close is left to do
         while True:
             try:
@@ -287,14 +300,14 @@ class LockstepWorker:
         topics = list(published)
         answered = self._answered
         due_ns = self._due_ns
-        expected_lists = list(request.expected.items())
+        plan = self._plan(request.expected)
         for i, t_ns in enumerate(request.t_ns):
             if abandoned or self.channel.abort_requested():
                 # Steps after an abort (a node died; up to two windows may be queued here):
                 # the run ends, they are not run. The abort is read after them.
                 return True
             try:
-                next_due = self._step(t_ns, {topic: counts[i] for topic, counts in expected_lists})
+                next_due = self._step(t_ns, plan, i)
             except _AbortRequested:
                 return True  # the abort is read next (after any steps sent before it)
             for topic in topics:
@@ -317,7 +330,7 @@ class LockstepWorker:
         close = getattr(self.node, "close", None)
         if close is not None:
             close()
-        received = dict(self.received)
+        received = self.received()
         context = self.node.context
         self.node.destroy_node()
         rclpy.try_shutdown(context=context)
