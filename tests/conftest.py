@@ -159,6 +159,33 @@ def none_left_unheld(lock_files: set[str], *, segments: bool = False) -> list[st
     return left
 
 
+def threads_of(pid: int) -> str:
+    """What the threads of a live process ``pid`` are doing, for the message of a test whose
+    process hangs: each thread's name and kernel wait channel, and with gdb on the machine the
+    native stacks (``thread apply all bt``, first 200 lines); a hang that does not recur shows
+    where it was."""
+    import shutil
+    import subprocess
+
+    lines = []
+    for task in sorted(Path(f"/proc/{pid}/task").glob("*")):
+        try:
+            name = (task / "comm").read_text().strip()
+            wchan = (task / "wchan").read_text().strip() or "-"
+        except OSError:
+            continue
+        lines.append(f"  thread {task.name} {name}: waiting in {wchan}")
+    gdb = shutil.which("gdb")
+    if gdb:
+        try:
+            trace = subprocess.run([gdb, "-p", str(pid), "-batch", "-ex", "thread apply all bt"],
+                                   capture_output=True, text=True, timeout=60).stdout
+            lines += trace.splitlines()[:200]
+        except (OSError, subprocess.TimeoutExpired):
+            lines.append("  (gdb gave no stacks)")
+    return "\n".join(lines)
+
+
 def serialised(count: int) -> list[tuple[str, int, bytes]]:
     """``count`` sample messages of every scanner topic as (topic, bag time, CDR bytes)."""
     from scan_nodes.bag import SCAN_TOPICS, scanner_typestore

@@ -15,7 +15,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from conftest import none_left_unheld, requires_ros, shm_files_locked_by, wait_for
+from conftest import none_left_unheld, requires_ros, shm_files_locked_by, threads_of, wait_for
 
 pytestmark = requires_ros
 
@@ -105,7 +105,11 @@ def test_executable_starts_spins_and_stops_on_sigint(exe: str, tmp_path: Path) -
         assert any(name.endswith("_el") for name in files), files
         proc.send_signal(signal.SIGINT)
         # A hang detector, not a speed bound: a clean exit takes a fraction of this.
-        out, err = proc.communicate(timeout=120.0)
+        try:
+            out, err = proc.communicate(timeout=120.0)
+        except subprocess.TimeoutExpired:
+            # Seen once in dozens of suites (sensor, an idle machine): say where it hung.
+            pytest.fail(f"{exe} did not exit within 120 s of SIGINT; its threads:\n{threads_of(proc.pid)}")
     except BaseException:
         proc.kill()
         proc.communicate()
