@@ -281,12 +281,35 @@ class InputGuard:
         return True
 
 
+# How often a spinning node looks whether its context was shut down, besides the wake-up the
+# shutdown sends: once on a clean clone a recorder that had answered a request sat in an endless
+# ``rcl_wait`` (no timeout) after SIGINT, rclpy's signal thread idle, the wake-up lost (gdb's
+# stacks are quoted in the project's notes). Twice a second costs an idle node nothing measurable.
+SHUTDOWN_CHECK_S = 0.5
+
+
+def spin_until_shutdown(node: Node, check_s: float = SHUTDOWN_CHECK_S) -> None:
+    """``rclpy.spin(node)`` on an executor of the node's own, whose waits end every ``check_s``
+    to look at the context: the node stops at most ``check_s`` after its context is shut down
+    (SIGINT, SIGTERM) even when the wake-up of the wait is lost."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while executor.context.ok():
+            executor.spin_once(timeout_sec=check_s)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
 def run_node(
     factory: Callable[[], Node], args: list[str] | None = None, *, spin: Callable[[Node], None] | None = None
 ) -> int:
     """``main`` of every node executable: init, build, spin (or ``spin(node)``), and shut down cleanly.
 
-    ``spin``: how to run the built node instead of ``rclpy.spin`` (the simulation's lockstep
+    ``spin``: how to run the built node instead of :func:`spin_until_shutdown` (the simulation's lockstep
     worker, see :mod:`scan_nodes.sim.executables`); a bad parameter exits with code 2 and one line.
     """
     rclpy.init(args=args)
@@ -294,7 +317,7 @@ def run_node(
     code = 0
     try:
         node = factory()
-        (spin or rclpy.spin)(node)
+        (spin or spin_until_shutdown)(node)
     except ParameterError as exc:
         print(str(exc), file=sys.stderr)
         code = 2
