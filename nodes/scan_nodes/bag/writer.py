@@ -639,12 +639,7 @@ class BagWriter:
         if writer is None or storage is None:  # open() sets both
             self._require_open()
             raise BagError(f"bag writer for {self.path} has no storage open")
-        try:
-            connection = self._connections[topic]
-        except KeyError:
-            raise BagError(
-                f"topic {topic} is not registered; registered: {sorted(self._connections)}"
-            ) from None
+        connection = self._connection(topic)
         if timestamp_ns < 0:
             raise BagError(f"timestamp_ns must be >= 0 ns, got {timestamp_ns} on {topic}")
         # rosbags' Writer.write only checks the connection (ours are registered) and counts;
@@ -656,6 +651,13 @@ class BagWriter:
         if timestamp_ns > writer.max_timestamp:
             writer.max_timestamp = timestamp_ns
         self._counts[topic] += 1
+
+    def _connection(self, topic: str) -> Connection:
+        """The connection of registered ``topic``; a :class:`BagError` naming the registered ones."""
+        try:
+            return self._connections[topic]
+        except KeyError:
+            raise BagError(f"topic {topic} is not registered; registered: {sorted(self._connections)}") from None
 
     def topic_writer(
         self, topic: str, also_count: dict[str, int] | None = None
@@ -672,12 +674,7 @@ class BagWriter:
         storage = self._storage
         if storage is None:
             raise BagError(f"bag writer for {self.path} has no storage open")
-        try:
-            connection = self._connections[topic]
-        except KeyError:
-            raise BagError(
-                f"topic {topic} is not registered; registered: {sorted(self._connections)}"
-            ) from None
+        connection = self._connection(topic)
         cid = connection.id
         counts = self._counts
         batch = storage.batch

@@ -290,19 +290,9 @@ class StickSlipPlant:
     # ------------------------------------------------------------------ stepping
     def step(self, voltage: float, dt: float) -> None:
         """Hold ``voltage`` (V) for ``dt`` seconds and integrate exactly, events included."""
-        if dt != self._hot_dt:
-            if not (dt > 0.0 and math.isfinite(dt)):
-                raise ValueError(f"dt must be a finite number > 0 s, got {dt}")
-            self._prepare_dt(float(dt))
-        u = float(voltage)
-        if not math.isfinite(u):
-            raise ValueError(f"voltage must be finite, got {voltage}")
+        u = self._checked_step(voltage, dt)
         count = _k.plant_step(self._ws, self._cws, self._events, u, float(dt))
-        if count and (self.record_events or self.event_callback is not None):
-            t_start = self.time
-            for elapsed, kind in self._events[:count].tolist():
-                self._emit(t_start + elapsed, EVENT_KINDS[int(kind)])
-        self._steps += 1
+        self._after_step(count)
 
     def step_cdr(self, voltage: float, dt: float, state: np.ndarray, state_start: int, sec: int, nanosec: int) -> int:
         """:meth:`step`, and the state reached written into the CDR bytes of a ``MirrorState``
@@ -310,6 +300,13 @@ class StickSlipPlant:
         :func:`scan_nodes.core._stickslip_kernel.plant_step_cdr` says what ``state`` and
         ``state_start`` are); returns the message's length in bytes. The same checks, arithmetic
         and events as :meth:`step`."""
+        u = self._checked_step(voltage, dt)
+        count, size = _k.plant_step_cdr(self._ws, self._cws, self._events, u, float(dt), state, state_start, sec, nanosec)
+        self._after_step(count)
+        return size
+
+    def _checked_step(self, voltage: float, dt: float) -> float:
+        """The voltage of a step of ``dt`` s, both checked; the step's matrices made for a new ``dt``."""
         if dt != self._hot_dt:
             if not (dt > 0.0 and math.isfinite(dt)):
                 raise ValueError(f"dt must be a finite number > 0 s, got {dt}")
@@ -317,13 +314,15 @@ class StickSlipPlant:
         u = float(voltage)
         if not math.isfinite(u):
             raise ValueError(f"voltage must be finite, got {voltage}")
-        count, size = _k.plant_step_cdr(self._ws, self._cws, self._events, u, float(dt), state, state_start, sec, nanosec)
+        return u
+
+    def _after_step(self, count: int) -> None:
+        """The ``count`` events the kernel found in the step just taken, emitted; the step counted."""
         if count and (self.record_events or self.event_callback is not None):
             t_start = self.time
             for elapsed, kind in self._events[:count].tolist():
                 self._emit(t_start + elapsed, EVENT_KINDS[int(kind)])
         self._steps += 1
-        return size
 
     def _emit(self, t: float, kind: str) -> None:
         if self.record_events:
