@@ -187,17 +187,13 @@ def test_a_foreign_publisher_on_a_visible_domain_fails_the_run_naming_the_topic(
     assert_failed_naming_the_topic(proc.stdout, proc.stderr, proc.returncode, bag)
 
 
-def node_environment(parent: int, node_name: str) -> dict[str, str]:
-    """The environment of the child of ``parent`` started as ``node_name``."""
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
+def node_environment(root: int, node_name: str) -> dict[str, str]:
+    """The environment of the process below ``root`` that runs ``node_name``."""
+    from scan_nodes.sim.proctree import node_processes
+
+    for pid in node_processes(node_name, root):
         try:
-            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
-            stat = (entry / "stat").read_text()
-            if int(stat.rsplit(")", 1)[1].split()[1]) != parent or f"__node:={node_name}".encode() not in cmdline:
-                continue
-            raw = (entry / "environ").read_bytes()
+            raw = Path(f"/proc/{pid}/environ").read_bytes()
         except OSError:
             continue
         return dict(item.split("=", 1) for item in raw.decode().split("\0") if "=" in item)

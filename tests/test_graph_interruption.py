@@ -120,11 +120,10 @@ def test_sigint_ignored_on_entry_still_stops_scanner_sim(repo: Path, tmp_path: P
 # --- multi-process runs with a node killed -------------------------------------------------
 
 def children_named(node_name: str, parent: int | None = None) -> list[int]:
-    """Pids of the processes below ``parent`` (default this process) with ``__node:=<node_name>``."""
-    from scan_nodes.sim.proctree import command_line, descendants
+    """Pids of the processes below ``parent`` (default this process) that run node ``node_name``."""
+    from scan_nodes.sim.proctree import node_processes
 
-    below = descendants(os.getpid() if parent is None else parent)
-    return [pid for pid in below if f"__node:={node_name}".encode() in command_line(pid)]
+    return node_processes(node_name, os.getpid() if parent is None else parent)
 
 
 class BackgroundRun(threading.Thread):

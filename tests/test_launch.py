@@ -42,9 +42,12 @@ def test_the_plan_names_every_node_with_its_namespace_and_parameters(tmp_path: P
     assert wall[-2:] == ("-p", "use_sim_time:=false")  # after use_sim_time:=true: rcl takes the last
 
 
-def test_the_plan_is_what_a_multi_process_run_starts(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("node_start", ["exec", "fork"])
+def test_the_plan_is_what_a_multi_process_run_starts(node_start: str, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     import scan_nodes.sim.multiprocess as multiprocess
     from scan_nodes.sim.launch_plan import launch_plan
+    from scan_nodes.sim.launcher import LauncherError, NodeLauncher
     from scan_nodes.sim.run import resolve_run
 
     started: list[list[str]] = []
@@ -54,12 +57,21 @@ def test_the_plan_is_what_a_multi_process_run_starts(tmp_path: Path, monkeypatch
         started.append(cmd)
         return real_popen(["true"], **kwargs)  # exits at once: the run ends "did not start"
 
+    def fork(self: NodeLauncher, name: str, executable: str, argv: list[str]) -> None:
+        started.append(list(argv))
+        raise LauncherError("refused by the test")
+
     monkeypatch.setattr(multiprocess.subprocess, "Popen", popen)
+    monkeypatch.setattr(NodeLauncher, "__init__", lambda self, *a, **k: None)
+    monkeypatch.setattr(NodeLauncher, "close", lambda self: None)
+    monkeypatch.setattr(NodeLauncher, "start", fork)
     spec = resolve_run("section6", namespace="/sc1", duration_s=0.01).spec
     bag = str(tmp_path / "bag")
     with pytest.raises(multiprocess.NodeFailure, match="did not start"):
-        multiprocess.run_in_processes(spec, bag)
+        multiprocess.run_in_processes(spec, bag, node_start=node_start)
     expected = [[str(multiprocess.executable_path(n.executable)), *n.arguments] for n in launch_plan(spec, bag)]
+    if node_start == "fork":  # the first refusal ends the run
+        expected = expected[:1]
     assert [cmd[: len(want)] for cmd, want in zip(started, expected, strict=True)] == expected
 
 

@@ -70,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="print the resolved run as one parameter file (every parameter of every node) and exit")
     parser.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
     parser.add_argument("--bag", metavar="DIR", help="bag directory to create (default bags/<run name>-<time>)")
-    parser.add_argument("--processes", action="store_true", help="run every node as its own process (installed executables, lockstep)")
+    parser.add_argument("--processes", action="store_true", help="run every node as its own process, in lockstep (forked from a launcher that has imported the nodes)")
     parser.add_argument("--domain-id", type=int, metavar="N",
                         help="run visibly on ROS domain N with your ROS discovery settings, for other ROS tools or hosts "
                              "(default: hermetic; no discovery in one process, a private domain on this host with --processes)")

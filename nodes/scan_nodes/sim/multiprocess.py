@@ -1,7 +1,9 @@
-"""Run the graph as separate processes, each node its installed executable, in lockstep.
+"""Run the graph as separate processes, each node its own process, in lockstep.
 
-Each node is started as ``ros2 run scan_nodes <exe> --ros-args ...`` would start it (the
-executable found through ``ament_index_python``), on a ROS domain reserved for this run (no
+Each node runs what ``ros2 run scan_nodes <exe> --ros-args ...`` would run (the entry point of
+its executable, found through ``ament_index_python``, with the same arguments), forked from one
+launcher that has imported the nodes once (:mod:`scan_nodes.sim.launcher`; ``node_start="exec"``
+starts each executable itself instead), on a ROS domain reserved for this run (no
 other run on the machine holds it at the same time), discovery limited to this host, and the
 user's discovery settings removed from the nodes' environment (:mod:`scan_nodes.sim.isolation`);
 a run meant to be seen from outside names its domain (``domain_id``). The coordinator (this
@@ -72,10 +74,12 @@ from typing import Any
 
 from scan_nodes.nodes.common import GRAPH_QOS
 from scan_nodes.sim import shm
+from scan_nodes.sim.errors import GraphError
 from scan_nodes.sim.graph import NODE_NAMES, NODE_ORDER, GraphSpec
 from scan_nodes.sim.inprocess import RunFailure, RunSummary, completed_summary
 from scan_nodes.sim.isolation import DomainReservation, process_environment, run_environment, user_domain_id
 from scan_nodes.sim.launch_plan import NodeLaunch, launch_plan
+from scan_nodes.sim.launcher import LaunchedNode, LauncherError, NodeLauncher
 from scan_nodes.sim.lockstep import LOCKSTEP_ENV, reduce_timer_slack
 from scan_nodes.sim.protocol import (
     Abort,
@@ -109,6 +113,10 @@ if SINK_LAG_STEPS < 0:
     raise LockstepError("the windows in flight alone exceed the publishers' history (GRAPH_QOS.depth)")
 _SLICE_S = 0.25  # waits are cut into slices to check that every node is still alive
 _CLOSE_TIMEOUT_S = 5.0  # a node asked to close that has not exited by then is interrupted
+# How the nodes are started: forked from one launcher that has imported them (sim/launcher.py), or
+# each from its installed executable. Forking needs Linux's pidfds (the launcher waits on them).
+NODE_STARTS = ("fork", "exec")
+DEFAULT_NODE_START = "fork" if sys.platform == "linux" and hasattr(os, "pidfd_open") else "exec"
 
 
 class NodeFailure(RunFailure):
@@ -158,7 +166,7 @@ def node_command(node: NodeLaunch) -> list[str]:
 class _Worker:
     """One node process, as the coordinator sees it: its connection, topics and open steps."""
 
-    def __init__(self, name: str, proc: subprocess.Popen) -> None:
+    def __init__(self, name: str, proc: subprocess.Popen | LaunchedNode) -> None:
         self.name = name
         self.proc = proc
         self.channel: LineChannel | None = None
@@ -256,14 +264,20 @@ def run_in_processes(
     start_timeout_s: float = 30.0,
     progress_every_s: float = 0.5,
     domain_id: int | None = None,
+    node_start: str = DEFAULT_NODE_START,
 ) -> RunSummary:
     """Run ``spec`` with every node in its own process; see the module docstring.
 
     ``domain_id``: run visibly on that ROS domain with the user's discovery settings (default:
-    a reserved private domain, discovery limited to this host). Raises :class:`NodeFailure`
+    a reserved private domain, discovery limited to this host). ``node_start``: ``"fork"``, every
+    node forked from one launcher that has imported the nodes once (:mod:`scan_nodes.sim.launcher`;
+    the default on Linux), or ``"exec"``, every node started from its installed executable, as
+    ``ros2 run`` starts it. Raises :class:`NodeFailure`
     (with what completed and what the bag holds) if a node fails, and
     :class:`~scan_nodes.sim.isolation.IsolationError` if no domain can be reserved.
     """
+    if node_start not in NODE_STARTS:
+        raise GraphError(f"node_start must be one of {', '.join(NODE_STARTS)}, got {node_start!r}")
     # Held for the whole run: no other run of this project on the machine takes this domain.
     reservation = DomainReservation(domain_id, avoid=user_domain_id(os.environ))
     domain = reservation.acquire()
@@ -275,7 +289,7 @@ def run_in_processes(
         with process_environment(env):
             coordinator = Coordinator(spec, bag_path, domain, env, progress=progress, answer_timeout_s=answer_timeout_s,
                                       start_timeout_s=start_timeout_s, progress_every_s=progress_every_s,
-                                      keepalive=reservation.touch)
+                                      keepalive=reservation.touch, node_start=node_start)
             return coordinator.run()
     finally:
         exit_codes = coordinator.exit_codes if coordinator is not None else {}
@@ -311,14 +325,20 @@ class Coordinator:
         start_timeout_s: float,
         progress_every_s: float,
         keepalive: Callable[[], None],
+        node_start: str = DEFAULT_NODE_START,
     ) -> None:
         self.spec, self.bag_path, self.domain = spec, bag_path, domain
+        self.node_start = node_start
+        self.launcher: NodeLauncher | None = None  # with node_start "fork", once the nodes start
         self.progress, self.progress_every_s, self.keepalive = progress, progress_every_s, keepalive
         self.answer_timeout_s, self.start_timeout_s = answer_timeout_s, start_timeout_s
         self.step_ns, self.n_steps = spec.step_ns(), spec.n_steps()
         self.sock_dir = tempfile.mkdtemp(prefix="scanner-lockstep-")
         self.sock_path = os.path.join(self.sock_dir, "coordinator.sock")
-        self.env = {**env, LOCKSTEP_ENV: self.sock_path}
+        # One OpenBLAS thread per node unless the user chose: a node's matrices (at most 5 x 5)
+        # are never split over threads, and a pool only adds threads that spin (and that a
+        # launcher could not fork).
+        self.env = {"OPENBLAS_NUM_THREADS": "1", **env, LOCKSTEP_ENV: self.sock_path}
         self.server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         self.context: Any = None  # rclpy's, with the /clock publisher's node (made by _open)
         self.clock_node: Any = None
@@ -387,11 +407,23 @@ class Coordinator:
         self.clock_pub = self.clock_node.create_publisher(Clock, "/clock", GRAPH_QOS)
 
     def start_nodes(self) -> None:
-        """Start every node's executable (the recorder only with a bag)."""
-        for node in launch_plan(self.spec, self.bag_path):  # the nodes the launch file starts too
-            proc = subprocess.Popen(node_command(node), env=self.env,
-                                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                    start_new_session=True)
+        """Start every node (the recorder only with a bag): forked from the launcher, or each
+        from its executable (``node_start``)."""
+        plan = launch_plan(self.spec, self.bag_path)  # the nodes the launch file starts too
+        if self.node_start == "fork":
+            self.launcher = NodeLauncher([node.executable for node in plan], self.env,
+                                         start_timeout_s=self.start_timeout_s)
+        for node in plan:
+            proc: subprocess.Popen | LaunchedNode
+            if self.launcher is not None:
+                try:
+                    proc = self.launcher.start(node.name, node.executable, node_command(node))
+                except LauncherError as exc:
+                    raise NodeFailure(f"node {node.name} did not start: {exc}") from None
+            else:
+                proc = subprocess.Popen(node_command(node), env=self.env,
+                                        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                        start_new_session=True)
             self.workers[node.name] = _Worker(node.name, proc)
         self.pidfds = [w.pidfd for w in self.workers.values() if w.pidfd is not None]
 
@@ -795,6 +827,8 @@ class Coordinator:
     def _release(self) -> None:
         import rclpy
 
+        if self.launcher is not None:  # every node has exited (close() waited for each)
+            self.launcher.close()
         self.server.close()
         try:
             os.unlink(self.sock_path)

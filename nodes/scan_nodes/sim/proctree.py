@@ -41,3 +41,25 @@ def command_line(pid: int) -> list[bytes]:
         return [a for a in Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0") if a]
     except OSError:
         return []
+
+
+def process_name(pid: int) -> str:
+    """``pid``'s name as ``ps -e`` shows it (``/proc/<pid>/comm``: 15 characters at most; empty
+    when it has ended)."""
+    try:
+        return Path(f"/proc/{pid}/comm").read_text().strip()
+    except OSError:
+        return ""
+
+
+def node_processes(node: str, root: int) -> list[int]:
+    """The processes below ``root`` that run ROS node ``node`` of a ``--processes`` run: started
+    from its executable (``__node:=<node>`` on the command line) or forked by the node launcher
+    (named after its node: :mod:`scan_nodes.sim.launcher`)."""
+    remap = f"__node:={node}".encode()
+    return [pid for pid in descendants(root)
+            if remap in command_line(pid) or (process_name(pid) == node[:15] and _forked_by_launcher(pid))]
+
+
+def _forked_by_launcher(pid: int) -> bool:
+    return b"scan_nodes.sim.launcher" in command_line(pid)
