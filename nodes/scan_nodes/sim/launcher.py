@@ -208,8 +208,8 @@ def _run_child(start: Start, stderr_fd: int) -> None:
         import atexit
 
         atexit._run_exitfuncs()
-    except BaseException:  # noqa: BLE001 - a node's last words go to its stderr, as an executable's
-        traceback.print_exc()
+    except BaseException as exc:  # noqa: BLE001 - a node's last words go to its stderr, as an executable's
+        traceback.print_exception(exc)
         code = 1
     finally:
         for stream in (sys.stdout, sys.stderr):
