@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import held_by_a_live_process, none_left_unheld, requires_ros, shm_files_locked_by, wait_for
+from conftest import none_left_unheld, requires_ros, shm_files_locked_by, wait_for
 
 pytestmark = requires_ros
 
@@ -314,7 +314,7 @@ def test_signal_during_scanner_sim_processes_leaves_nothing_behind(repo: Path, t
     assert_complete_bag_of_whole_steps(bag, out)
     assert all(not Path(f"/proc/{pid}").exists() for pid in tree), "a process of the run is still running"
     assert not folder.exists(), f"{folder} left behind"
-    left = sorted(name for name in shm if Path("/dev/shm", name).exists() and not held_by_a_live_process(name))
+    left = none_left_unheld(shm)  # a port another participant is taking is not left behind
     assert left == [], f"Fast DDS files of the run left in /dev/shm: {left}"
 
 

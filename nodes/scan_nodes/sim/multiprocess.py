@@ -340,7 +340,7 @@ class Coordinator:
         # launcher could not fork).
         self.env = {"OPENBLAS_NUM_THREADS": "1", **env, LOCKSTEP_ENV: self.sock_path}
         self.server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        self.context: Any = None  # rclpy's, with the /clock publisher's node (made by _open)
+        self.context: Any = None  # rclpy's, with the /clock publisher's node (made by _open_clock)
         self.clock_node: Any = None
         self.clock_pub: Any = None
         self.clock_codec: Any = None
@@ -371,10 +371,11 @@ class Coordinator:
         reduce_timer_slack()
         failure: BaseException | None = None
         try:
-            self._open()
+            self._listen()
             with stop_on_signals() as stop:
                 self.start_nodes()
                 self.connect()
+                self._open_clock()
                 self.discover()
                 # Before any can die: the files to clean should one be killed (see sim/shm.py).
                 self.shm_held = shm.held_by(w.proc.pid for w in self.workers.values())
@@ -389,7 +390,14 @@ class Coordinator:
 
     # -- starting ---------------------------------------------------------------------------
 
-    def _open(self) -> None:
+    def _listen(self) -> None:
+        self.server.bind(self.sock_path)
+        self.server.listen(len(NODE_ORDER))
+
+    def _open_clock(self) -> None:
+        """The ``/clock`` publisher's participant, made once every node is up: it announces
+        itself while they listen. Made before them, its first announcements went out to no one,
+        and the recorder matched ``/clock`` only at its next periodic one (about 2 s later)."""
         import rclpy
         from rclpy.context import Context
         from rclpy.node import Node
@@ -399,8 +407,6 @@ class Coordinator:
         from scan_nodes.nodes.fastcdr import codec
 
         self.clock_codec = codec(Clock)
-        self.server.bind(self.sock_path)
-        self.server.listen(len(NODE_ORDER))
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain, signal_handler_options=SignalHandlerOptions.NO)
         self.clock_node = Node("sim_clock", context=self.context)
