@@ -42,7 +42,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -137,13 +137,16 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
     # No dashboard; the scheduler's small HTTP server (health, metrics) on a free local port, so
     # that several studies (or another Dask cluster on 8787) never collide.
     cluster = None
+    stack = ExitStack()
     # The scheduler and the nannies run in this process (the workers in their own, see worker_log).
     shutdown_logs = [logging.getLogger(name) for name in ("distributed.scheduler", "distributed.nanny")]
     levels = [log.level for log in shutdown_logs]
     to_log: dict[str, Any] = {} if worker_log is None else {
         "preload": [workerlog.__name__], "env": {workerlog.WORKER_LOG_ENV: str(worker_log)}}
     try:
-        with _sigint_blocked_for_workers(), dask.config.set(LOCAL_CLUSTER_CONFIG):
+        # For the cluster's whole life: a nanny restarting a worker starts it the same way.
+        stack.enter_context(dask.config.set({**LOCAL_CLUSTER_CONFIG, **_forked_workers()}))
+        with _sigint_blocked_for_workers():
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR,
                                    **to_log)
@@ -162,8 +165,35 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
     finally:
         if cluster is not None:
             cluster.close()
+        stack.close()
         for log, level in zip(shutdown_logs, levels, strict=True):
             log.setLevel(level)
+
+
+# Loaded by the server the local workers are forked from (see _forked_workers).
+FORKSERVER_PRELOAD = ("distributed", "scan_nodes.study.forkserver")
+
+
+def _forked_workers() -> dict[str, str]:
+    """The configuration that has the local cluster's workers forked from a server that has
+    loaded what a point needs (:mod:`scan_nodes.study.forkserver`) instead of each started afresh;
+    empty (workers spawned, Dask's default) where that cannot be had.
+
+    distributed sets the forkserver's preload itself, once (to its own dependencies, imported
+    into this process first), unless told it is set: its flag is private, so without it the
+    workers are spawned as before."""
+    import multiprocessing
+
+    if not sys.platform.startswith("linux") or "forkserver" not in multiprocessing.get_all_start_methods():
+        return {}
+    import distributed.utils
+
+    if getattr(distributed.utils, "_forkserver_preload_set", None) is None:
+        return {}
+    if not distributed.utils._forkserver_preload_set:
+        multiprocessing.get_context("forkserver").set_forkserver_preload(list(FORKSERVER_PRELOAD))
+        distributed.utils._forkserver_preload_set = True
+    return {"distributed.worker.multiprocessing-method": "forkserver"}
 
 
 @contextmanager
