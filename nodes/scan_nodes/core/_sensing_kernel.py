@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ._timeoptimal_kernel import _jit
+from ._jit import jit as _jit
 
 # ---- estimator workspace layout (float64) -----------------------------------------------------
 E_N = 0  # estimator state size: model order (2 or 3) plus 1 with the torque state

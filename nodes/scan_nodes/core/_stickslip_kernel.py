@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from ._cdr_kernel import PAYLOAD, put_f64, put_i32, put_u8, put_u32
-from ._timeoptimal_kernel import _jit
+from ._jit import jit as _jit
 
 # ---- float64 workspace layout ----------------------------------------------------------------
 N = 0  # model order n (2 or 3)

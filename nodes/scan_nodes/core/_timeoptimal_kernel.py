@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from ._jit import jit as _jit  # njit(cache=True), lean to load (the other kernel files take it from here)
+from ._jit import jit as _jit  # njit(cache=True), lean to load
 
 # ---- workspace layout (float64 array of WS_SIZE) -------------------------------------------------
 WS_N = 0  # model order n (2 or 3)

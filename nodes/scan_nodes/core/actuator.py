@@ -24,10 +24,15 @@ from typing import overload
 
 import numpy as np
 
+from .matrixexp import expm
+
 MIRRORS = ("large", "small")
 DESIGNS = ("nominal", "c0", "damped")
 ORDERS = (2, 3)
 DAMPING_FACTOR = 10.0
+# Coulomb friction level T_C (N m) of the stick-slip plant (:mod:`scan_nodes.core.stickslip`; model-facts,
+# section 3.5): here, with the other model constants, so the plant's parameter table needs no kernel.
+DEFAULT_FRICTION_TC_NM = 0.1
 
 
 @dataclass(frozen=True)
@@ -135,8 +140,6 @@ class LinearModel:
 
 @lru_cache(maxsize=64)
 def _zoh(a_bytes: bytes, b_bytes: bytes, n: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.linalg import expm  # here: importing scipy.linalg costs a node that never discretises ~0.2 s
-
     a = np.frombuffer(a_bytes).reshape(n, n)
     b = np.frombuffer(b_bytes)
     m = np.zeros((n + 1, n + 1))

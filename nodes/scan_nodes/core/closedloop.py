@@ -36,13 +36,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from scan_nodes.core import _closedloop_kernel as _lk
 from scan_nodes.core import controller as controller_module
-from scan_nodes.core import stickslip, timeoptimal
+from scan_nodes.core._deferred import deferred_module
 from scan_nodes.core.actuator import MIRRORS, ActuatorParams, check_choice, linear_model
 from scan_nodes.core.controller import ControllerConfig, TrackingController
 from scan_nodes.core.demand import DemandConfig
@@ -51,7 +50,15 @@ from scan_nodes.core.estimator import EstimatorConfig, KalmanEstimator
 from scan_nodes.core.geometry import GeometryConfig, scan_point
 from scan_nodes.core.plant import PlantConfig
 from scan_nodes.core.sensor import Sensor, SensorConfig
-from scan_nodes.core.stickslip import StickSlipPlant
+
+if TYPE_CHECKING:
+    from scan_nodes.core import _closedloop_kernel as _lk
+    from scan_nodes.core import stickslip, timeoptimal
+    from scan_nodes.core.stickslip import StickSlipPlant
+else:  # numba at the first simulation: the traces' types (./scanner analyze) need none
+    _lk = deferred_module("scan_nodes.core._closedloop_kernel")
+    stickslip = deferred_module("scan_nodes.core.stickslip")
+    timeoptimal = deferred_module("scan_nodes.core.timeoptimal")
 
 NS_PER_S = 1_000_000_000
 
@@ -322,7 +329,7 @@ def simulate(config: ScenarioConfig, keep_decisions: bool = False) -> ClosedLoop
         # Sample j = k / demand_ticks is the continuous demand at j Ts (DemandConfig.sample).
         samples = np.array([float(ms.demand.sample(j)) for j in range(n_steps // demand_ticks + 1)])
         controller = TrackingController(ms.controller)
-        plant = StickSlipPlant(linear_model(name, ms.plant_design, ms.plant_order, ms.plant_physics), friction_tc_nm=ms.friction_tc_nm)
+        plant = stickslip.StickSlipPlant(linear_model(name, ms.plant_design, ms.plant_order, ms.plant_physics), friction_tc_nm=ms.friction_tc_nm)
         sensing = _sensing(ms, name, n_steps, plant_ticks, plant_ticks * dt_ns, control_ticks, control_ticks * dt_ns, dt_ns)
         p, c, m, e = _run_mirror(plant, controller, samples, n_steps, demand_ticks, plant_ticks, control_ticks, ms.plant_period, sensing)
         failed = c[_lk.C_FAILED] != 0.0
@@ -375,13 +382,13 @@ def warm_up() -> None:
     controller_module.warm_up()
     timeoptimal.warm_up()  # the solver's checked and batch solves, beside the controller's fast path
     for order in (2, 3):
-        plant = StickSlipPlant(linear_model("small", "c0", order))
+        plant = stickslip.StickSlipPlant(linear_model("small", "c0", order))
         controller = TrackingController(ControllerConfig("small", order=order, control_period_s=1e-4))
         _run_mirror(plant, controller, np.full(2, 0.01), 40, 40, 1, 1, 1e-4)
         config = ControllerConfig("small", order=order, control_period_s=1e-4, feedback="estimate")
         sensed = MirrorScenario(DemandConfig("constant", 1.0), config, sensor=SensorConfig("small", period_s=1e-4),
                                 estimator=EstimatorConfig("small", order=order, period_s=1e-4), disturbance_sine_nm=0.001,
                                 disturbance_sine_hz=50.0)
-        plant = StickSlipPlant(linear_model("small", "c0", order))
+        plant = stickslip.StickSlipPlant(linear_model("small", "c0", order))
         _run_mirror(plant, TrackingController(config), np.full(2, 0.01), 40, 40, 1, 1, 1e-4,
                     _sensing(sensed, "small", 40, 1, 100_000, 1, 100_000, 100_000))

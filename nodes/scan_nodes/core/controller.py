@@ -43,14 +43,22 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import _controller_kernel as _ck
-from . import _timeoptimal_kernel as _solver_kernel
+from ._deferred import deferred_module
 from .actuator import MIRRORS, ORDERS, linear_model
 from .params import ParameterError, check_declared, param
-from .timeoptimal import TimeOptimalSolver
+
+if TYPE_CHECKING:
+    from . import _controller_kernel as _ck
+    from . import _timeoptimal_kernel as _solver_kernel
+    from . import timeoptimal
+else:  # numba and the solver when a controller is built: checking a configuration needs neither
+    _ck = deferred_module("scan_nodes.core._controller_kernel")
+    _solver_kernel = deferred_module("scan_nodes.core._timeoptimal_kernel")
+    timeoptimal = deferred_module("scan_nodes.core.timeoptimal")
 
 __all__ = [
     "AIMS",
@@ -167,7 +175,7 @@ class TrackingController:
         self._k_current = p.c / p.Kt if self._equilibrium else 0.0
         self._k_hold = p.c * p.Rm / p.Kt if self._equilibrium else 0.0
         self._static_hold = 0.0  # a static [phi_d, 0, 0] target is held by 0 V only for c = 0
-        self.solver = TimeOptimalSolver(self.model, -self._u0, self._u0, warm_start=config.warm_start)
+        self.solver = timeoptimal.TimeOptimalSolver(self.model, -self._u0, self._u0, warm_start=config.warm_start)
         self._kernel, self._ws = self.solver.fast_path()
         self._out_d = _solver_kernel.WS_OUT_D
         self._out_nint = _solver_kernel.WS_OUT_NINT
@@ -200,7 +208,7 @@ class TrackingController:
         self.config = replace(self.config, u0_v=u0_v)  # checked like any configuration
         self._u0 = float(u0_v)
         self._cws[_ck.U0] = self._u0  # the compiled control law's copy of the bound
-        self.solver = TimeOptimalSolver(self.model, -self._u0, self._u0, warm_start=self.config.warm_start)
+        self.solver = timeoptimal.TimeOptimalSolver(self.model, -self._u0, self._u0, warm_start=self.config.warm_start)
         self._kernel, self._ws = self.solver.fast_path()
 
     def reset(self) -> None:

@@ -31,13 +31,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from . import _sensing_kernel as _sk
+from ._deferred import deferred_module
 from .actuator import MIRRORS, ORDERS, LinearModel, check_choice, linear_model
+from .matrixexp import expm
 from .params import declared, param
+
+if TYPE_CHECKING:
+    from . import _sensing_kernel as _sk
+else:  # numba when a filter is built: checking a configuration needs none
+    _sk = deferred_module("scan_nodes.core._sensing_kernel")
 
 __all__ = ["ESTIMATOR_DISTURBANCES", "Estimate", "EstimatorConfig", "KalmanEstimator", "steady_state_gain", "warm_up"]
 
@@ -92,8 +98,6 @@ class EstimatorConfig:
         n = self.order
         J = model.params.J
         if self.with_torque:
-            from scipy.linalg import expm
-
             m = np.zeros((n + 1, n + 1))
             m[:n, :n] = model.A
             m[1, n] = 1.0 / J

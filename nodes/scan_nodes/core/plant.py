@@ -27,8 +27,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
+from ._deferred import deferred_module
 from .actuator import (
+    DEFAULT_FRICTION_TC_NM,
     DESIGNS,
     MIRRORS,
     NOMINAL_PARAMS,
@@ -40,7 +43,12 @@ from .actuator import (
 )
 from .disturbance import TorqueDisturbance
 from .params import FLOAT, check_declared, param
-from .stickslip import DEFAULT_FRICTION_TC_NM, StickSlipPlant
+
+if TYPE_CHECKING:
+    from . import stickslip
+    from .stickslip import StickSlipPlant
+else:  # numba when a plant is made: checking a configuration needs none
+    stickslip = deferred_module("scan_nodes.core.stickslip")
 
 __all__ = ["PHYSICS_FIELDS", "PlantConfig"]
 
@@ -114,4 +122,4 @@ class PlantConfig:
     def make_plant(self) -> StickSlipPlant:
         """A :class:`StickSlipPlant` at rest at ``initial_angle_deg``."""
         x0 = [math.radians(self.initial_angle_deg)] + [0.0] * (self.order - 1)
-        return StickSlipPlant(self.model(), friction_tc_nm=self.friction_tc_nm, x0=x0, record_events=False)
+        return stickslip.StickSlipPlant(self.model(), friction_tc_nm=self.friction_tc_nm, x0=x0, record_events=False)

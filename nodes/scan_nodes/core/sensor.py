@@ -22,13 +22,18 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from . import _sensing_kernel as _sk
+from ._deferred import deferred_module
 from .actuator import MIRRORS, check_choice
 from .params import declared, param
+
+if TYPE_CHECKING:
+    from . import _sensing_kernel as _sk
+else:  # numba at the first sample: checking a configuration (and the plant's noise stream) needs none
+    _sk = deferred_module("scan_nodes.core._sensing_kernel")
 
 __all__ = ["NOISE_SOURCES", "Measurement", "Sensor", "SensorConfig", "noise_stream", "warm_up"]
 

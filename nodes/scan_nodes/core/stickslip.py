@@ -35,17 +35,15 @@ from collections.abc import Callable, Sequence
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import expm
 
 from . import _stickslip_kernel as _k
-from .actuator import LinearModel, linear_model
+from .actuator import DEFAULT_FRICTION_TC_NM, LinearModel, linear_model
+from .matrixexp import expm
 
 __all__ = ["StickSlipPlant", "EVENT_KINDS", "benchmark", "warm_up"]
 
 # Kinds of events reported in ``StickSlipPlant.events`` (the kernel's EVENT_* codes index it).
 EVENT_KINDS = ("break", "stick", "reverse")
-
-DEFAULT_FRICTION_TC_NM = 0.1
 
 
 @lru_cache(maxsize=64)

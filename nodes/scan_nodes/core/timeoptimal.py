@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import expm
 
 from scan_nodes.core import _timeoptimal_kernel as _k
 from scan_nodes.core.actuator import LinearModel, linear_model
@@ -316,8 +315,12 @@ def _make_plan(sign: int, lengths: Sequence[float], u_min: float, u_max: float, 
 def simulate_plan(model: LinearModel, x0: npt.ArrayLike, plan: Plan) -> np.ndarray:
     """Exact state after ``plan`` from ``x0``: matrix exponential of the augmented ``[[A, B], [0, 0]]``.
 
-    Independent of the solver's modal formulas (used to check them).
+    Independent of the solver's modal formulas (used to check them), and of the project's own
+    exponential (:mod:`scan_nodes.core.matrixexp`): scipy's, imported here, where a plan is checked
+    (no control period checks one; importing scipy.linalg costs ~0.2 s of CPU per process).
     """
+    from scipy.linalg import expm
+
     n = model.order
     x = np.asarray(x0, dtype=float).reshape(n).copy()
     m = np.zeros((n + 1, n + 1))
@@ -335,6 +338,8 @@ def simulate_plans(model: LinearModel, states: np.ndarray, rows: np.ndarray, u_m
     scipy's stacked expm scales the whole stack by its largest norm, so the intervals are sorted by
     length and exponentiated in chunks of similar ones (accuracy and speed).
     """
+    from scipy.linalg import expm
+
     n = model.order
     x = np.array(states, dtype=float, copy=True)
     m = np.zeros((n + 1, n + 1))
@@ -376,12 +381,14 @@ def equilibrium_target(model: LinearModel, phi_f: float) -> np.ndarray:
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel, so a node's first solve is fast."""
+    """Compile (or load from numba's cache) every kernel, so a node's first solve is fast.
+
+    :meth:`TimeOptimalSolver.solve` runs the kernel :meth:`~TimeOptimalSolver.solve_first` runs,
+    then :func:`simulate_plan`'s check (scipy: not loaded here, see its docstring)."""
     states = np.zeros((1, 3))
     for order in (2, 3):
         solver = TimeOptimalSolver(linear_model("large", "c0", order), -10.0, 10.0)
         target = np.zeros(order)
         target[0] = 0.01
-        solver.solve(np.zeros(order), target)
         solver.solve_first(0.0, 0.0, 0.0, 0.01, 0.0, 0.0)
         solver.solve_many(states[:, :order], target[None, :])
