@@ -103,3 +103,32 @@ def test_checking_a_study_imports_neither_numba_nor_scipy_linalg(engine: str, tm
 def test_the_analysis_of_a_bag_does_not_import_numba() -> None:
     # ./scanner analyze BAG and the Dask workers' analysis: the traces' types, no kernel.
     assert not imported_after("import scan_nodes.analysis.report") & {NUMBA, LINALG}
+
+
+@requires_ros
+def test_a_study_worker_running_a_point_does_not_import_scipy_linalg() -> None:
+    # What a Dask worker does: its preparation (the solver's kernels, the analysis), then a point.
+    seen = imported_after("""
+        from scan_nodes.study.distribute import _prepare_worker
+        from scan_nodes.study.run import PointTask, run_point
+        _prepare_worker(False)
+        row = run_point(PointTask("p0", "sine-0.1ms-u20", ("large_plant.friction_tc_nm=0.0",), 0.01, "core"))
+        assert row["status"] == "ok", row
+    """)
+    assert LINALG not in seen
+    assert NUMBA in seen  # the point did step the kernels
+
+
+def test_a_deferred_module_is_imported_at_its_first_attribute_then_is_a_plain_copy() -> None:
+    done = subprocess.run([sys.executable, "-c", textwrap.dedent("""
+        import sys
+        from types import ModuleType
+        from scan_nodes.core._deferred import deferred_module
+        name = "scan_nodes.core._cdr_kernel"
+        kernels = deferred_module(name)
+        assert name not in sys.modules and "numba" not in sys.modules
+        first = kernels.put_f64
+        assert sys.modules[name].put_f64 is first and type(kernels) is ModuleType
+        assert deferred_module(name) is sys.modules[name]  # imported already: the module itself
+    """)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr

@@ -29,7 +29,7 @@ from .params import STRING_LIST, Param, ParameterError, check_declared, declared
 from .topics import CLOCK_TOPIC, GRAPH_RELATIVE_TOPICS, SENSING_TOPICS, mirror_topic, sensing_topic
 
 # Each kind's configuration module is imported when that kind is asked for: a node loads only
-# its own (the controller's brings numba, the plant's scipy: seconds per process under load).
+# its own (and none of them imports numba before its first step: scan_nodes.core._deferred).
 
 __all__ = [
     "DEMAND_FIELDS", "GRAPH_TOPICS", "RECORDABLE_TOPICS", "ROS_TOPICS", "SENSING_TOPICS", "RUN_CUSTOM_DATA_KEY", "RUN_NAMESPACE_KEY",
