@@ -6,7 +6,9 @@
 - ``profile``: where the time of one in-process graph step goes, per part (cProfile);
 - ``study``: points per second of a design study on the local Dask cluster, 1 and 2 workers;
 - ``soak``: a 2,000-point study interrupted three times and resumed against one run straight
-  through: every point once, equal tables, the client's and workers' memory.
+  through: every point once, equal tables, the client's and workers' memory;
+- ``startup``: the CPU each kind of process (node, coordinator, analysis, study worker) spends
+  to start, and whether it imports numba and scipy.linalg.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ import sys
 
 BENCHMARKS = {"solver": "scan_nodes.cli.bench_solver", "graph": "scan_nodes.cli.bench_graph",
               "profile": "scan_nodes.cli.bench_profile",
-              "study": "scan_nodes.cli.bench_study", "soak": "scan_nodes.cli.bench_soak"}
+              "study": "scan_nodes.cli.bench_study", "soak": "scan_nodes.cli.bench_soak",
+              "startup": "scan_nodes.cli.bench_startup"}
 
 
 def main(argv: list[str] | None = None) -> int:
