@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for workers in args.workers or [1, 2]:
         with tempfile.TemporaryDirectory(prefix="scanner-bench-study-") as tmp:
-            outcome = run_plan(plan, Path(tmp), workers=workers, stream=io.StringIO())
+            outcome = run_plan(plan, Path(tmp), workers=workers, stream=io.StringIO(), fork_workers=True)
         if not outcome.complete or outcome.failed:
             print(f"scanner bench study: the run on {workers} workers did not complete ({outcome.failed} failed)", file=sys.stderr)
             return 1

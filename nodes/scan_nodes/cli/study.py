@@ -131,7 +131,7 @@ def _run(args: argparse.Namespace, study: Any, plan: Any, out: Path, worker_time
     print(f"study {study.name}: {len(plan.points)} points, engine {plan.engine}, on {where}; results in {out}"
           + (f" (workers' log: {worker_log})" if worker_log else ""), file=sys.stderr, flush=True)
     try:
-        outcome = run_plan(plan, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+        outcome = run_plan(plan, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume, fork_workers=True,
                            worker_timeout_s=worker_timeout_s,
                            write_every_s=TABLE_WRITE_EVERY_S if args.write_every is None else args.write_every)
     except StudyError as exc:

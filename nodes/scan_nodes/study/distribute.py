@@ -107,11 +107,15 @@ def _prepare_worker(local: bool) -> str:
 
 @contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None,
-                worker_log: Path | None = None) -> Iterator[Any]:
+                worker_log: Path | None = None, *, fork_workers: bool = False) -> Iterator[Any]:
     """A ``distributed.Client``: of a new LocalCluster, or of the cluster at ``scheduler``.
 
     ``worker_log``: the file the local cluster's worker processes write their output to
-    (:mod:`scan_nodes.study.workerlog`); without it they write to this process's terminal."""
+    (:mod:`scan_nodes.study.workerlog`); without it they write to this process's terminal.
+    ``fork_workers`` (with ``worker_log``): the workers are forked from a server that has loaded
+    what a point needs (:func:`_forked_workers`). That server is the process's own, started with
+    its first worker and kept: it is for a process that runs studies, as the study command's,
+    not for one whose environment, directory or terminal change between them (a test session)."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -145,7 +149,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
         "preload": [workerlog.__name__], "env": {workerlog.WORKER_LOG_ENV: str(worker_log)}}
     try:
         # For the cluster's whole life: a nanny restarting a worker starts it the same way.
-        stack.enter_context(dask.config.set({**LOCAL_CLUSTER_CONFIG, **_forked_workers()}))
+        forked = _forked_workers() if fork_workers and worker_log is not None else {}
+        stack.enter_context(dask.config.set({**LOCAL_CLUSTER_CONFIG, **forked}))
         with _sigint_blocked_for_workers():
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR,
@@ -400,11 +405,12 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
              resume: bool = False, stream: TextIO | None = None,
              on_row: Callable[[dict[str, Any]], None] | None = None,
              worker_timeout_s: float = DEFAULT_WORKER_TIMEOUT_S,
-             write_every_s: float = TABLE_WRITE_EVERY_S) -> Outcome:
+             write_every_s: float = TABLE_WRITE_EVERY_S, fork_workers: bool = False) -> Outcome:
     """Run every point of ``plan`` not yet in ``out_dir/results.parquet``; see the module docstring.
 
     ``write_every_s``: the table is rewritten at most that often while points arrive (0: after
-    every batch), and at once when the study ends or stops."""
+    every batch), and at once when the study ends or stops. ``fork_workers``: see
+    :func:`dask_client` (the study command's choice)."""
     stream = sys.stderr if stream is None else stream
     if not worker_timeout_s > 0:
         raise StudyError(f"--worker-timeout must be > 0 s, got {worker_timeout_s:g}")
@@ -422,7 +428,7 @@ def run_plan(plan: Plan, out_dir: str | Path, *, scheduler: str | None = None, w
         bags = str(out / "bags") if plan.engine == "graph" else None
         tag = hashlib.sha256(f"{plan.fingerprint}{out}".encode()).hexdigest()[:10]
         log = out / workerlog.WORKER_LOG_NAME if scheduler is None else None
-        with dask_client(scheduler, workers, log) as client:
+        with dask_client(scheduler, workers, log, fork_workers=fork_workers) as client:
             if not _check_workers(client, scheduler, stream, stop, worker_timeout_s):
                 outcome.interrupted = True
             else:
