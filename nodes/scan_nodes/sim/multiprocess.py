@@ -689,6 +689,11 @@ class Coordinator:
     def check_alive(self) -> None:
         for w in self.workers.values():
             if w.proc.poll() is not None:
+                if w.channel is not None:
+                    # A node that failed says so, then exits: its pidfd may wake this process
+                    # before its socket does (a forked node exits at once). Its failure is raised
+                    # as it is, naming the cause, not as 'died'.
+                    self._last_words(w)
                 raise w.failure("died")
 
     def check_graph(self) -> None:
