@@ -62,4 +62,6 @@ def node_processes(node: str, root: int) -> list[int]:
 
 
 def _forked_by_launcher(pid: int) -> bool:
-    return b"scan_nodes.sim.launcher" in command_line(pid)
+    from scan_nodes.sim import launcher
+
+    return launcher.__name__.encode() in command_line(pid)

@@ -42,7 +42,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterator
-from contextlib import ExitStack, contextmanager
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -141,38 +141,37 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
     # No dashboard; the scheduler's small HTTP server (health, metrics) on a free local port, so
     # that several studies (or another Dask cluster on 8787) never collide.
     cluster = None
-    stack = ExitStack()
     # The scheduler and the nannies run in this process (the workers in their own, see worker_log).
     shutdown_logs = [logging.getLogger(name) for name in ("distributed.scheduler", "distributed.nanny")]
     levels = [log.level for log in shutdown_logs]
     to_log: dict[str, Any] = {} if worker_log is None else {
         "preload": [workerlog.__name__], "env": {workerlog.WORKER_LOG_ENV: str(worker_log)}}
-    try:
-        # For the cluster's whole life: a nanny restarting a worker starts it the same way.
-        forked = _forked_workers() if fork_workers and worker_log is not None else {}
-        stack.enter_context(dask.config.set({**LOCAL_CLUSTER_CONFIG, **forked}))
-        with _sigint_blocked_for_workers():
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR,
-                                   **to_log)
-        client = Client(cluster)
+    forked = _forked_workers() if fork_workers and worker_log is not None else {}
+    # For the cluster's whole life: a nanny restarting a worker starts it the same way.
+    with dask.config.set({**LOCAL_CLUSTER_CONFIG, **forked}):
         try:
-            yield client
+            with _sigint_blocked_for_workers():
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                       scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                       silence_logs=logging.ERROR, **to_log)
+            client = Client(cluster)
+            try:
+                yield client
+            finally:
+                # The shutdown this study begins is not news to its user: tasks cancelled at a
+                # stop may still finish meanwhile, and the scheduler then logs a CRITICAL
+                # traceback per message it can no longer send to the client that left, hundreds
+                # of lines after Ctrl-C (once enough to fill a pipe); a nanny whose worker ends
+                # before it logs the failure to unregister it from the scheduler already closed,
+                # with a traceback.
+                for log in shutdown_logs:
+                    log.setLevel(logging.CRITICAL + 1)
+                client.close()
         finally:
-            # The shutdown this study begins is not news to its user: tasks cancelled at a stop
-            # may still finish meanwhile, and the scheduler then logs a CRITICAL traceback per
-            # message it can no longer send to the client that left, hundreds of lines after
-            # Ctrl-C (once enough to fill a pipe); a nanny whose worker ends before it logs the
-            # failure to unregister it from the scheduler already closed, with a traceback.
-            for log in shutdown_logs:
-                log.setLevel(logging.CRITICAL + 1)
-            client.close()
-    finally:
-        if cluster is not None:
-            cluster.close()
-        stack.close()
-        for log, level in zip(shutdown_logs, levels, strict=True):
-            log.setLevel(level)
+            if cluster is not None:
+                cluster.close()
+            for log, level in zip(shutdown_logs, levels, strict=True):
+                log.setLevel(level)
 
 
 # Loaded by the server the local workers are forked from (see _forked_workers).
